@@ -1,0 +1,288 @@
+"""Command-line interface: ``redundant-mbd solve | verify | inspect``.
+
+The only module that prints. Exit codes: 0 success (every solve met the tolerance), 1 a solve ran
+but missed the tolerance (results are still written), 2 invalid input (one-line error, no
+traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .exceptions import RedundantMBDError
+from .mbd import MBDResult, MBDSettings, solve_mbd
+from .results import check_against_problem, read_result, result_to_dict, write_json_atomic
+from .scene import Scene
+
+EXIT_OK, EXIT_MISSED, EXIT_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (argparse's default too)
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
+    return value
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="redundant-mbd", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    solve = sub.add_parser("solve", help="optimise a scene's trajectory (one start or all)")
+    solve.add_argument("scene", type=Path, help="scene file (TOML)")
+    which = solve.add_mutually_exclusive_group()
+    which.add_argument(
+        "--start",
+        type=int,
+        default=None,
+        help="0-based index into initial_guess.tool_angles (default 0)",
+    )
+    which.add_argument(
+        "--tool-angle",
+        type=_finite_float,
+        default=None,
+        metavar="PHI",
+        help="tool TCP angle in the world frame, radians",
+    )
+    which.add_argument("--all-starts", action="store_true", help="solve every tool angle")
+    solve.add_argument("--seed", type=int, default=None, help="random seed (default: scene's)")
+    solve.add_argument(
+        "--output",
+        type=Path,
+        default=None,
+        help="result file of a single solve (default: OUTPUT_DIR/<scene>_start<K>.json)",
+    )
+    solve.add_argument(
+        "--output-dir",
+        type=Path,
+        default=Path("results"),
+        help="folder of the result files (default: ./results)",
+    )
+    solve.add_argument(
+        "--paper",
+        action="store_true",
+        help="Algorithm 1 as printed in the paper (no projection, no elitism, ...)",
+    )
+    group = solve.add_argument_group("solver overrides (default: the scene's [solver] table)")
+    group.add_argument("--steps", type=_positive_int)
+    group.add_argument("--samples", type=_positive_int)
+    group.add_argument("--temperature", type=_finite_float)
+    group.add_argument("--spread", type=_finite_float)
+    group.add_argument("--no-projection", dest="projection", action="store_false", default=None)
+    group.add_argument("--no-elitism", dest="elitism", action="store_false", default=None)
+
+    verify = sub.add_parser("verify", help="re-verify a result file against its scene")
+    verify.add_argument("result", type=Path)
+    verify.add_argument(
+        "--scene",
+        type=Path,
+        default=None,
+        help="scene file (default: the one recorded in the result)",
+    )
+
+    inspect = sub.add_parser("inspect", help="list a URDF's joints, limits and links")
+    inspect.add_argument("urdf", type=Path)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``redundant-mbd`` command."""
+    args = build_parser().parse_args(argv)
+    if args.verbose:
+        logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    try:
+        if args.command == "solve":
+            return _solve(args)
+        if args.command == "verify":
+            return _verify(args)
+        return _inspect(args)
+    except RedundantMBDError as exc:
+        print(f"redundant-mbd: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("redundant-mbd: interrupted", file=sys.stderr)
+        return 130
+
+
+def _settings(args: argparse.Namespace, scene: Scene) -> MBDSettings:
+    settings = MBDSettings.paper() if args.paper else scene.solver
+    overrides = {
+        f.name: getattr(args, f.name)
+        for f in fields(MBDSettings)
+        if getattr(args, f.name, None) is not None
+    }
+    return replace(settings, **overrides)
+
+
+class _Progress:
+    """A one-line progress bar on stderr, shown only when stderr is a terminal."""
+
+    def __init__(self, label: str, steps: int) -> None:
+        self.label, self.steps = label, steps
+        self.enabled = sys.stderr.isatty()
+
+    def __call__(self, step: int, entry: dict[str, float]) -> None:
+        if not self.enabled:
+            return
+        done = int(30 * (step + 1) / self.steps)
+        sys.stderr.write(
+            f"\r{self.label} [{'#' * done}{'.' * (30 - done)}] {step + 1}/{self.steps} "
+            f"t_f {entry['duration']:.3f} s  E {1e3 * entry['max_error']:.2f} mm  "
+            f"lambda {entry['penalty_weight']:.3g}  best {entry['best_duration']:.3f} s"
+        )
+        if step + 1 == self.steps:
+            sys.stderr.write("\r\033[K")
+        sys.stderr.flush()
+
+
+def _solve(args: argparse.Namespace) -> int:
+    scene = Scene.load(args.scene)
+    settings = _settings(args, scene)
+    seed = scene.seed if args.seed is None else args.seed
+    if args.all_starts:
+        starts = list(enumerate(scene.tool_angles))
+    elif args.tool_angle is not None:
+        starts = [(None, args.tool_angle)]
+    else:
+        k = 0 if args.start is None else args.start
+        if not 0 <= k < len(scene.tool_angles):
+            raise RedundantMBDError(
+                f"--start {k}: {scene.file} has {len(scene.tool_angles)} tool angles "
+                f"(valid: 0..{len(scene.tool_angles) - 1})"
+            )
+        starts = [(k, scene.tool_angles[k])]
+    if args.output is not None and len(starts) > 1:
+        raise RedundantMBDError("--output names one file; with --all-starts use --output-dir")
+
+    problem = scene.problem
+    guesses = [(k, phi, scene.initial_guess(phi)) for k, phi in starts]  # fail fast on IK errors
+    rows: list[tuple[float, MBDResult, Path]] = []
+    for k, phi, guess in guesses:
+        label = f"phi={phi:.2f}"
+        result = solve_mbd(
+            problem, guess.theta0, settings, rng=seed, callback=_Progress(label, settings.steps)
+        )
+        if args.output is not None:
+            out = args.output
+        else:
+            tag = f"start{k}" if k is not None else f"phi{phi:.4f}"
+            out = args.output_dir / f"{scene.file.stem}_{tag}.json"
+        doc = result_to_dict(
+            result, problem, str(args.scene), phi, seed, method="mbd-paper" if args.paper else "mbd"
+        )
+        doc["initial"]["elbow"] = guess.elbow
+        write_json_atomic(doc, out)
+        rows.append((phi, result, out))
+    print(_table(rows, problem.tolerance))
+    return EXIT_OK if all(r.feasible for _, r, _ in rows) else EXIT_MISSED
+
+
+def _table(rows: list[tuple[float, MBDResult, Path]], tolerance: float) -> str:
+    header = (
+        f"{'phi (rad)':>9}  {'initial t_f (s)':>15}  {'optimized t_f (s)':>17}  "
+        f"{'max error (mm)':>14}  {'feasible':>8}  {'runtime (s)':>11}  result"
+    )
+    lines = [header, "-" * len(header)]
+    for phi, r, out in rows:
+        lines.append(
+            f"{phi:9.2f}  {r.initial_duration:15.3f}  {r.duration:17.3f}  "
+            f"{1e3 * r.max_error:14.2f}  {'yes' if r.feasible else 'NO':>8}  {r.runtime_s:11.2f}  "
+            f"{out}"
+        )
+    if len(rows) > 1:
+        init = np.array([r.initial_duration for _, r, _ in rows])
+        opt = np.array([r.duration for _, r, _ in rows])
+        err = np.array([1e3 * r.max_error for _, r, _ in rows])
+        rt = np.array([r.runtime_s for _, r, _ in rows])
+        lines.append("-" * len(header))
+        lines.append(
+            f"{'Avg':>9}  {init.mean():15.3f}  {opt.mean():17.3f}  {err.mean():14.2f}  "
+            f"{sum(r.feasible for _, r, _ in rows):>4}/{len(rows):<3}  {rt.mean():11.2f}"
+        )
+        lines.append(
+            f"{'Std':>9}  {init.std():15.3f}  {opt.std():17.3f}  {err.std():14.2f}  "
+            f"{'':>8}  {rt.std():11.2f}"
+        )
+        lines.append(
+            f"mean t_f reduction: {100 * (1 - opt.mean() / init.mean()):.1f} % "
+            f"(tolerance {1e3 * tolerance:g} mm)"
+        )
+    return "\n".join(lines)
+
+
+def _verify(args: argparse.Namespace) -> int:
+    doc = read_result(args.result)
+    scene_file = args.scene if args.scene is not None else Path(doc["scene"])
+    scene = Scene.load(scene_file)
+    problem = scene.problem
+    check_against_problem(doc, problem, args.result)
+    ver = problem.verify(np.asarray(doc["theta"], dtype=float))
+    recorded: dict[str, Any] = {
+        "t_f": doc["t_f"],
+        "max_error": doc["max_error"],
+        "feasible": doc["feasible"],
+    }
+    print(
+        f"{args.result}: t_f {ver.duration:.6f} s (recorded {recorded['t_f']:.6f}), "
+        f"max error {1e3 * ver.max_error:.4f} mm (recorded {1e3 * recorded['max_error']:.4f}), "
+        f"position limits {'ok' if ver.position_violation <= 0 else 'VIOLATED'}, "
+        f"feasible {ver.feasible} (recorded {recorded['feasible']})"
+    )
+    agree = (
+        math.isclose(ver.duration, doc["t_f"], rel_tol=1e-9, abs_tol=1e-12)
+        and math.isclose(ver.max_error, doc["max_error"], rel_tol=1e-6, abs_tol=1e-12)
+        and ver.feasible == doc["feasible"]
+    )
+    if not agree:
+        print(f"{args.result}: recorded values do not match the re-verification", file=sys.stderr)
+        return EXIT_MISSED
+    return EXIT_OK if ver.feasible else EXIT_MISSED
+
+
+def _inspect(args: argparse.Namespace) -> int:
+    from .urdf import inspect_urdf
+
+    info = inspect_urdf(args.urdf)
+    print(info.format_table())
+    try:
+        import pinocchio as pin
+
+        model = pin.buildModelFromUrdf(str(args.urdf))
+        print(f"\nPinocchio frames ({model.nframes}): " + ", ".join(f.name for f in model.frames))
+    except Exception as exc:  # the yourdfpy table is still useful
+        print(f"\nPinocchio cannot build the model: {exc}")
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

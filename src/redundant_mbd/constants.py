@@ -1,0 +1,21 @@
+"""Named numerical tolerances and defaults used across the library (SI units)."""
+
+from __future__ import annotations
+
+#: Schema tag written into every result file.
+RESULT_SCHEMA = "redundant_mbd.result/1"
+
+#: Default Cartesian tolerance, in metres (the paper's 5 mm).
+DEFAULT_TOLERANCE = 5e-3
+
+#: Relative slack allowed when re-verifying joint position limits (radians or metres).
+POSITION_LIMIT_SLACK = 1e-9
+
+#: Tolerance of the batched evaluator against Pinocchio, in metres.
+KINEMATICS_ATOL = 1e-9
+
+#: Smallest standard deviation of the costs treated as non-zero in the softmax normalisation.
+COST_STD_FLOOR = 1e-12
+
+#: Damping of the min-norm (damped least squares) correction in the projection step, in m^2.
+PROJECTION_DAMPING = 1e-8

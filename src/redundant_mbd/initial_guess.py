@@ -1,0 +1,263 @@
+"""Initial guess theta0 (paper section VI): hold the part still, follow the path with the tool arm.
+
+1. The workpiece arm B holds the part at a fixed TCP pose: its IK is solved once and its joints stay
+   constant (coefficients: the constant term only).
+2. The tool arm A follows the path, mapped to the world through B's TCP, by analytic planar 3R IK
+   with a constant TCP angle ``phi`` (the tool TCP's angle about the world z axis).
+3. Angles are unwrapped along the path for continuity and shifted by whole turns towards zero.
+4. A least-squares fit of the trajectory basis gives ``theta0``. Each ``phi`` admits two elbow
+   branches; :func:`initial_guess` keeps the one with the smaller ``t_f(theta0)``.
+
+Only planar 3R arms (three revolute joints about parallel axes normal to the world xy plane) have the
+analytic IK implemented here; :class:`PlanarArmIK` refuses other models with a clear message.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from .exceptions import IKError, UnsupportedModelError
+from .kinematics import SerialChain
+from .problem import MinTimeProblem
+from .robot import Arm, placement_from_xyz_rpy
+
+logger = logging.getLogger(__name__)
+
+_PLANAR_ATOL = 1e-9
+
+
+def _wrap(angle: np.ndarray | float) -> np.ndarray:
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+class PlanarArmIK:
+    """Analytic IK of a planar 3R arm whose joint axes are parallel to the world z axis.
+
+    The arm's compiled chain is ``F_0 Rz(q_1) F_1 Rz(q_2) F_2 Rz(q_3) F_3`` with every ``F_k`` a
+    rotation about z by ``alpha_k`` plus a translation; in the plane, the TCP is at
+    ``t_0 + R(a_1) t_1 + R(a_2) t_2 + R(a_3) t_3`` with cumulative angles ``a_k``, and its angle is
+    ``phi = alpha_0 + q_1 + alpha_1 + q_2 + alpha_2 + q_3 + alpha_3``.
+
+    Raises:
+        UnsupportedModelError: The arm is not such a planar 3R arm.
+    """
+
+    def __init__(self, arm: Arm) -> None:
+        chain = SerialChain.from_arm(arm)
+        self.arm = arm
+        if chain.n_joints != 3 or chain.prismatic.any():
+            raise UnsupportedModelError(
+                f"{arm.source}: the analytic planar IK needs 3 revolute joints, the {arm.name} arm "
+                f"has {chain.n_joints} joints"
+            )
+        for k, rot in enumerate(chain.rotations):
+            if abs(rot[2, 2] - 1.0) > _PLANAR_ATOL:
+                raise UnsupportedModelError(
+                    f"{arm.source}: the {arm.name} arm is not planar in the world xy plane "
+                    f"(placement {k} tilts the joint axis); the analytic planar IK does not apply"
+                )
+        self.alpha = np.arctan2(chain.rotations[:, 1, 0], chain.rotations[:, 0, 0])  # (4,)
+        self.t = chain.translations[:, :2]  # (4, 2)
+        self.height = float(chain.translations[:, 2].sum())
+        self.lengths = np.linalg.norm(self.t[1:3], axis=1)
+        self.betas = np.arctan2(self.t[1:3, 1], self.t[1:3, 0])
+        if np.any(self.lengths <= _PLANAR_ATOL):
+            raise UnsupportedModelError(
+                f"{arm.source}: a link of the {arm.name} arm has zero length"
+            )
+
+    def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Planar FK: ``q`` (..., 3) -> TCP position (..., 2) and angle (...), world frame."""
+        q = np.asarray(q, dtype=float)
+        angle = np.full(q.shape[:-1], self.alpha[0])
+        pos = np.broadcast_to(self.t[0], (*q.shape[:-1], 2)).copy()
+        for k in range(3):
+            angle = angle + q[..., k]
+            c, s = np.cos(angle), np.sin(angle)
+            tx, ty = self.t[k + 1]
+            pos = pos + np.stack([c * tx - s * ty, s * tx + c * ty], axis=-1)
+            angle = angle + self.alpha[k + 1]
+        return pos, angle
+
+    def solve(self, xy: np.ndarray, phi: np.ndarray | float, elbow: int) -> np.ndarray:
+        """IK for TCP positions ``xy`` (N, 2) and angles ``phi`` (rad, world), one elbow branch.
+
+        Args:
+            xy: TCP positions in the world plane, shape (N, 2), metres.
+            phi: TCP angles about world z, scalar or shape (N,), radians.
+            elbow: +1 or -1, the sign of the relative angle of the two middle links.
+
+        Returns:
+            Joint angles, shape (N, 3), wrapped to (-pi, pi]; NaN rows where a point is out of reach.
+        """
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        phi = np.broadcast_to(np.asarray(phi, dtype=float), xy.shape[:1])
+        a, t = self.alpha, self.t
+        psi3 = phi - a[3]  # cumulative angle after joint 3
+        c3, s3 = np.cos(psi3), np.sin(psi3)
+        wrist = xy - np.stack([c3 * t[3, 0] - s3 * t[3, 1], s3 * t[3, 0] + c3 * t[3, 1]], axis=-1)
+        w = wrist - t[0]
+        l2, l3 = self.lengths
+        b2, b3 = self.betas
+        d2 = (w**2).sum(axis=-1)
+        cos_delta = (d2 - l2**2 - l3**2) / (2.0 * l2 * l3)
+        reach = np.abs(cos_delta) <= 1.0 + 1e-12
+        delta = elbow * np.arccos(np.clip(cos_delta, -1.0, 1.0))
+        u1 = np.arctan2(w[:, 1], w[:, 0]) - np.arctan2(l3 * np.sin(delta), l2 + l3 * np.cos(delta))
+        u2 = u1 + delta
+        q1 = u1 - b2 - a[0]
+        psi1 = a[0] + q1
+        q2 = u2 - b3 - psi1 - a[1]
+        psi2 = psi1 + a[1] + q2
+        q3 = psi3 - psi2 - a[2]
+        q = _wrap(np.stack([q1, q2, q3], axis=-1))
+        q[~reach] = np.nan
+        return q
+
+
+@dataclass(frozen=True)
+class InitialGuess:
+    """One start of the solver.
+
+    Attributes:
+        theta0: Coefficients, shape (n_joints, n_coeffs).
+        tool_angle: The tool TCP angle ``phi`` used, radians.
+        elbow: The tool arm's elbow branch (+1 or -1).
+        q_workpiece: The workpiece arm's holding configuration, shape (n_workpiece,).
+        q_ik: The tool arm's IK solution at the path points, shape (N, n_tool).
+        duration: ``t_f(theta0)``, seconds.
+        max_error: ``E(theta0)``, metres (the basis fit error).
+    """
+
+    theta0: np.ndarray
+    tool_angle: float
+    elbow: int
+    q_workpiece: np.ndarray
+    q_ik: np.ndarray
+    duration: float
+    max_error: float
+
+
+def hold_workpiece(arm: Arm, tcp_xyz: np.ndarray, tcp_rpy: np.ndarray) -> np.ndarray:
+    """Workpiece arm configuration that puts its TCP at ``tcp_xyz`` with orientation ``tcp_rpy``.
+
+    Of the two elbow branches within the position limits, the one closest to the zero configuration
+    is taken. Only the planar 3R case is implemented (the pose's roll and pitch must be zero).
+
+    Raises:
+        IKError: The pose is out of reach or outside the joint limits.
+    """
+    ik = PlanarArmIK(arm)
+    pose = placement_from_xyz_rpy(tcp_xyz, tcp_rpy)
+    if abs(pose.rotation[2, 2] - 1.0) > 1e-9:
+        raise IKError(
+            f"workpiece_tcp_rpy {_fmt(tcp_rpy)} tilts the TCP out of the plane of the planar arm"
+        )
+    phi = float(np.arctan2(pose.rotation[1, 0], pose.rotation[0, 0]))
+    candidates = []
+    for elbow in (1, -1):
+        q = ik.solve(np.asarray(pose.translation[:2])[None], phi, elbow)[0]
+        if np.all(np.isfinite(q)) and arm.within_limits(q):
+            candidates.append(q)
+    if not candidates:
+        raise IKError(
+            f"workpiece TCP pose xyz={_fmt(tcp_xyz)} rpy={_fmt(tcp_rpy)} is out of reach of the "
+            "workpiece arm or outside its joint limits"
+        )
+    return min(candidates, key=lambda q: float(np.linalg.norm(q)))
+
+
+def _fmt(values: np.ndarray) -> str:
+    return "[" + ", ".join(f"{float(v):g}" for v in np.ravel(values)) + "]"
+
+
+def _unwrap_towards_zero(q: np.ndarray) -> np.ndarray:
+    """Unwrap each column along the path and shift it by whole turns so its mean is nearest 0."""
+    q = np.unwrap(q, axis=0)
+    turns = np.round(q.mean(axis=0) / (2.0 * np.pi))
+    return q - 2.0 * np.pi * turns
+
+
+def tool_path_in_world(problem: MinTimeProblem, q_workpiece: np.ndarray) -> np.ndarray:
+    """The desired path mapped to the world through the workpiece TCP, shape (N, 3), metres."""
+    oMb = problem.dual_arm.workpiece.tcp_placement(q_workpiece)
+    pts = problem.desired
+    if pts.shape[1] == 2:
+        pts = np.column_stack([pts, np.zeros(len(pts))])
+    return (oMb.rotation @ pts.T).T + oMb.translation
+
+
+def initial_guess(
+    problem: MinTimeProblem,
+    tool_angle: float,
+    workpiece_tcp_xyz: np.ndarray,
+    workpiece_tcp_rpy: np.ndarray,
+) -> InitialGuess:
+    """theta0 for one tool angle ``phi`` (see the module docstring).
+
+    Args:
+        problem: The problem (arms, path, basis).
+        tool_angle: Tool TCP angle about the world z axis, radians, constant along the path.
+        workpiece_tcp_xyz: Where the workpiece arm holds the part (its TCP position), metres.
+        workpiece_tcp_rpy: The workpiece TCP orientation, roll-pitch-yaw, radians.
+
+    Raises:
+        IKError: A path point is out of the tool arm's reach for this ``phi`` on both elbow
+            branches (the message names the first such path index), or no branch stays within the
+            position limits.
+    """
+    dual = problem.dual_arm
+    q_work = hold_workpiece(dual.workpiece, workpiece_tcp_xyz, workpiece_tcp_rpy)
+    world = tool_path_in_world(problem, q_work)
+    ik = PlanarArmIK(dual.tool)
+    candidates: list[InitialGuess] = []
+    unreachable: list[int] = []
+    for elbow in (1, -1):
+        q_tool = ik.solve(world[:, :2], tool_angle, elbow)
+        bad = ~np.isfinite(q_tool).all(axis=1)
+        if bad.any():
+            unreachable.append(int(np.flatnonzero(bad)[0]))
+            continue
+        q_tool = _unwrap_towards_zero(q_tool)
+        q_all = np.empty((problem.n_joints, problem.n_points))
+        q_all[dual.workpiece_slice] = q_work[:, None]
+        q_all[dual.tool_slice] = q_tool.T
+        theta0 = problem.fit(q_all)
+        # The workpiece arm stays still: a constant trajectory, exactly.
+        theta0[dual.workpiece_slice] = q_work[:, None] * problem.basis.constant()[None, :]
+        ev = problem.evaluate(theta0)
+        if float(ev.position_violation) > 0.0:
+            continue
+        candidates.append(
+            InitialGuess(
+                theta0=theta0,
+                tool_angle=float(tool_angle),
+                elbow=elbow,
+                q_workpiece=q_work,
+                q_ik=q_tool,
+                duration=float(np.sqrt(ev.speed_bound)),
+                max_error=float(ev.max_error),
+            )
+        )
+    if not candidates:
+        if len(unreachable) == 2:
+            raise IKError(
+                f"path point {min(unreachable)} is out of reach of the tool arm for tool angle "
+                f"{tool_angle:g} rad (both elbow branches)",
+                index=min(unreachable),
+            )
+        raise IKError(
+            f"no elbow branch stays within the joint limits for tool angle {tool_angle:g}"
+        )
+    best = min(candidates, key=lambda g: g.duration)
+    logger.debug(
+        "phi=%g: elbow %+d, t_f=%.4f s, E=%.3g m",
+        tool_angle,
+        best.elbow,
+        best.duration,
+        best.max_error,
+    )
+    return best

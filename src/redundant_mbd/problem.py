@@ -1,0 +1,297 @@
+"""The upper-level problem: minimise ``V(theta)`` s.t. ``E(theta) <= tolerance`` and position limits.
+
+For joint coefficients ``theta`` (shape ``(n_joints, n_coeffs)``, or a batch ``(n_samples,
+n_joints, n_coeffs)``), joint ``j`` follows ``q_j(s) = p(s) theta_j`` and, at constant path speed
+``s_dot``, ``dq/dt = p'(s) theta_j s_dot`` and ``d2q/dt2 = p''(s) theta_j s_dot**2``. The lower level
+has the closed form (Fried & Paternain, Theorem 1)::
+
+    V(theta) = max_{i, j} max{ (p'_i theta_j / qd_lim_j)**2, |p''_i theta_j| / qdd_lim_j }
+
+(the limit on the side of the sign of the derivative), so the fastest constant path speed is
+``1 / sqrt(V)`` and the traversal time ``t_f = sqrt(V)``. ``E(theta)`` is the largest Euclidean
+distance over the path points between the desired relative position and ``k(q(s_i))``.
+Everything is evaluated batched, at the path points ``s_i``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .basis import Basis, MonomialBasis
+from .constants import DEFAULT_TOLERANCE, POSITION_LIMIT_SLACK, PROJECTION_DAMPING
+from .dual_arm import DualArm
+from .exceptions import InputError
+from .path import CartesianPath
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Batched values of the problem functions (shape ``(n_samples,)`` each, or scalars).
+
+    Attributes:
+        speed_bound: ``V(theta)``, s^2.
+        max_error: ``E(theta)``, metres.
+        position_violation: Largest excess over a joint position limit at the path points (rad or
+            m); 0 when all limits hold.
+    """
+
+    speed_bound: np.ndarray
+    max_error: np.ndarray
+    position_violation: np.ndarray
+
+    @property
+    def duration(self) -> np.ndarray:
+        """``t_f = sqrt(V)``, seconds."""
+        return np.sqrt(self.speed_bound)
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Float64 re-verification of one trajectory (see :meth:`MinTimeProblem.verify`).
+
+    Attributes:
+        duration: ``t_f``, seconds.
+        max_error: ``E``, metres.
+        tolerance: The tolerance checked against, metres.
+        position_violation: Largest excess over a position limit, rad or m (0 if none).
+        worst_point: Path index of the largest Cartesian error.
+        feasible: ``E <= tolerance``, no position limit exceeded and a finite ``t_f``.
+    """
+
+    duration: float
+    max_error: float
+    tolerance: float
+    position_violation: float
+    worst_point: int
+    feasible: bool
+
+
+class MinTimeProblem:
+    """Minimum-time constant-speed path following for a dual arm.
+
+    Args:
+        dual_arm: The two arms (configuration ``q = [q_workpiece, q_tool]``).
+        path: Desired relative path in the workpiece TCP frame (2D: x, y are constrained; 3D: x,
+            y, z).
+        tolerance: Cartesian tolerance ``epsilon``, metres, > 0.
+        basis: Trajectory basis (default: monomial of degree 9, the paper's).
+    """
+
+    def __init__(
+        self,
+        dual_arm: DualArm,
+        path: CartesianPath,
+        tolerance: float = DEFAULT_TOLERANCE,
+        basis: Basis | None = None,
+    ) -> None:
+        if not np.isfinite(tolerance) or tolerance <= 0.0:
+            raise InputError(f"tolerance must be a finite number > 0 (metres), got {tolerance!r}")
+        self.dual_arm = dual_arm
+        self.path = path
+        self.tolerance = float(tolerance)
+        self.basis = basis if basis is not None else MonomialBasis(9)
+        s = path.s
+        #: Basis rows at the path points, shape (N, n_coeffs), for orders 0, 1, 2.
+        self.p0 = self.basis.evaluate(s, 0)
+        self.p1 = self.basis.evaluate(s, 1)
+        self.p2 = self.basis.evaluate(s, 2)
+        self.chain = dual_arm.chain
+        self.lower = dual_arm.lower
+        self.upper = dual_arm.upper
+        self.velocity_upper = dual_arm.velocity_limits
+        self.velocity_lower = -dual_arm.velocity_limits
+        self.acceleration_upper = dual_arm.acceleration_limits
+        self.acceleration_lower = -dual_arm.acceleration_limits
+        self.desired = path.points  # (N, m)
+
+    @property
+    def n_joints(self) -> int:
+        return self.dual_arm.n_joints
+
+    @property
+    def n_coeffs(self) -> int:
+        return self.basis.n_coeffs
+
+    @property
+    def n_points(self) -> int:
+        return self.path.n_points
+
+    @property
+    def task_dim(self) -> int:
+        return self.path.dim
+
+    @property
+    def theta_shape(self) -> tuple[int, int]:
+        """Shape of one coefficient array, ``(n_joints, n_coeffs)``."""
+        return (self.n_joints, self.n_coeffs)
+
+    def _check_theta(self, theta: np.ndarray) -> np.ndarray:
+        theta = np.asarray(theta, dtype=float)
+        if theta.shape[-2:] != self.theta_shape:
+            raise InputError(
+                f"theta must have shape (..., {self.n_joints}, {self.n_coeffs}), got {theta.shape}"
+            )
+        return theta
+
+    # --- joint space ------------------------------------------------------------------------------
+
+    def joint_positions(self, theta: np.ndarray) -> np.ndarray:
+        """``q_j(s_i)``, shape (..., n_joints, N)."""
+        return self._check_theta(theta) @ self.p0.T
+
+    def speed_bound(self, theta: np.ndarray) -> np.ndarray:
+        """``V(theta)`` (s^2): the squared minimum traversal time, shape (...)."""
+        theta = self._check_theta(theta)
+        d1 = theta @ self.p1.T  # (..., n, N)
+        d2 = theta @ self.p2.T
+        vu, vl = self.velocity_upper[:, None], self.velocity_lower[:, None]
+        au, al = self.acceleration_upper[:, None], self.acceleration_lower[:, None]
+        vel = np.maximum(d1 / vu, d1 / vl)  # both limits are > 0 / < 0: this is the ratio >= 0
+        acc = np.maximum(d2 / au, d2 / al)
+        return np.maximum((vel**2).max(axis=(-2, -1)), acc.max(axis=(-2, -1)))
+
+    def duration(self, theta: np.ndarray) -> np.ndarray:
+        """``t_f = sqrt(V(theta))``, seconds, shape (...)."""
+        return np.sqrt(self.speed_bound(theta))
+
+    def path_speed(self, theta: np.ndarray) -> np.ndarray:
+        """Largest constant path speed ``s_dot = 1 / t_f`` (1/s), shape (...); inf if no motion."""
+        with np.errstate(divide="ignore"):
+            return 1.0 / self.duration(theta)
+
+    def position_violation(self, theta: np.ndarray) -> np.ndarray:
+        """Largest excess of ``q_j(s_i)`` over its position limits, shape (...); 0 if none."""
+        return self._violation(self.joint_positions(theta))
+
+    def _violation(self, q: np.ndarray) -> np.ndarray:
+        lo = (self.lower[:, None] - q).max(axis=(-2, -1))
+        hi = (q - self.upper[:, None]).max(axis=(-2, -1))
+        return np.maximum(np.maximum(lo, hi), 0.0)
+
+    # --- Cartesian space --------------------------------------------------------------------------
+
+    def relative_positions(self, theta: np.ndarray) -> np.ndarray:
+        """``k(q(s_i))`` (first ``task_dim`` coordinates), shape (..., N, task_dim), metres."""
+        q = self.joint_positions(theta)
+        lead = q.shape[:-2]
+        q_cm = np.ascontiguousarray(np.moveaxis(q, -2, 0).reshape(self.n_joints, -1))
+        rel = self.chain.relative_position_cm(q_cm)[: self.task_dim]
+        return np.moveaxis(rel.reshape(self.task_dim, *lead, self.n_points), 0, -1)
+
+    def tracking_errors(self, theta: np.ndarray) -> np.ndarray:
+        """Euclidean error at every path point, shape (..., N), metres."""
+        diff = self.relative_positions(theta) - self.desired
+        return np.sqrt((diff**2).sum(axis=-1))
+
+    def max_error(self, theta: np.ndarray) -> np.ndarray:
+        """``E(theta)``: the L-infinity norm over path points of the position error (m), shape (...)."""
+        return self.tracking_errors(theta).max(axis=-1)
+
+    # --- all at once ------------------------------------------------------------------------------
+
+    def evaluate(self, theta: np.ndarray) -> Evaluation:
+        """``V``, ``E`` and the position-limit violation of one or many ``theta``."""
+        theta = self._check_theta(theta)
+        return Evaluation(
+            speed_bound=self.speed_bound(theta),
+            max_error=self.max_error(theta),
+            position_violation=self.position_violation(theta),
+        )
+
+    def verify(self, theta: np.ndarray) -> Verification:
+        """Re-verify one trajectory in float64 at the path points.
+
+        ``feasible`` holds when the Cartesian error is within the tolerance at every path point,
+        every joint position limit holds at every path point (up to ``POSITION_LIMIT_SLACK``) and
+        ``t_f`` is finite. Velocity and acceleration limits hold by construction at the reported
+        ``t_f`` (it is the smallest time at which they do).
+        """
+        theta = self._check_theta(theta)
+        if theta.ndim != 2:
+            raise InputError(f"verify takes one theta of shape {self.theta_shape}")
+        errors = self.tracking_errors(theta)
+        v = float(self.speed_bound(theta))
+        viol = float(self.position_violation(theta))
+        e = float(errors.max())
+        feasible = bool(
+            np.isfinite(v)
+            and np.isfinite(e)
+            and e <= self.tolerance
+            and viol <= POSITION_LIMIT_SLACK
+        )
+        return Verification(
+            duration=float(np.sqrt(v)),
+            max_error=e,
+            tolerance=self.tolerance,
+            position_violation=viol,
+            worst_point=int(np.argmax(errors)),
+            feasible=feasible,
+        )
+
+    def project(
+        self, theta: np.ndarray, iterations: int = 1, damping: float = PROJECTION_DAMPING
+    ) -> np.ndarray:
+        """Gauss-Newton projection of the tool arm's coefficients onto the path constraint.
+
+        Per path point, the tool arm's joints get the damped min-norm correction
+        ``dq = J^T (J J^T + damping I)^-1 e`` that cancels the position error ``e`` to first order
+        (``J``: relative Jacobian of the tool arm's joints, task rows only); the corrections are then
+        fitted by least squares onto the tool arm's coefficients. The workpiece arm's coefficients
+        are left unchanged.
+
+        Args:
+            theta: Coefficients, shape (..., n_joints, n_coeffs).
+            iterations: Gauss-Newton iterations.
+            damping: Damping of the min-norm solve, m^2.
+
+        Returns:
+            Projected coefficients, same shape as ``theta`` (a new array).
+        """
+        theta = np.array(self._check_theta(theta), dtype=float)
+        lead = theta.shape[:-2]
+        tool = self.dual_arm.tool_slice
+        m, n = self.task_dim, self.n_joints
+        desired = self.desired.T.reshape(m, *([1] * len(lead)), self.n_points)
+        for _ in range(iterations):
+            q = theta @ self.p0.T
+            q_cm = np.ascontiguousarray(np.moveaxis(q, -2, 0).reshape(n, -1))
+            rel, jac = self.chain.relative_position_jacobian_cm(q_cm, tool_only=True)
+            err = (desired - rel[:m].reshape(m, *lead, self.n_points)).reshape(m, -1)
+            jac = jac[:m]  # (m, n_tool, M)
+            gram = np.einsum("anm,bnm->abm", jac, jac)
+            gram[np.arange(m), np.arange(m)] += damping
+            x = _solve_small_spd(gram, err)  # (m, M)
+            dq = np.einsum("anm,am->nm", jac, x)  # (n_tool, M)
+            dq = np.moveaxis(dq.reshape(-1, *lead, self.n_points), 0, -2)
+            theta[..., tool, :] += dq @ self.fit_matrix.T
+        return theta
+
+    def fit(self, q: np.ndarray) -> np.ndarray:
+        """Least-squares coefficients of joint samples at the path points.
+
+        Args:
+            q: Joint positions at the path points, shape (..., n_joints, N).
+
+        Returns:
+            ``theta``, shape (..., n_joints, n_coeffs).
+        """
+        return q @ self.fit_matrix.T
+
+    @property
+    def fit_matrix(self) -> np.ndarray:
+        """The pseudo-inverse ``P0^+`` of the basis rows, shape (n_coeffs, N)."""
+        if not hasattr(self, "_fit_matrix"):
+            self._fit_matrix = np.linalg.pinv(self.p0, rcond=1e-14)
+        return self._fit_matrix
+
+
+def _solve_small_spd(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve ``gram[:, :, k] x[:, k] = rhs[:, k]`` for many small SPD systems (m = 2 or 3)."""
+    m = gram.shape[0]
+    if m == 2:
+        a, b, d = gram[0, 0], gram[0, 1], gram[1, 1]
+        det = a * d - b * b
+        return np.stack([(d * rhs[0] - b * rhs[1]) / det, (a * rhs[1] - b * rhs[0]) / det])
+    return np.linalg.solve(np.moveaxis(gram, -1, 0), rhs.T[..., None])[..., 0].T

@@ -1,0 +1,159 @@
+"""Result files (JSON, schema ``redundant_mbd.result/1``): writing atomically, reading, checking.
+
+A result holds everything needed to re-verify it independently: the joint order, the basis (with
+the powers, so that ``q_j(s) = sum_k theta[j][k] * s**powers[k]``), ``theta`` and the scene it
+belongs to. See the README ("Result file") for the keys.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .constants import RESULT_SCHEMA
+from .exceptions import ResultError
+from .mbd import MBDResult
+from .problem import MinTimeProblem
+
+#: Keys every result file has.
+REQUIRED_KEYS = (
+    "schema",
+    "scene",
+    "joints",
+    "basis",
+    "theta",
+    "theta0",
+    "tool_angle",
+    "t_f",
+    "max_error",
+    "tolerance",
+    "feasible",
+    "initial",
+    "runtime_s",
+    "seed",
+    "settings",
+)
+
+
+def versions() -> dict[str, str]:
+    """Versions of the library, Python and the numerical dependencies."""
+    out = {"python": platform.python_version()}
+    for dist in ("redundant_mbd", "pin", "numpy", "scipy"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def result_to_dict(
+    result: MBDResult,
+    problem: MinTimeProblem,
+    scene: str,
+    tool_angle: float,
+    seed: int | None,
+    method: str = "mbd",
+) -> dict[str, Any]:
+    """The JSON document of a solve (plain Python types only)."""
+    dual = problem.dual_arm
+    return {
+        "schema": RESULT_SCHEMA,
+        "scene": scene,
+        "method": method,
+        "joints": [{"arm": j.arm, "name": j.name} for j in dual.joints],
+        "basis": problem.basis.to_dict(),
+        "theta": result.theta.tolist(),
+        "theta0": result.theta0.tolist(),
+        "tool_angle": float(tool_angle),
+        "t_f": result.duration,
+        "path_speed": 1.0 / result.duration if result.duration > 0 else None,
+        "max_error": result.max_error,
+        "tolerance": problem.tolerance,
+        "feasible": result.feasible,
+        "position_violation": result.verification.position_violation,
+        "initial": {"t_f": result.initial_duration, "max_error": result.initial_max_error},
+        "source": result.source,
+        "runtime_s": result.runtime_s,
+        "n_evaluations": result.n_evaluations,
+        "n_invalid": result.n_invalid,
+        "seed": seed,
+        "settings": result.settings.to_dict(),
+        "history": {k: np.asarray(v).tolist() for k, v in result.history.items()},
+        "versions": versions(),
+    }
+
+
+def write_json_atomic(doc: dict[str, Any], file: str | Path) -> Path:
+    """Write ``doc`` to ``file`` through a temporary file and a rename (no half-written file)."""
+    file = Path(file)
+    file.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{file.name}.", suffix=".tmp", dir=file.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(doc, fh, indent=1, allow_nan=False)
+            fh.write("\n")
+        os.replace(tmp, file)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return file
+
+
+def read_result(file: str | Path) -> dict[str, Any]:
+    """Read and check a result file.
+
+    Raises:
+        ResultError: Missing or unreadable file, invalid JSON, another schema, a missing key, or a
+            ``theta`` that is not a rectangular array matching ``joints`` and ``basis``.
+    """
+    file = Path(file)
+    try:
+        doc = json.loads(file.read_text())
+    except FileNotFoundError:
+        raise ResultError(f"{file}: result file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ResultError(f"{file}: cannot read result file ({exc})") from exc
+    except json.JSONDecodeError as exc:
+        raise ResultError(f"{file}: invalid JSON ({exc})") from None
+    if not isinstance(doc, dict):
+        raise ResultError(f"{file}: a result file holds a JSON object")
+    if doc.get("schema") != RESULT_SCHEMA:
+        raise ResultError(f"{file}: schema is {doc.get('schema')!r}, expected {RESULT_SCHEMA!r}")
+    for key in REQUIRED_KEYS:
+        if key not in doc:
+            raise ResultError(f"{file}: missing key {key!r}")
+    n_joints = len(doc["joints"]) if isinstance(doc["joints"], list) else -1
+    basis = doc["basis"] if isinstance(doc["basis"], dict) else {}
+    n_coeffs = len(basis.get("powers", [])) if isinstance(basis.get("powers"), list) else -1
+    for key in ("theta", "theta0"):
+        try:
+            arr = np.asarray(doc[key], dtype=float)
+        except (TypeError, ValueError):
+            raise ResultError(f"{file}: {key} is not a numeric array") from None
+        if arr.shape != (n_joints, n_coeffs):
+            raise ResultError(
+                f"{file}: {key} has shape {arr.shape}, expected ({n_joints}, {n_coeffs}) from "
+                "'joints' and 'basis.powers'"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise ResultError(f"{file}: {key} has non-finite values")
+    return doc
+
+
+def check_against_problem(doc: dict[str, Any], problem: MinTimeProblem, file: str | Path) -> None:
+    """Raise :class:`ResultError` unless the result's joints and basis match ``problem``."""
+    joints = [(j["arm"], j["name"]) for j in doc["joints"]]
+    expected = [(j.arm, j.name) for j in problem.dual_arm.joints]
+    if joints != expected:
+        raise ResultError(f"{file}: joints {joints} do not match the scene's {expected}")
+    if doc["basis"].get("kind") != problem.basis.kind or list(
+        doc["basis"].get("powers", [])
+    ) != list(problem.basis.to_dict().get("powers", [])):
+        raise ResultError(f"{file}: basis {doc['basis']} does not match the scene's")

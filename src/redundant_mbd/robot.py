@@ -1,0 +1,251 @@
+"""One arm: a Pinocchio model loaded from URDF, a TCP frame, a base placement and joint limits."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .exceptions import FrameNotFound, LimitsError, UnsupportedModelError, URDFError
+from .urdf import inspect_urdf
+
+logger = logging.getLogger(__name__)
+
+#: Pinocchio joint models the library can compile into a batched chain.
+SUPPORTED_JOINTS = (
+    "JointModelRX",
+    "JointModelRY",
+    "JointModelRZ",
+    "JointModelRevoluteUnaligned",
+    "JointModelPX",
+    "JointModelPY",
+    "JointModelPZ",
+    "JointModelPrismaticUnaligned",
+)
+
+
+def placement_from_xyz_rpy(xyz: Sequence[float], rpy: Sequence[float]) -> pin.SE3:
+    """An SE(3) placement from a translation (m) and roll-pitch-yaw angles (rad), URDF convention.
+
+    Args:
+        xyz: Translation, shape (3,), in metres.
+        rpy: Roll, pitch, yaw, shape (3,), in radians (``R = Rz(yaw) Ry(pitch) Rx(roll)``).
+    """
+    xyz_a = np.asarray(xyz, dtype=float).reshape(3)
+    rpy_a = np.asarray(rpy, dtype=float).reshape(3)
+    return pin.SE3(pin.rpy.rpyToMatrix(rpy_a), xyz_a)
+
+
+def _limit_vector(
+    value: Sequence[float] | np.ndarray,
+    n: int,
+    what: str,
+    source: str,
+    joint_names: Sequence[str],
+) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim != 1 or arr.shape[0] != n:
+        raise LimitsError(
+            f"{source}: {what} needs {n} values (joints {list(joint_names)}), got {arr.tolist()}"
+        )
+    bad = ~np.isfinite(arr) | (arr <= 0.0)
+    if bad.any():
+        names = [joint_names[i] for i in np.flatnonzero(bad)]
+        raise LimitsError(
+            f"{source}: {what} must be finite and > 0, got {arr.tolist()} (joints {names})"
+        )
+    return arr
+
+
+class Arm:
+    """A serial arm: Pinocchio model, TCP frame, base placement in the world and joint limits.
+
+    The model's root (Pinocchio's ``universe``) is the arm's base frame; ``base`` places it in the
+    world. Position and velocity limits default to the model's (the URDF's); acceleration limits
+    have no URDF field and must be given.
+
+    Args:
+        model: Pinocchio model of a serial chain of 1-DoF revolute or prismatic joints.
+        tcp_frame: Name of the tool centre point frame; it must hang off the last joint.
+        acceleration_limits: Joint acceleration limits, shape (n_joints,), rad/s^2 or m/s^2, > 0.
+        base: Placement of the base frame in the world (default: identity).
+        velocity_limits: Override of the model's velocity limits, shape (n_joints,), > 0.
+        position_limits: Override of the model's position limits as ``(lower, upper)``.
+        name: A label used in messages (``"tool"``, ``"workpiece"``, ...).
+        source: Where the model came from (a file name), used in messages.
+
+    Raises:
+        FrameNotFound: ``tcp_frame`` is not a frame of the model.
+        UnsupportedModelError: The model is not a serial chain of supported 1-DoF joints.
+        LimitsError: A limit vector has the wrong length or a non-positive / non-finite value.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        tcp_frame: str,
+        acceleration_limits: Sequence[float] | np.ndarray,
+        base: pin.SE3 | None = None,
+        velocity_limits: Sequence[float] | np.ndarray | None = None,
+        position_limits: tuple[Sequence[float], Sequence[float]] | None = None,
+        name: str = "arm",
+        source: str = "<model>",
+    ) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.name = name
+        self.source = source
+        self.base = pin.SE3.Identity() if base is None else pin.SE3(base)
+
+        for i in range(1, model.njoints):
+            joint = model.joints[i]
+            if joint.shortname() not in SUPPORTED_JOINTS:
+                raise UnsupportedModelError(
+                    f"{source}: joint {model.names[i]!r} is a {joint.shortname()}; supported are "
+                    "1-DoF revolute and prismatic joints (continuous, floating and planar joints are "
+                    "not)"
+                )
+            if model.parents[i] != i - 1:
+                raise UnsupportedModelError(
+                    f"{source}: joint {model.names[i]!r} does not follow joint "
+                    f"{model.names[i - 1]!r}: the model is not a serial chain"
+                )
+        if model.njoints < 2:
+            raise UnsupportedModelError(f"{source}: the model has no moving joint")
+
+        frame_names = [f.name for f in model.frames]
+        if not model.existFrame(tcp_frame):
+            raise FrameNotFound(tcp_frame, frame_names, source)
+        self.tcp_frame = tcp_frame
+        self.tcp_frame_id = model.getFrameId(tcp_frame)
+        if self.tcp_frame_id >= model.nframes:  # getFrameId returns nframes for unknown names
+            raise FrameNotFound(tcp_frame, frame_names, source)
+        parent = model.frames[self.tcp_frame_id].parentJoint
+        if parent != model.njoints - 1:
+            raise UnsupportedModelError(
+                f"{source}: TCP frame {tcp_frame!r} hangs off joint {model.names[parent]!r}, not the "
+                f"last joint {model.names[model.njoints - 1]!r}; lock or remove the joints after it"
+            )
+
+        self.joint_names: tuple[str, ...] = tuple(model.names[1:])
+        n = self.n_joints
+        if position_limits is None:
+            lower = np.array(model.lowerPositionLimit, dtype=float)
+            upper = np.array(model.upperPositionLimit, dtype=float)
+        else:
+            lower = np.asarray(position_limits[0], dtype=float)
+            upper = np.asarray(position_limits[1], dtype=float)
+        if lower.shape != (n,) or upper.shape != (n,):
+            raise LimitsError(
+                f"{source}: position limits need {n} values each (joints {list(self.joint_names)})"
+            )
+        bad = ~np.isfinite(lower) | ~np.isfinite(upper) | (lower >= upper)
+        if bad.any():
+            names = [self.joint_names[i] for i in np.flatnonzero(bad)]
+            raise LimitsError(
+                f"{source}: position limits of joints {names} are missing or empty "
+                f"(lower {lower[bad].tolist()}, upper {upper[bad].tolist()})"
+            )
+        self.lower = lower
+        self.upper = upper
+        vel = model.velocityLimit if velocity_limits is None else velocity_limits
+        what = (
+            "velocity limits (URDF <limit velocity>)"
+            if velocity_limits is None
+            else ("velocity_limits")
+        )
+        self.velocity_limits = _limit_vector(vel, n, what, source, self.joint_names)
+        self.acceleration_limits = _limit_vector(
+            acceleration_limits, n, "acceleration_limits", source, self.joint_names
+        )
+
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        tcp_frame: str,
+        acceleration_limits: Sequence[float] | np.ndarray,
+        base_xyz: Sequence[float] = (0.0, 0.0, 0.0),
+        base_rpy: Sequence[float] = (0.0, 0.0, 0.0),
+        velocity_limits: Sequence[float] | np.ndarray | None = None,
+        position_limits: tuple[Sequence[float], Sequence[float]] | None = None,
+        name: str = "arm",
+        package_dirs: Sequence[str | Path] = (),
+    ) -> Arm:
+        """Load an arm from a URDF file (validated with yourdfpy first, then parsed by Pinocchio).
+
+        Args:
+            path: URDF file.
+            tcp_frame: TCP frame name (a link or a fixed joint of the URDF).
+            acceleration_limits: Joint acceleration limits, shape (n_joints,), rad/s^2 or m/s^2.
+            base_xyz: Base position in the world, metres.
+            base_rpy: Base orientation in the world, roll-pitch-yaw in radians.
+            velocity_limits: Optional override of the URDF velocity limits.
+            position_limits: Optional override of the URDF position limits, ``(lower, upper)``.
+            name: Label used in messages.
+            package_dirs: Directories that resolve ``package://`` mesh URIs (unused for kinematics).
+
+        Raises:
+            URDFError: The file is missing or malformed.
+        """
+        path = Path(path)
+        inspect_urdf(path)
+        try:
+            model = pin.buildModelFromUrdf(str(path))
+        except Exception as exc:  # Pinocchio raises std::invalid_argument / RuntimeError
+            raise URDFError(f"{path}: Pinocchio cannot build the model: {exc}") from exc
+        arm = cls(
+            model,
+            tcp_frame,
+            acceleration_limits,
+            base=placement_from_xyz_rpy(base_xyz, base_rpy),
+            velocity_limits=velocity_limits,
+            position_limits=position_limits,
+            name=name,
+            source=str(path),
+        )
+        arm.urdf_path = path
+        arm.package_dirs = tuple(str(p) for p in package_dirs)
+        return arm
+
+    urdf_path: Path | None = None
+    package_dirs: tuple[str, ...] = ()
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints (= ``model.nq``)."""
+        return int(self.model.nq)
+
+    def tcp_placement(self, q: np.ndarray) -> pin.SE3:
+        """World placement of the TCP frame at configuration ``q`` (shape (n_joints,)), via Pinocchio."""
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return self.base * self.data.oMf[self.tcp_frame_id]
+
+    def tcp_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """TCP Jacobian at ``q``, shape (6, n_joints): linear rows (TCP origin velocity) then angular,
+        both expressed in world axes (Pinocchio ``LOCAL_WORLD_ALIGNED`` rotated by the base)."""
+        q = np.asarray(q, dtype=float)
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        jac = pin.getFrameJacobian(
+            self.model, self.data, self.tcp_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        rot = self.base.rotation
+        out = np.empty_like(jac)
+        out[:3] = rot @ jac[:3]
+        out[3:] = rot @ jac[3:]
+        return out
+
+    def within_limits(self, q: np.ndarray) -> bool:
+        """Whether ``q`` (shape (n_joints,)) lies within the position limits."""
+        q = np.asarray(q, dtype=float)
+        return bool(np.all(q >= self.lower) and np.all(q <= self.upper))
+
+    def __repr__(self) -> str:
+        return (
+            f"Arm(name={self.name!r}, source={self.source!r}, joints={list(self.joint_names)}, "
+            f"tcp_frame={self.tcp_frame!r})"
+        )

@@ -1,0 +1,295 @@
+"""Scene files (TOML): two arms, a path, the problem, the initial guess and solver settings.
+
+A scene is a public contract; see the README ("Scene file") for every key. File paths inside a
+scene are relative to the scene file. Unknown keys, missing required keys and wrong types raise
+:class:`~redundant_mbd.exceptions.SceneError` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .basis import make_basis
+from .constants import DEFAULT_TOLERANCE
+from .dual_arm import DualArm
+from .exceptions import InputError, SceneError
+from .initial_guess import InitialGuess, initial_guess
+from .mbd import MBDSettings
+from .path import CartesianPath
+from .problem import MinTimeProblem
+from .robot import Arm
+
+_ARM_KEYS = {
+    "urdf": "str",
+    "tcp_frame": "str",
+    "base_xyz": "vec3",
+    "base_rpy": "vec3",
+    "acceleration_limits": "floats",
+    "velocity_limits": "floats",
+    "position_lower": "floats",
+    "position_upper": "floats",
+}
+_ARM_REQUIRED = ("urdf", "tcp_frame", "acceleration_limits")
+_SECTIONS = ("tool_arm", "workpiece_arm", "path", "problem", "initial_guess", "solver")
+_SOLVER_TYPES = {f.name: f.type for f in fields(MBDSettings)}
+
+
+@dataclass(frozen=True)
+class ArmSpec:
+    """One ``[tool_arm]`` / ``[workpiece_arm]`` table, with paths resolved."""
+
+    urdf: Path
+    tcp_frame: str
+    acceleration_limits: tuple[float, ...]
+    base_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    base_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    velocity_limits: tuple[float, ...] | None = None
+    position_lower: tuple[float, ...] | None = None
+    position_upper: tuple[float, ...] | None = None
+
+    def load(self, name: str, scene_file: Path) -> Arm:
+        """Build the :class:`~redundant_mbd.robot.Arm` (errors name the scene file and table)."""
+        if (self.position_lower is None) != (self.position_upper is None):
+            raise SceneError(
+                f"{scene_file}: [{name}_arm] give both position_lower and position_upper, or neither"
+            )
+        limits = None
+        if self.position_lower is not None and self.position_upper is not None:
+            limits = (self.position_lower, self.position_upper)
+        try:
+            return Arm.from_urdf(
+                self.urdf,
+                self.tcp_frame,
+                self.acceleration_limits,
+                base_xyz=self.base_xyz,
+                base_rpy=self.base_rpy,
+                velocity_limits=self.velocity_limits,
+                position_limits=limits,
+                name=name,
+            )
+        except InputError as exc:
+            raise exc.prefixed(f"{scene_file}: [{name}_arm] ") from exc
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A parsed and validated scene file.
+
+    Attributes:
+        file: The scene file.
+        tool_arm: The tool arm A.
+        workpiece_arm: The workpiece arm B.
+        path_file: The path CSV.
+        tolerance: Cartesian tolerance, metres.
+        basis: Basis kind (``"monomial"``).
+        degree: Basis degree.
+        workpiece_tcp_xyz: Where B holds the part (its TCP position), metres.
+        workpiece_tcp_rpy: B's TCP orientation, roll-pitch-yaw, radians.
+        tool_angles: Tool TCP angles of the starts, radians.
+        solver: Solver settings (every key optional).
+        seed: Random seed of the solver.
+    """
+
+    file: Path
+    tool_arm: ArmSpec
+    workpiece_arm: ArmSpec
+    path_file: Path
+    tolerance: float = DEFAULT_TOLERANCE
+    basis: str = "monomial"
+    degree: int = 9
+    workpiece_tcp_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    workpiece_tcp_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    tool_angles: tuple[float, ...] = ()
+    solver: MBDSettings = field(default_factory=MBDSettings)
+    seed: int = 0
+
+    @classmethod
+    def load(cls, file: str | Path) -> Scene:
+        """Parse and validate a scene file (nothing is loaded yet besides the TOML)."""
+        file = Path(file)
+        try:
+            text = file.read_text()
+        except FileNotFoundError:
+            raise SceneError(f"{file}: scene file not found") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise SceneError(f"{file}: cannot read scene file ({exc})") from exc
+        try:
+            raw = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(f"{file}: invalid TOML: {exc}") from None
+        return cls.from_dict(raw, file)
+
+    @classmethod
+    def from_dict(cls, raw: dict[str, Any], file: Path) -> Scene:
+        """Validate a parsed TOML document; ``file`` anchors relative paths and messages."""
+        base = file.parent
+        _known(raw, _SECTIONS, file, "")
+        for section in ("tool_arm", "workpiece_arm", "path", "initial_guess"):
+            if section not in raw:
+                raise SceneError(f"{file}: missing table [{section}]")
+        for section in _SECTIONS:
+            if section in raw and not isinstance(raw[section], dict):
+                raise SceneError(f"{file}: [{section}] must be a table")
+
+        def arm(section: str) -> ArmSpec:
+            table = raw[section]
+            _known(table, tuple(_ARM_KEYS), file, section)
+            for key in _ARM_REQUIRED:
+                if key not in table:
+                    raise SceneError(f"{file}: [{section}] missing key {key!r}")
+            values = {
+                k: _typed(table[k], kind, file, f"{section}.{k}")
+                for k, kind in _ARM_KEYS.items()
+                if k in table
+            }
+            values["urdf"] = (base / values["urdf"]).resolve()
+            return ArmSpec(**values)
+
+        path_table = raw["path"]
+        _known(path_table, ("file",), file, "path")
+        if "file" not in path_table:
+            raise SceneError(f"{file}: [path] missing key 'file'")
+        path_file = (base / _typed(path_table["file"], "str", file, "path.file")).resolve()
+
+        problem = raw.get("problem", {})
+        _known(problem, ("tolerance", "basis", "degree"), file, "problem")
+        tolerance = _typed(
+            problem.get("tolerance", DEFAULT_TOLERANCE), "float", file, "problem.tolerance"
+        )
+        if not tolerance > 0:
+            raise SceneError(f"{file}: problem.tolerance must be > 0 (metres), got {tolerance}")
+        basis = _typed(problem.get("basis", "monomial"), "str", file, "problem.basis")
+        degree = _typed(problem.get("degree", 9), "int", file, "problem.degree")
+        try:
+            make_basis(basis, degree)
+        except InputError as exc:
+            raise SceneError(f"{file}: [problem] {exc}") from None
+        if basis != "monomial":
+            raise SceneError(
+                f"{file}: problem.basis = {basis!r}: results store monomial coefficients; the "
+                "solver samples in Bernstein coordinates already (solver.coordinates)"
+            )
+
+        guess = raw["initial_guess"]
+        _known(
+            guess, ("workpiece_tcp_xyz", "workpiece_tcp_rpy", "tool_angles"), file, "initial_guess"
+        )
+        for key in ("workpiece_tcp_xyz", "tool_angles"):
+            if key not in guess:
+                raise SceneError(f"{file}: [initial_guess] missing key {key!r}")
+        angles = _typed(guess["tool_angles"], "floats", file, "initial_guess.tool_angles")
+
+        solver_table = dict(raw.get("solver", {}))
+        _known(solver_table, (*_SOLVER_TYPES, "seed"), file, "solver")
+        seed = _typed(solver_table.pop("seed", 0), "int", file, "solver.seed")
+        solver_values = {}
+        for key, value in solver_table.items():
+            kind = _SOLVER_TYPES[key]
+            kind_name = {"int": "int", "float": "float", "bool": "bool"}.get(str(kind), "str")
+            solver_values[key] = _typed(value, kind_name, file, f"solver.{key}")
+        try:
+            settings = MBDSettings(**solver_values)
+        except InputError as exc:
+            raise SceneError(f"{file}: [solver] {exc}") from None
+
+        return cls(
+            file=file,
+            tool_arm=arm("tool_arm"),
+            workpiece_arm=arm("workpiece_arm"),
+            path_file=path_file,
+            tolerance=tolerance,
+            basis=basis,
+            degree=degree,
+            workpiece_tcp_xyz=_typed(
+                guess["workpiece_tcp_xyz"], "vec3", file, "initial_guess.workpiece_tcp_xyz"
+            ),
+            workpiece_tcp_rpy=_typed(
+                guess.get("workpiece_tcp_rpy", [0.0, 0.0, 0.0]),
+                "vec3",
+                file,
+                "initial_guess.workpiece_tcp_rpy",
+            ),
+            tool_angles=angles,
+            solver=settings,
+            seed=seed,
+        )
+
+    # --- building the objects ---------------------------------------------------------------------
+
+    @cached_property
+    def dual_arm(self) -> DualArm:
+        """Both arms, loaded from their URDFs."""
+        return DualArm(
+            tool=self.tool_arm.load("tool", self.file),
+            workpiece=self.workpiece_arm.load("workpiece", self.file),
+        )
+
+    @cached_property
+    def path(self) -> CartesianPath:
+        """The desired path."""
+        return CartesianPath.from_csv(self.path_file)
+
+    @cached_property
+    def problem(self) -> MinTimeProblem:
+        """The minimum-time problem of this scene."""
+        return MinTimeProblem(
+            self.dual_arm, self.path, self.tolerance, make_basis(self.basis, self.degree)
+        )
+
+    def initial_guess(self, tool_angle: float) -> InitialGuess:
+        """theta0 for one tool angle (radians)."""
+        return initial_guess(
+            self.problem,
+            tool_angle,
+            np.asarray(self.workpiece_tcp_xyz),
+            np.asarray(self.workpiece_tcp_rpy),
+        )
+
+
+def _known(table: dict[str, Any], keys: tuple[str, ...], file: Path, section: str) -> None:
+    for key in table:
+        if key not in keys:
+            where = f"[{section}] " if section else ""
+            raise SceneError(f"{file}: {where}unknown key {key!r}; valid keys: {sorted(keys)}")
+
+
+def _typed(value: Any, kind: str, file: Path, key: str) -> Any:
+    """Check a TOML value's type; numbers are returned as Python floats/ints, lists as tuples."""
+
+    def fail(what: str) -> SceneError:
+        return SceneError(f"{file}: {key} must be {what}, got {value!r}")
+
+    def number(v: Any) -> float:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise fail("a finite number" if kind == "float" else "a list of finite numbers")
+        return float(v)
+
+    if kind == "str":
+        if not isinstance(value, str) or not value:
+            raise fail("a non-empty string")
+        return value
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise fail("an integer")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise fail("true or false")
+        return value
+    if kind == "float":
+        return number(value)
+    if kind in ("floats", "vec3"):
+        if not isinstance(value, list) or not value:
+            raise fail("a non-empty list of numbers")
+        out = tuple(number(v) for v in value)
+        if kind == "vec3" and len(out) != 3:
+            raise fail("a list of 3 numbers")
+        return out
+    raise AssertionError(kind)

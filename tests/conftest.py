@@ -1,0 +1,69 @@
+"""Shared fixtures: the shipped fan-blade scene and a small spatial test arm."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from redundant_mbd import Scene
+
+ROOT = Path(__file__).resolve().parents[1]
+FANBLADE = ROOT / "robots" / "fanblade.toml"
+PLANAR_URDF = ROOT / "robots" / "planar_3r.urdf"
+
+#: A spatial arm with unaligned revolute axes, a prismatic joint and rotated joint origins.
+SPATIAL_URDF = """<?xml version="1.0"?>
+<robot name="spatial_test">
+  <link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="l4"/>
+  <link name="tool"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.3" rpy="0 0 0.4"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" velocity="2.0" effort="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.1 0 0.2" rpy="1.5707963 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" velocity="1.5" effort="1"/></joint>
+  <joint name="j3" type="prismatic"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0.4 0.05 0" rpy="0 0.3 0"/><axis xyz="1 0 0"/>
+    <limit lower="-0.2" upper="0.5" velocity="0.5" effort="1"/></joint>
+  <joint name="j4" type="revolute"><parent link="l3"/><child link="l4"/>
+    <origin xyz="0.3 0 0.1" rpy="0.2 -0.5 0.1"/><axis xyz="0.3 -0.5 0.8"/>
+    <limit lower="-3" upper="3" velocity="2.5" effort="1"/></joint>
+  <joint name="tool_joint" type="fixed"><parent link="l4"/><child link="tool"/>
+    <origin xyz="0.05 0.02 0.15" rpy="0.1 0.2 0.3"/></joint>
+</robot>
+"""
+
+
+@pytest.fixture(scope="session")
+def scene() -> Scene:
+    return Scene.load(FANBLADE)
+
+
+@pytest.fixture(scope="session")
+def problem(scene):
+    return scene.problem
+
+
+@pytest.fixture(scope="session")
+def dual_arm(scene):
+    return scene.dual_arm
+
+
+@pytest.fixture(scope="session")
+def guesses(scene):
+    """Initial guesses of the first three tool angles of the scene."""
+    return [scene.initial_guess(phi) for phi in scene.tool_angles[:3]]
+
+
+@pytest.fixture(scope="session")
+def spatial_urdf(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("urdf") / "spatial_test.urdf"
+    path.write_text(SPATIAL_URDF)
+    return path
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(1234)

@@ -1,0 +1,148 @@
+"""The MBD solver: improvement, feasibility, determinism, the adaptive weight and edge cases."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from redundant_mbd import InputError, MBDSettings, solve_mbd
+
+SMALL = MBDSettings(steps=15, samples=48)
+
+
+def test_reduced_budget_solve_meets_tolerance_and_lowers_tf(problem, guesses):
+    guess = guesses[0]
+    result = solve_mbd(problem, guess.theta0, SMALL, rng=0)
+    assert result.feasible
+    assert result.max_error <= problem.tolerance
+    assert result.duration < 0.9 * guess.duration  # measured: about 25 % lower at this budget
+    # Independent re-check of the returned numbers.
+    assert result.duration == pytest.approx(float(problem.duration(result.theta)), rel=1e-12)
+    assert result.max_error == pytest.approx(float(problem.max_error(result.theta)), rel=1e-12)
+    assert result.initial_duration == pytest.approx(guess.duration)
+    assert len(result.history["duration"]) == SMALL.steps
+    assert result.n_evaluations == 1 + SMALL.steps * (SMALL.samples + 1)
+
+
+def test_same_seed_same_result(problem, guesses):
+    a = solve_mbd(problem, guesses[1].theta0, dataclasses.replace(SMALL, steps=5), rng=7)
+    b = solve_mbd(problem, guesses[1].theta0, dataclasses.replace(SMALL, steps=5), rng=7)
+    c = solve_mbd(problem, guesses[1].theta0, dataclasses.replace(SMALL, steps=5), rng=8)
+    np.testing.assert_array_equal(a.theta, b.theta)
+    assert not np.array_equal(a.theta, c.theta)
+    # A Generator works too and is consumed, not reset.
+    gen = np.random.default_rng(7)
+    d = solve_mbd(problem, guesses[1].theta0, dataclasses.replace(SMALL, steps=5), rng=gen)
+    np.testing.assert_array_equal(a.theta, d.theta)
+
+
+def test_feasible_start_is_never_made_worse(problem, guesses):
+    # A tiny budget without projection rarely finds anything better; elitism returns theta0 then.
+    settings = MBDSettings(steps=2, samples=4, projection=False, spread=0.5)
+    result = solve_mbd(problem, guesses[0].theta0, settings, rng=0)
+    assert result.feasible
+    assert result.duration <= guesses[0].duration + 1e-12
+
+
+def _infeasible_start(problem, guess):
+    theta = guess.theta0.copy()
+    theta[3:, -1] += 0.02  # offset the tool arm's joints: E is about 5-8 cm
+    assert problem.max_error(theta) > problem.tolerance
+    return theta
+
+
+def test_dual_ascent_grows_lambda_while_error_too_large(problem, guesses):
+    theta = _infeasible_start(problem, guesses[0])
+    settings = MBDSettings(
+        steps=10,
+        samples=16,
+        projection=False,
+        elitism=False,
+        spread=1e-4,
+        penalty_weight=0.5,
+        dual_step=0.05,
+    )
+    result = solve_mbd(problem, theta, settings, rng=0)
+    lam = result.history["penalty_weight"]
+    err = result.history["max_error"]
+    assert np.all(err > problem.tolerance)
+    expected = 0.5 + 0.05 * np.cumsum(err / problem.tolerance - 1.0)
+    np.testing.assert_allclose(lam, expected, rtol=1e-12)
+    assert np.all(np.diff(lam) > 0)
+    assert not result.feasible
+
+
+def test_printed_lambda_update_shrinks_lambda_while_error_too_large(problem, guesses):
+    theta = _infeasible_start(problem, guesses[0])
+    settings = MBDSettings.paper(steps=10, samples=16, penalty_weight=0.5, dual_step=0.5)
+    result = solve_mbd(problem, theta, settings, rng=0)
+    lam = result.history["penalty_weight"]
+    assert np.all(np.diff(lam) <= 0) and lam[-1] < 0.5
+
+
+def test_paper_settings(problem, guesses):
+    settings = MBDSettings.paper(steps=5, samples=16)
+    assert settings.coordinates == "monomial" and not settings.projection
+    result = solve_mbd(problem, guesses[0].theta0, settings, rng=0)
+    assert np.all(np.isfinite(result.theta))
+    assert result.source == "iterate"
+    assert result.feasible == problem.verify(result.theta).feasible
+
+
+def test_all_equal_costs_do_not_break_the_weights(problem, guesses):
+    # With the paper's noise, the last step draws zero noise: every sample is equal (std = 0).
+    settings = MBDSettings(steps=3, samples=8, noise="paper")
+    result = solve_mbd(problem, guesses[0].theta0, settings, rng=0)
+    assert np.all(np.isfinite(result.theta)) and result.feasible
+
+
+def test_returned_theta_respects_position_limits(problem, guesses):
+    theta0 = guesses[0].theta0.copy()
+    # Tighten the limits of a workpiece joint to just around its held value: samples that move it
+    # beyond must not win.
+    lower, upper = problem.lower.copy(), problem.upper.copy()
+    try:
+        q_hold = theta0[0, -1]
+        problem.lower = lower.copy()
+        problem.upper = upper.copy()
+        problem.lower[0], problem.upper[0] = q_hold - 1e-3, q_hold + 1e-3
+        result = solve_mbd(problem, theta0, MBDSettings(steps=5, samples=32, spread=0.05), rng=0)
+        q = problem.joint_positions(result.theta)
+        assert q[0].min() >= problem.lower[0] and q[0].max() <= problem.upper[0]
+        assert result.feasible
+    finally:
+        problem.lower, problem.upper = lower, upper
+
+
+def test_callback_receives_every_step(problem, guesses):
+    seen = []
+    solve_mbd(
+        problem,
+        guesses[0].theta0,
+        MBDSettings(steps=4, samples=8),
+        rng=0,
+        callback=lambda step, entry: seen.append((step, sorted(entry))),
+    )
+    assert [s for s, _ in seen] == [0, 1, 2, 3]
+    assert seen[0][1] == ["best_duration", "duration", "max_error", "n_feasible", "penalty_weight"]
+
+
+@pytest.mark.parametrize(
+    "key,value",
+    [
+        ("steps", 0),
+        ("samples", 1),
+        ("temperature", 0.0),
+        ("spread", -1.0),
+        ("beta_end", 1.5),
+        ("noise", "loud"),
+        ("coordinates", "cartesian"),
+        ("dual_step", -0.1),
+        ("steps", 2.5),
+    ],
+)
+def test_settings_validation(key, value):
+    with pytest.raises(InputError, match=key):
+        MBDSettings(**{key: value})

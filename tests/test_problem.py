@@ -1,0 +1,115 @@
+"""V(theta), E(theta), limits and projection against brute-force and per-point references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from redundant_mbd import BernsteinBasis, InputError
+
+
+def _brute_force_duration(problem, theta, iters=200):
+    """Smallest t_f meeting every velocity/acceleration limit at the path points, by bisection on
+    the path speed (checks the limits directly, not the closed form)."""
+    d1 = theta @ problem.p1.T
+    d2 = theta @ problem.p2.T
+
+    def ok(sdot):
+        v = d1 * sdot
+        a = d2 * sdot**2
+        return (
+            np.all(v <= problem.velocity_upper[:, None] + 1e-15)
+            and np.all(v >= problem.velocity_lower[:, None] - 1e-15)
+            and np.all(a <= problem.acceleration_upper[:, None] + 1e-15)
+            and np.all(a >= problem.acceleration_lower[:, None] - 1e-15)
+        )
+
+    lo, hi = 0.0, 1.0
+    while ok(hi):
+        hi *= 2
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return 1.0 / lo
+
+
+def test_speed_bound_matches_brute_force(problem, guesses, rng):
+    thetas = [g.theta0 for g in guesses]
+    thetas += [
+        guesses[0].theta0 + rng.normal(scale=0.05, size=problem.theta_shape) for _ in range(5)
+    ]
+    batched = problem.duration(np.array(thetas))
+    for theta, tf in zip(thetas, batched, strict=True):
+        assert tf == pytest.approx(_brute_force_duration(problem, theta), rel=1e-9)
+        assert problem.path_speed(theta) == pytest.approx(1.0 / tf)
+
+
+def test_speed_bound_uses_the_limit_on_the_side_of_the_sign(problem):
+    theta = np.zeros(problem.theta_shape)
+    theta[3, -2] = -2.0  # tool joint 1: q = -2 s, velocity -2 / t_f
+    assert problem.duration(theta) == pytest.approx(2.0 / 1.75)
+    problem_asym = problem
+    vl = problem_asym.velocity_lower.copy()
+    try:
+        problem_asym.velocity_lower = vl.copy()
+        problem_asym.velocity_lower[3] = -0.5
+        assert problem_asym.duration(theta) == pytest.approx(2.0 / 0.5)
+    finally:
+        problem_asym.velocity_lower = vl
+
+
+def test_speed_bound_of_pure_acceleration(problem):
+    theta = np.zeros(problem.theta_shape)
+    theta[5, -3] = 3.0  # tool joint 3: q = 3 s^2: q' = 6 s (max 6), q'' = 6
+    # velocity bound: (6 / 1.0)^2 = 36; acceleration bound: 6 / 20 = 0.3
+    assert problem.speed_bound(theta) == pytest.approx(36.0)
+    theta[5, -3] = 0.0
+    assert problem.speed_bound(theta) == 0.0  # no motion: t_f = 0
+
+
+def test_max_error_matches_pinocchio_loop(problem, guesses):
+    theta = guesses[0].theta0
+    q = problem.joint_positions(theta)
+    ref = np.array(
+        [
+            np.linalg.norm(problem.dual_arm.relative_position(q[:, i])[:2] - problem.desired[i])
+            for i in range(problem.n_points)
+        ]
+    )
+    np.testing.assert_allclose(problem.tracking_errors(theta), ref, atol=1e-12)
+    assert problem.max_error(theta) == pytest.approx(ref.max(), abs=1e-12)
+    batch = np.stack([theta, theta + 0.01])
+    assert problem.max_error(batch)[0] == pytest.approx(ref.max(), abs=1e-12)
+
+
+def test_position_violation(problem, guesses):
+    theta = guesses[0].theta0.copy()
+    assert problem.position_violation(theta) == 0.0
+    theta[1, -1] += 10.0  # shift workpiece joint 2 by 10 rad: above +2 pi
+    q = problem.joint_positions(theta)
+    assert problem.position_violation(theta) == pytest.approx(q[1].max() - 2 * np.pi)
+    assert not problem.verify(theta).feasible
+
+
+def test_projection_reduces_the_error(problem, guesses, rng):
+    # Perturb the control points by 0.02 rad, the solver's default spread.
+    change = BernsteinBasis(9).change_to(problem.basis)
+    theta = guesses[0].theta0 + rng.normal(scale=0.02, size=(8, *problem.theta_shape)) @ change.T
+    before = problem.max_error(theta)
+    after = problem.max_error(problem.project(theta, iterations=2))
+    assert np.all(after < before)
+    assert np.all(after < problem.tolerance)
+    # The workpiece arm's coefficients are untouched.
+    np.testing.assert_array_equal(problem.project(theta)[:, :3], theta[:, :3])
+
+
+def test_verify_reports_the_worst_point(problem, guesses):
+    ver = problem.verify(guesses[0].theta0)
+    errors = problem.tracking_errors(guesses[0].theta0)
+    assert ver.worst_point == int(np.argmax(errors))
+    assert ver.feasible and ver.max_error == pytest.approx(errors.max())
+
+
+def test_bad_theta_shape(problem):
+    with pytest.raises(InputError, match="theta must have shape"):
+        problem.speed_bound(np.zeros((6, 9)))
