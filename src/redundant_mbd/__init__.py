@@ -10,6 +10,7 @@ import logging
 
 __version__ = "0.1.0"
 
+from . import fast
 from .basis import Basis, BernsteinBasis, MonomialBasis, make_basis
 from .dual_arm import DualArm, JointRef
 from .exceptions import (
@@ -66,6 +67,7 @@ __all__ = [
     "UnsupportedModelError",
     "Verification",
     "__version__",
+    "fast",
     "hold_workpiece",
     "initial_guess",
     "inspect_urdf",

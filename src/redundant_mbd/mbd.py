@@ -75,7 +75,7 @@ class MBDSettings:
     temperature: float = 0.1
     beta_start: float = 1e-4
     beta_end: float = 1e-2
-    spread: float = 0.02
+    spread: float = 0.1
     spread_rule: SpreadRule = "absolute"
     coordinates: Coordinates = "bernstein"
     noise: NoiseRule = "reference"
@@ -84,7 +84,7 @@ class MBDSettings:
     dual_step: float = 0.1
     dual_update: DualRule = "ascent"
     projection: bool = True
-    projection_iterations: int = 1
+    projection_iterations: int = 2
     elitism: bool = True
     clip: bool = True
 

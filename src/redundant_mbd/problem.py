@@ -77,6 +77,9 @@ class MinTimeProblem:
             y, z).
         tolerance: Cartesian tolerance ``epsilon``, metres, > 0.
         basis: Trajectory basis (default: monomial of degree 9, the paper's).
+        backend: Evaluator of ``E`` and of the projection in batches: ``"numba"`` (compiled
+            kernels, :mod:`redundant_mbd.fast`), ``"numpy"`` (the reference) or ``"auto"``
+            (numba when installed). :meth:`verify` always uses the NumPy reference.
     """
 
     def __init__(
@@ -85,6 +88,7 @@ class MinTimeProblem:
         path: CartesianPath,
         tolerance: float = DEFAULT_TOLERANCE,
         basis: Basis | None = None,
+        backend: str = "auto",
     ) -> None:
         if not np.isfinite(tolerance) or tolerance <= 0.0:
             raise InputError(f"tolerance must be a finite number > 0 (metres), got {tolerance!r}")
@@ -105,6 +109,14 @@ class MinTimeProblem:
         self.acceleration_upper = dual_arm.acceleration_limits
         self.acceleration_lower = -dual_arm.acceleration_limits
         self.desired = path.points  # (N, m)
+        if backend not in ("auto", "numba", "numpy"):
+            raise InputError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+        from . import fast
+
+        if backend == "numba" and not fast.AVAILABLE:
+            raise InputError("backend 'numba' requested but numba is not installed")
+        self.backend = "numba" if backend != "numpy" and fast.AVAILABLE else "numpy"
+        self._fast = fast.FastChain(self.chain) if self.backend == "numba" else None
 
     @property
     def n_joints(self) -> int:
@@ -187,7 +199,12 @@ class MinTimeProblem:
 
     def max_error(self, theta: np.ndarray) -> np.ndarray:
         """``E(theta)``: the L-infinity norm over path points of the position error (m), shape (...)."""
-        return self.tracking_errors(theta).max(axis=-1)
+        theta = self._check_theta(theta)
+        if self._fast is None or theta.ndim == 2:
+            return self.tracking_errors(theta).max(axis=-1)
+        lead = theta.shape[:-2]
+        flat = theta.reshape(-1, *self.theta_shape)
+        return self._fast.max_error(flat, self.p0, self.desired).reshape(lead)
 
     # --- all at once ------------------------------------------------------------------------------
 
@@ -251,6 +268,12 @@ class MinTimeProblem:
         """
         theta = np.array(self._check_theta(theta), dtype=float)
         lead = theta.shape[:-2]
+        if self._fast is not None:
+            flat = theta.reshape(-1, *self.theta_shape)
+            out = self._fast.project(
+                flat, self.p0, self.fit_matrix, self.desired, iterations, damping
+            )
+            return out.reshape(theta.shape)
         tool = self.dual_arm.tool_slice
         m, n = self.task_dim, self.n_joints
         desired = self.desired.T.reshape(m, *([1] * len(lead)), self.n_points)

@@ -1,0 +1,99 @@
+"""The compiled kernels against the NumPy reference, on the planar and on a spatial chain."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from redundant_mbd import (
+    Arm,
+    BernsteinBasis,
+    CartesianPath,
+    DualArm,
+    MinTimeProblem,
+    MonomialBasis,
+    fast,
+)
+
+pytestmark = pytest.mark.skipif(not fast.AVAILABLE, reason="numba not installed")
+
+
+def _spatial_problem(spatial_urdf, backend, dim=3):
+    tool = Arm.from_urdf(
+        spatial_urdf,
+        "tool",
+        [5.0] * 4,
+        base_xyz=(0.1, -0.2, 0.05),
+        base_rpy=(0.1, -0.2, 0.7),
+        name="tool",
+    )
+    work = Arm.from_urdf(
+        spatial_urdf,
+        "l4",
+        [5.0] * 4,
+        base_xyz=(1.2, 0.4, -0.1),
+        base_rpy=(-0.3, 0.25, 2.0),
+        name="workpiece",
+    )
+    dual = DualArm(tool, work)
+    # A reachable path: the relative positions of a smooth trajectory theta_true.
+    theta_true = _smooth_theta(dual, np.random.default_rng(5))
+    q = theta_true @ MonomialBasis(9).evaluate(np.linspace(0, 1, 60)).T
+    pts = dual.chain.relative_position(q.T)[:, :dim]
+    return MinTimeProblem(dual, CartesianPath(pts), 0.01, backend=backend), theta_true
+
+
+def _smooth_theta(dual, rng, scale=0.4):
+    change = BernsteinBasis(9).change_to(MonomialBasis(9))
+    mid = 0.5 * (dual.lower + dual.upper)
+    control = mid[:, None] + np.cumsum(rng.normal(scale=scale / 3, size=(dual.n_joints, 10)), 1)
+    return control @ change.T
+
+
+def _perturbed(theta_true, rng, n=16, scale=0.02):
+    change = BernsteinBasis(9).change_to(MonomialBasis(9))
+    return theta_true + rng.normal(scale=scale, size=(n, *theta_true.shape)) @ change.T
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_spatial_kernels_match_reference(spatial_urdf, rng, dim):
+    fast_p, theta_true = _spatial_problem(spatial_urdf, "numba", dim)
+    ref_p, _ = _spatial_problem(spatial_urdf, "numpy", dim)
+    assert fast_p.backend == "numba" and ref_p.backend == "numpy"
+    assert ref_p.max_error(theta_true) < 1e-12
+    theta = _perturbed(theta_true, rng)
+    assert np.all(ref_p.max_error(theta) > 1e-3)
+    np.testing.assert_allclose(
+        fast_p.max_error(theta), ref_p.max_error(theta), rtol=1e-12, atol=1e-13
+    )
+    # Compared in joint space: monomial coefficients reach 1e3 and amplify rounding. Near-singular
+    # points of this random chain amplify it too, so the check is relative to the correction.
+    q0 = ref_p.joint_positions(theta)
+    dq_fast = ref_p.joint_positions(fast_p.project(theta, 1)) - q0
+    dq_ref = ref_p.joint_positions(ref_p.project(theta, 1)) - q0
+    scale = np.abs(dq_ref).max()
+    np.testing.assert_allclose(dq_fast, dq_ref, atol=1e-6 * scale)
+    np.testing.assert_allclose(
+        fast_p.max_error(fast_p.project(theta, 2)),
+        ref_p.max_error(ref_p.project(theta, 2)),
+        rtol=1e-5,
+    )
+
+
+def test_planar_kernels_match_reference(scene, guesses, rng):
+    ref_p = MinTimeProblem(scene.dual_arm, scene.path, scene.tolerance, backend="numpy")
+    fast_p = MinTimeProblem(scene.dual_arm, scene.path, scene.tolerance, backend="numba")
+    change = BernsteinBasis(9).change_to(ref_p.basis)
+    theta = guesses[0].theta0 + rng.normal(scale=0.05, size=(32, 6, 10)) @ change.T
+    np.testing.assert_allclose(fast_p.max_error(theta), ref_p.max_error(theta), rtol=1e-12)
+    np.testing.assert_allclose(
+        fast_p.project(theta, 2), ref_p.project(theta, 2), rtol=1e-8, atol=1e-8
+    )
+
+
+def test_nan_sample_propagates(scene, guesses):
+    fast_p = MinTimeProblem(scene.dual_arm, scene.path, scene.tolerance, backend="numba")
+    theta = np.stack([guesses[0].theta0, guesses[0].theta0])
+    theta[1, 4, 3] = np.nan
+    e = fast_p.max_error(theta)
+    assert np.isfinite(e[0]) and np.isnan(e[1])
