@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from redundant_mbd import InputError, MBDSettings, solve_mbd
+from redundant_mbd import Arm, DualArm, InputError, MBDSettings, MinTimeProblem, solve_mbd
 
 SMALL = MBDSettings(steps=15, samples=48)
 
@@ -98,22 +98,27 @@ def test_all_equal_costs_do_not_break_the_weights(problem, guesses):
     assert np.all(np.isfinite(result.theta)) and result.feasible
 
 
-def test_returned_theta_respects_position_limits(problem, guesses):
-    theta0 = guesses[0].theta0.copy()
-    # Tighten the limits of a workpiece joint to just around its held value: samples that move it
-    # beyond must not win.
-    lower, upper = problem.lower.copy(), problem.upper.copy()
-    try:
-        q_hold = theta0[0, -1]
-        problem.lower = lower.copy()
-        problem.upper = upper.copy()
-        problem.lower[0], problem.upper[0] = q_hold - 1e-3, q_hold + 1e-3
-        result = solve_mbd(problem, theta0, MBDSettings(steps=5, samples=32, spread=0.05), rng=0)
-        q = problem.joint_positions(result.theta)
-        assert q[0].min() >= problem.lower[0] and q[0].max() <= problem.upper[0]
-        assert result.feasible
-    finally:
-        problem.lower, problem.upper = lower, upper
+def test_returned_theta_respects_position_limits(scene, guesses):
+    # Limit a workpiece joint to +-1 mrad around its held value: samples that move it further
+    # violate the limit, must get no weight and can never be returned.
+    theta0 = guesses[0].theta0
+    q_hold = guesses[0].q_workpiece
+    spec = scene.workpiece_arm
+    lower, upper = np.full(3, -2 * np.pi), np.full(3, 2 * np.pi)
+    lower[0], upper[0] = q_hold[0] - 1e-3, q_hold[0] + 1e-3
+    work = Arm.from_urdf(
+        spec.urdf,
+        spec.tcp_frame,
+        spec.acceleration_limits,
+        base_xyz=spec.base_xyz,
+        position_limits=(lower, upper),
+    )
+    problem = MinTimeProblem(DualArm(scene.dual_arm.tool, work), scene.path, scene.tolerance)
+    result = solve_mbd(problem, theta0, MBDSettings(steps=5, samples=32, spread=0.05), rng=0)
+    q = problem.joint_positions(result.theta)
+    assert lower[0] <= q[0].min() and q[0].max() <= upper[0]
+    assert result.feasible
+    assert result.duration < guesses[0].duration  # the other joints still improve it
 
 
 def test_callback_receives_every_step(problem, guesses):

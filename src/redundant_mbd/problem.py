@@ -116,7 +116,19 @@ class MinTimeProblem:
         if backend == "numba" and not fast.AVAILABLE:
             raise InputError("backend 'numba' requested but numba is not installed")
         self.backend = "numba" if backend != "numpy" and fast.AVAILABLE else "numpy"
-        self._fast = fast.FastChain(self.chain) if self.backend == "numba" else None
+        self._fast = None
+        if self.backend == "numba":
+            limits = np.stack(
+                [
+                    self.lower,
+                    self.upper,
+                    self.velocity_upper,
+                    self.velocity_lower,
+                    self.acceleration_upper,
+                    self.acceleration_lower,
+                ]
+            )
+            self._fast = fast.FastChain(self.chain, self.p0, self.p1, self.p2, self.desired, limits)
 
     @property
     def n_joints(self) -> int:
@@ -202,15 +214,18 @@ class MinTimeProblem:
         theta = self._check_theta(theta)
         if self._fast is None or theta.ndim == 2:
             return self.tracking_errors(theta).max(axis=-1)
-        lead = theta.shape[:-2]
-        flat = theta.reshape(-1, *self.theta_shape)
-        return self._fast.max_error(flat, self.p0, self.desired).reshape(lead)
+        return self.evaluate(theta).max_error
 
     # --- all at once ------------------------------------------------------------------------------
 
     def evaluate(self, theta: np.ndarray) -> Evaluation:
         """``V``, ``E`` and the position-limit violation of one or many ``theta``."""
         theta = self._check_theta(theta)
+        if self._fast is not None and theta.ndim > 2:
+            lead = theta.shape[:-2]
+            out = self._fast.evaluate(theta.reshape(-1, *self.theta_shape))
+            v, e, viol = (row.reshape(lead) for row in out)
+            return Evaluation(speed_bound=v, max_error=e, position_violation=viol)
         return Evaluation(
             speed_bound=self.speed_bound(theta),
             max_error=self.max_error(theta),
@@ -268,13 +283,13 @@ class MinTimeProblem:
         """
         theta = np.array(self._check_theta(theta), dtype=float)
         lead = theta.shape[:-2]
+        tool = self.dual_arm.tool_slice
         if self._fast is not None:
             flat = theta.reshape(-1, *self.theta_shape)
-            out = self._fast.project(
-                flat, self.p0, self.fit_matrix, self.desired, iterations, damping
-            )
-            return out.reshape(theta.shape)
-        tool = self.dual_arm.tool_slice
+            for _ in range(iterations):
+                dq = self._fast.corrections(flat, damping)  # (S, n_tool, N)
+                flat[:, tool, :] += dq @ self.fit_matrix.T
+            return flat.reshape(theta.shape)
         m, n = self.task_dim, self.n_joints
         desired = self.desired.T.reshape(m, *([1] * len(lead)), self.n_points)
         for _ in range(iterations):
