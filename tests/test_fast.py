@@ -63,9 +63,7 @@ def test_spatial_kernels_match_reference(spatial_urdf, rng, dim):
     assert ref_p.max_error(theta_true) < 1e-12
     theta = _perturbed(theta_true, rng)
     assert np.all(ref_p.max_error(theta) > 1e-3)
-    np.testing.assert_allclose(
-        fast_p.max_error(theta), ref_p.max_error(theta), rtol=1e-12, atol=1e-13
-    )
+    np.testing.assert_allclose(fast_p.max_error(theta), ref_p.max_error(theta), atol=1e-11)
     # Compared in joint space: monomial coefficients reach 1e3 and amplify rounding. Near-singular
     # points of this random chain amplify it too, so the check is relative to the correction.
     q0 = ref_p.joint_positions(theta)
@@ -85,10 +83,32 @@ def test_planar_kernels_match_reference(scene, guesses, rng):
     fast_p = MinTimeProblem(scene.dual_arm, scene.path, scene.tolerance, backend="numba")
     change = BernsteinBasis(9).change_to(ref_p.basis)
     theta = guesses[0].theta0 + rng.normal(scale=0.05, size=(32, 6, 10)) @ change.T
-    np.testing.assert_allclose(fast_p.max_error(theta), ref_p.max_error(theta), rtol=1e-12)
+    np.testing.assert_allclose(fast_p.max_error(theta), ref_p.max_error(theta), atol=1e-11)
+    ev_fast, ev_ref = fast_p.evaluate(theta), ref_p.evaluate(theta)
+    np.testing.assert_allclose(ev_fast.speed_bound, ev_ref.speed_bound, rtol=1e-9)
+    np.testing.assert_allclose(ev_fast.position_violation, ev_ref.position_violation, atol=1e-12)
     np.testing.assert_allclose(
-        fast_p.project(theta, 2), ref_p.project(theta, 2), rtol=1e-8, atol=1e-8
+        ref_p.joint_positions(fast_p.project(theta, 2)),
+        ref_p.joint_positions(ref_p.project(theta, 2)),
+        atol=1e-9,
     )
+
+
+def test_float32_kernels_within_a_micrometre(scene, guesses, rng):
+    ref_p = MinTimeProblem(scene.dual_arm, scene.path, scene.tolerance, backend="numpy")
+    f32 = MinTimeProblem(
+        scene.dual_arm, scene.path, scene.tolerance, backend="numba", precision="float32"
+    )
+    change = BernsteinBasis(9).change_to(ref_p.basis)
+    for guess in guesses:
+        theta = guess.theta0 + rng.normal(scale=0.1, size=(256, 6, 10)) @ change.T
+        theta = ref_p.project(theta, 2)  # near the path, as the solver's samples are
+        ev32, ev64 = f32.evaluate(theta), ref_p.evaluate(theta)
+        assert np.abs(ev32.max_error - ev64.max_error).max() < 1e-6
+        np.testing.assert_allclose(ev32.speed_bound, ev64.speed_bound, rtol=1e-5)
+        q32 = ref_p.joint_positions(f32.project(theta, 1))
+        q64 = ref_p.joint_positions(ref_p.project(theta, 1))
+        assert np.abs(q32 - q64).max() < 1e-5  # rad
 
 
 def test_nan_sample_propagates(scene, guesses):

@@ -7,7 +7,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-from redundant_mbd import Arm, DualArm, InputError, MBDSettings, MinTimeProblem, solve_mbd
+from redundant_mbd import (
+    Arm,
+    DualArm,
+    InputError,
+    MBDSettings,
+    MinTimeProblem,
+    solve_mbd,
+    solve_mbd_batch,
+)
 
 SMALL = MBDSettings(steps=15, samples=48)
 
@@ -151,3 +159,26 @@ def test_callback_receives_every_step(problem, guesses):
 def test_settings_validation(key, value):
     with pytest.raises(InputError, match=key):
         MBDSettings(**{key: value})
+
+
+def test_batch_equals_single_starts(problem, guesses):
+    settings = MBDSettings(steps=6, samples=24)
+    theta0 = np.stack([g.theta0 for g in guesses])
+    batch = solve_mbd_batch(problem, theta0, settings, rng=3)
+    for guess, res in zip(guesses, batch, strict=True):
+        single = solve_mbd(problem, guess.theta0, settings, rng=3)
+        np.testing.assert_array_equal(res.theta, single.theta)
+        assert res.duration == single.duration and res.source == single.source
+        np.testing.assert_array_equal(
+            res.history["penalty_weight"], single.history["penalty_weight"]
+        )
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_precisions_agree_and_verify_in_float64(problem, guesses, precision):
+    result = solve_mbd(
+        problem, guesses[0].theta0, MBDSettings(steps=8, samples=32, precision=precision), rng=0
+    )
+    ver = problem.verify(result.theta)  # NumPy float64 reference
+    assert result.feasible == ver.feasible and result.duration == ver.duration
+    assert result.feasible and result.duration < guesses[0].duration

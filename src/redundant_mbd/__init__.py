@@ -27,7 +27,7 @@ from .exceptions import (
 )
 from .initial_guess import InitialGuess, PlanarArmIK, hold_workpiece, initial_guess
 from .kinematics import DualChain, SerialChain
-from .mbd import MBDResult, MBDSettings, solve_mbd
+from .mbd import MBDResult, MBDSettings, solve_mbd, solve_mbd_batch
 from .path import CartesianPath
 from .problem import Evaluation, MinTimeProblem, Verification
 from .results import read_result, result_to_dict, write_json_atomic
@@ -76,5 +76,6 @@ __all__ = [
     "read_result",
     "result_to_dict",
     "solve_mbd",
+    "solve_mbd_batch",
     "write_json_atomic",
 ]

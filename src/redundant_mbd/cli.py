@@ -20,7 +20,7 @@ import numpy as np
 
 from . import __version__
 from .exceptions import RedundantMBDError
-from .mbd import MBDResult, MBDSettings, solve_mbd
+from .mbd import MBDResult, MBDSettings, solve_mbd_batch
 from .results import check_against_problem, read_result, result_to_dict, write_json_atomic
 from .scene import Scene
 
@@ -151,9 +151,10 @@ class _Progress:
         self.label, self.steps = label, steps
         self.enabled = sys.stderr.isatty()
 
-    def __call__(self, step: int, entry: dict[str, float]) -> None:
+    def __call__(self, step: int, entries: list[dict[str, float]]) -> None:
         if not self.enabled:
             return
+        entry = {key: float(np.mean([e[key] for e in entries])) for key in entries[0]}
         done = int(30 * (step + 1) / self.steps)
         sys.stderr.write(
             f"\r{self.label} [{'#' * done}{'.' * (30 - done)}] {step + 1}/{self.steps} "
@@ -186,12 +187,16 @@ def _solve(args: argparse.Namespace) -> int:
 
     problem = scene.problem
     guesses = [(k, phi, scene.initial_guess(phi)) for k, phi in starts]  # fail fast on IK errors
+    label = f"{len(starts)} starts" if len(starts) > 1 else f"phi={starts[0][1]:.2f}"
+    results = solve_mbd_batch(
+        problem,
+        np.stack([g.theta0 for _, _, g in guesses]),
+        settings,
+        rng=seed,
+        callback=_Progress(label, settings.steps),
+    )
     rows: list[tuple[float, MBDResult, Path]] = []
-    for k, phi, guess in guesses:
-        label = f"phi={phi:.2f}"
-        result = solve_mbd(
-            problem, guess.theta0, settings, rng=seed, callback=_Progress(label, settings.steps)
-        )
+    for (k, phi, guess), result in zip(guesses, results, strict=True):
         if args.output is not None:
             out = args.output
         else:
@@ -235,7 +240,8 @@ def _table(rows: list[tuple[float, MBDResult, Path]], tolerance: float) -> str:
         )
         lines.append(
             f"mean t_f reduction: {100 * (1 - opt.mean() / init.mean()):.1f} % "
-            f"(tolerance {1e3 * tolerance:g} mm)"
+            f"(tolerance {1e3 * tolerance:g} mm); the starts ran as one batched solve of "
+            f"{rt.sum():.2f} s (runtime column: its share per start)"
         )
     return "\n".join(lines)
 

@@ -40,64 +40,120 @@ _C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015
 _C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
 
 
-def chain_arrays(chain: SerialChain) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(rotations, translations, prismatic, identity)`` as contiguous arrays for the kernels."""
+def chain_arrays(
+    chain: SerialChain, dtype: type = np.float64, offset: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(rotations, translations, prismatic, identity)`` as contiguous arrays for the kernels.
+
+    ``offset`` (3,) is subtracted from the world position of the chain's start: a common shift of
+    both chains leaves the relative chain unchanged and keeps float32 magnitudes small.
+    """
     identity = np.array([np.array_equal(r, np.eye(3)) for r in chain.rotations])
+    translations = np.array(chain.translations, dtype=np.float64)
+    if offset is not None:
+        translations[0] -= offset
     return (
-        np.ascontiguousarray(chain.rotations, dtype=np.float64),
-        np.ascontiguousarray(chain.translations, dtype=np.float64),
+        np.ascontiguousarray(chain.rotations, dtype=dtype),
+        np.ascontiguousarray(translations, dtype=dtype),
         np.ascontiguousarray(chain.prismatic, dtype=np.bool_),
         identity,
     )
 
 
+# Cephes sinf/cosf: pi/2 in three parts (exact products with k up to 2^12) and the kernels.
+_F = np.float32
+_INV_PIO2_F, _HALF_F, _ONE_F = _F(0.636619772367581343), _F(0.5), _F(1.0)
+_DP1_F, _DP2_F, _DP3_F = _F(1.5703125), _F(4.837512969970703125e-4), _F(7.54978995489188216e-8)
+_SF1, _SF2, _SF3 = _F(-1.6666654611e-1), _F(8.3321608736e-3), _F(-1.9515295891e-4)
+_CF1, _CF2, _CF3 = _F(4.166664568298827e-2), _F(-1.388731625493765e-3), _F(2.443315711809948e-5)
+
+
+def _sincos(x):  # pragma: no cover - only its numba overload runs
+    """(sin x, cos x); see the numba overload below."""
+    return np.sin(x), np.cos(x)
+
+
 if AVAILABLE:
+    from numba import types
+    from numba.extending import overload
+
     _FAST = {"nsz", "contract", "reassoc", "nnan", "ninf"}  # reductions only (no NaN inside)
 
-    @njit(cache=True, inline="always")
-    def _sincos(x):
-        """(sin x, cos x), branch-free so that loops over it vectorise."""
-        k = np.floor(x * _INV_PIO2 + 0.5)
-        r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
-        z = r * r
-        s = r + r * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
-        c = 1.0 - 0.5 * z + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
-        n = np.int64(k) & 3
-        swap = (n & 1) == 1
-        sin = c if swap else s
-        cos = s if swap else c
-        if (n & 2) == 2:
-            sin = -sin
-        if ((n + 1) & 2) == 2:
-            cos = -cos
-        return sin, cos
+    @overload(_sincos, inline="always")
+    def _sincos_overload(x):  # type: ignore[no-untyped-def]
+        """Branch-free sin/cos, so that loops over them vectorise; float32 or float64."""
+        if isinstance(x, types.Float) and x.bitwidth == 32:
 
-    @njit(cache=True, fastmath=_FAST)
-    def _minmax(x):
-        lo = x[0]
-        hi = x[0]
-        for i in range(1, x.shape[0]):
-            lo = min(lo, x[i])
-            hi = max(hi, x[i])
-        return lo, hi
+            def impl32(x):  # type: ignore[no-untyped-def]
+                k = np.floor(x * _INV_PIO2_F + _HALF_F)
+                r = ((x - k * _DP1_F) - k * _DP2_F) - k * _DP3_F
+                z = r * r
+                s = r + r * z * (_SF1 + z * (_SF2 + z * _SF3))
+                c = _ONE_F - _HALF_F * z + z * z * (_CF1 + z * (_CF2 + z * _CF3))
+                n = np.int32(k) & 3
+                sin = c if (n & 1) == 1 else s
+                cos = s if (n & 1) == 1 else c
+                if (n & 2) == 2:
+                    sin = -sin
+                if ((n + 1) & 2) == 2:
+                    cos = -cos
+                return sin, cos
 
-    @njit(cache=True, fastmath=_FAST)
-    def _max(x):
-        hi = x[0]
-        for i in range(1, x.shape[0]):
-            hi = max(hi, x[i])
-        return hi
+            return impl32
+
+        def impl64(x):  # type: ignore[no-untyped-def]
+            k = np.floor(x * _INV_PIO2 + 0.5)
+            r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
+            z = r * r
+            s = r + r * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+            c = (
+                1.0
+                - 0.5 * z
+                + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
+            )
+            n = np.int64(k) & 3
+            sin = c if (n & 1) == 1 else s
+            cos = s if (n & 1) == 1 else c
+            if (n & 2) == 2:
+                sin = -sin
+            if ((n + 1) & 2) == 2:
+                cos = -cos
+            return sin, cos
+
+        return impl64
 
     @njit(cache=True)
-    def _basis(theta_j, pt, out):
-        """out[i] = sum_c theta_j[c] * pt[c, i] (one joint, all points)."""
+    def _max_inplace(x):
+        """Largest element of x (x is overwritten): a halving tree of elementwise maxima, which
+        vectorises where a running maximum does not."""
+        n = x.shape[0]
+        while n > 1:
+            h = (n + 1) // 2
+            for i in range(n - h):
+                a = x[i]
+                b = x[i + h]
+                x[i] = a if a > b else b
+            n = h
+        return x[0]
+
+    @njit(cache=True, fastmath=_FAST)
+    def _dot(a, b):
+        acc = a[0] * b[0]
+        for i in range(1, a.shape[0]):
+            acc += a[i] * b[i]
+        return acc
+
+    @njit(cache=True)
+    def _basis(coeffs, bt, out):
+        """out[i] = sum_c coeffs[c] * bt[c, i] (one joint, all points)."""
         n_points = out.shape[0]
+        c0 = coeffs[0]
         for i in range(n_points):
-            out[i] = 0.0
-        for c in range(theta_j.shape[0]):
-            tc = theta_j[c]
+            out[i] = c0 * bt[0, i]
+        for c in range(1, coeffs.shape[0]):
+            cc = coeffs[c]
             for i in range(n_points):
-                out[i] += tc * pt[c, i]
+                out[i] += cc * bt[c, i]
 
     @njit(cache=True)
     def _fk(q, rots, trans, prism, ident, rot, pos, axz, axo, want_axes):
@@ -127,10 +183,12 @@ if AVAILABLE:
                         y = rot[a, 1, i]
                         rot[a, 0, i] = x * c + y * s
                         rot[a, 1, i] = y * c - x * s
-            t0, t1, t2 = trans[k + 1, 0], trans[k + 1, 1], trans[k + 1, 2]
-            for a in range(3):
-                for i in range(n_points):
-                    pos[a, i] += rot[a, 0, i] * t0 + rot[a, 1, i] * t1 + rot[a, 2, i] * t2
+            for b in range(3):  # pos += rot @ t, skipping zero components (common in URDFs)
+                tb = trans[k + 1, b]
+                if tb != 0:
+                    for a in range(3):
+                        for i in range(n_points):
+                            pos[a, i] += rot[a, b, i] * tb
             if not ident[k + 1]:
                 f = rots[k + 1]
                 for a in range(3):
@@ -154,208 +212,289 @@ if AVAILABLE:
                     + rot_b[2, a, i] * (pos_a[2, i] - pos_b[2, i])
                 )
 
-    @njit(cache=True, parallel=True)
-    def evaluate_kernel(theta, pt0, pt1, pt2, desired_t, lim, nb, rb, tb, pb, ib, ra, ta, pa, ia):
-        """V, E and the position-limit violation of every candidate.
+    @njit(cache=True)
+    def _corrections(err, rot_b, pos_a, axz, axo, pa, m, damping, jac, gram, x, dq):
+        """dq (n_tool, N) = J^T (J J^T + damping I)^-1 err, J the tool arm's task Jacobian."""
+        na = pa.shape[0]
+        n_points = pos_a.shape[1]
+        for k in range(na):
+            prismatic = pa[k]
+            for i in range(n_points):
+                z0, z1, z2 = axz[k, 0, i], axz[k, 1, i], axz[k, 2, i]
+                if prismatic:
+                    w0, w1, w2 = z0, z1, z2
+                else:
+                    r0 = pos_a[0, i] - axo[k, 0, i]
+                    r1 = pos_a[1, i] - axo[k, 1, i]
+                    r2 = pos_a[2, i] - axo[k, 2, i]
+                    w0 = z1 * r2 - z2 * r1
+                    w1 = z2 * r0 - z0 * r2
+                    w2 = z0 * r1 - z1 * r0
+                # all three rows, unrolled (a runtime-length inner loop would stop vectorisation)
+                jac[0, k, i] = rot_b[0, 0, i] * w0 + rot_b[1, 0, i] * w1 + rot_b[2, 0, i] * w2
+                jac[1, k, i] = rot_b[0, 1, i] * w0 + rot_b[1, 1, i] * w1 + rot_b[2, 1, i] * w2
+                jac[2, k, i] = rot_b[0, 2, i] * w0 + rot_b[1, 2, i] * w1 + rot_b[2, 2, i] * w2
+        for a in range(6):
+            for i in range(n_points):
+                gram[a, i] = 0
+        for k in range(na):
+            for i in range(n_points):
+                j0 = jac[0, k, i]
+                j1 = jac[1, k, i]
+                gram[0, i] += j0 * j0
+                gram[1, i] += j0 * j1
+                gram[3, i] += j1 * j1
+            if m == 3:
+                for i in range(n_points):
+                    j0 = jac[0, k, i]
+                    j1 = jac[1, k, i]
+                    j2 = jac[2, k, i]
+                    gram[2, i] += j0 * j2
+                    gram[4, i] += j1 * j2
+                    gram[5, i] += j2 * j2
+        if m == 2:
+            for i in range(n_points):
+                g00 = gram[0, i] + damping
+                g01 = gram[1, i]
+                g11 = gram[3, i] + damping
+                det = g00 * g11 - g01 * g01
+                x[0, i] = (g11 * err[0, i] - g01 * err[1, i]) / det
+                x[1, i] = (g00 * err[1, i] - g01 * err[0, i]) / det
+        else:
+            for i in range(n_points):
+                g00 = gram[0, i] + damping
+                g01 = gram[1, i]
+                g02 = gram[2, i]
+                g11 = gram[3, i] + damping
+                g12 = gram[4, i]
+                g22 = gram[5, i] + damping
+                c00 = g11 * g22 - g12 * g12
+                c01 = g02 * g12 - g01 * g22
+                c02 = g01 * g12 - g02 * g11
+                c11 = g00 * g22 - g02 * g02
+                c12 = g01 * g02 - g00 * g12
+                c22 = g00 * g11 - g01 * g01
+                det = g00 * c00 + g01 * c01 + g02 * c02
+                e0, e1, e2 = err[0, i], err[1, i], err[2, i]
+                x[0, i] = (c00 * e0 + c01 * e1 + c02 * e2) / det
+                x[1, i] = (c01 * e0 + c11 * e1 + c12 * e2) / det
+                x[2, i] = (c02 * e0 + c12 * e1 + c22 * e2) / det
+        for k in range(na):
+            for i in range(n_points):
+                dq[k, i] = jac[0, k, i] * x[0, i]
+            for a in range(1, m):
+                for i in range(n_points):
+                    dq[k, i] += jac[a, k, i] * x[a, i]
 
-        theta (S, n, d); pt0/pt1/pt2 (d, N) basis rows transposed; desired_t (m, N); lim (6, n)
-        rows: lower, upper, velocity upper, velocity lower, acceleration upper, acceleration lower.
+    @njit(cache=True, parallel=True)
+    def project_evaluate_kernel(
+        ctrl,
+        bt0,
+        bt1,
+        bt2,
+        fit,
+        desired_t,
+        lim,
+        iterations,
+        damping,
+        nb,
+        rb,
+        tb,
+        pb,
+        ib,
+        ra,
+        ta,
+        pa,
+        ia,
+    ):
+        """Project (``iterations`` Gauss-Newton steps on the tool arm) and evaluate candidates.
+
+        Args:
+            ctrl: Bernstein control points, (S, n, d); a projected copy is returned.
+            bt0, bt1, bt2: Bernstein rows and derivatives at the path points, transposed, (d, N).
+            fit: Least-squares fit of point values onto control points, (d, N).
+            desired_t: Desired path, (m, N).
+            lim: Rows lower, upper, 1/velocity upper, 1/velocity lower, 1/acceleration upper,
+                1/acceleration lower, (6, n).
+            iterations: Gauss-Newton iterations (0: evaluate only).
+            damping: Damping of the min-norm solve.
+
+        Returns:
+            ``(ctrl_out, values)`` with values (3, S): V, E, position-limit violation.
         """
-        n_samples, n_joints, _ = theta.shape
+        n_samples, n_joints, d = ctrl.shape
         m, n_points = desired_t.shape
+        na = n_joints - nb
+        dt = ctrl.dtype
         out = np.empty((3, n_samples))
+        ctrl_out = ctrl.copy()
         n_blocks = (n_samples + BLOCK - 1) // BLOCK
         for blk in prange(n_blocks):
-            q = np.empty((n_joints, n_points))
-            d = np.empty(n_points)
-            rot_b = np.empty((3, 3, n_points))
-            pos_b = np.empty((3, n_points))
-            rot_a = np.empty((3, 3, n_points))
-            pos_a = np.empty((3, n_points))
-            err = np.empty((3, n_points))
-            e2 = np.empty(n_points)
-            dummy = np.empty((1, 3, 1))
+            q = np.empty((n_joints, n_points), dt)
+            dd = np.empty(n_points, dt)
+            rot_b = np.empty((3, 3, n_points), dt)
+            pos_b = np.empty((3, n_points), dt)
+            rot_a = np.empty((3, 3, n_points), dt)
+            pos_a = np.empty((3, n_points), dt)
+            axz = np.empty((na, 3, n_points), dt)
+            axo = np.empty((na, 3, n_points), dt)
+            err = np.empty((3, n_points), dt)
+            jac = np.empty((3, na, n_points), dt)
+            gram = np.empty((6, n_points), dt)  # 00 01 02 11 12 22
+            x = np.empty((3, n_points), dt)
+            dq = np.empty((na, n_points), dt)
+            acc_v = np.empty(n_points, dt)
+            acc_p = np.empty(n_points, dt)
+            dummy = np.empty((1, 3, 1), dt)
             for s in range(blk * BLOCK, min(n_samples, (blk + 1) * BLOCK)):
-                v = 0.0
-                viol = 0.0
+                c = ctrl_out[s]
                 for j in range(n_joints):
-                    _basis(theta[s, j], pt0, q[j])
-                    lo, hi = _minmax(q[j])
-                    viol = max(viol, lim[0, j] - lo, hi - lim[1, j])
-                    _basis(theta[s, j], pt1, d)
-                    lo, hi = _minmax(d)
-                    v = max(v, (max(hi, 0.0) / lim[2, j]) ** 2, (min(lo, 0.0) / lim[3, j]) ** 2)
-                    _basis(theta[s, j], pt2, d)
-                    lo, hi = _minmax(d)
-                    v = max(v, max(hi, 0.0) / lim[4, j], min(lo, 0.0) / lim[5, j])
+                    _basis(c[j], bt0, q[j])
                 _fk(q[:nb], rb, tb, pb, ib, rot_b, pos_b, dummy, dummy, False)
+                for _ in range(iterations):
+                    _fk(q[nb:], ra, ta, pa, ia, rot_a, pos_a, axz, axo, True)
+                    _relative(rot_b, pos_b, pos_a, desired_t, m, err)
+                    _corrections(err, rot_b, pos_a, axz, axo, pa, m, damping, jac, gram, x, dq)
+                    for k in range(na):
+                        for cc in range(d):
+                            c[nb + k, cc] += _dot(fit[cc], dq[k])
+                        _basis(c[nb + k], bt0, q[nb + k])
                 _fk(q[nb:], ra, ta, pa, ia, rot_a, pos_a, dummy, dummy, False)
                 _relative(rot_b, pos_b, pos_a, desired_t, m, err)
                 for i in range(n_points):
-                    e2[i] = err[0, i] * err[0, i]
+                    dd[i] = err[0, i] * err[0, i]
                 for a in range(1, m):
                     for i in range(n_points):
-                        e2[i] += err[a, i] * err[a, i]
-                out[0, s] = v
-                out[1, s] = np.sqrt(_max(e2))
-                out[2, s] = max(viol, 0.0)
-        return out
-
-    @njit(cache=True, parallel=True)
-    def correction_kernel(theta, pt0, desired_t, damping, nb, rb, tb, pb, ib, ra, ta, pa, ia):
-        """Damped min-norm tool-joint corrections dq = J^T (J J^T + damping I)^-1 e per point.
-
-        Returns dq, shape (S, n_tool, N); the least-squares refit is a matrix product outside.
-        """
-        n_samples, n_joints, _ = theta.shape
-        m, n_points = desired_t.shape
-        na = n_joints - nb
-        out = np.empty((n_samples, na, n_points))
-        n_blocks = (n_samples + BLOCK - 1) // BLOCK
-        for blk in prange(n_blocks):
-            q = np.empty((n_joints, n_points))
-            rot_b = np.empty((3, 3, n_points))
-            pos_b = np.empty((3, n_points))
-            rot_a = np.empty((3, 3, n_points))
-            pos_a = np.empty((3, n_points))
-            axz = np.empty((na, 3, n_points))
-            axo = np.empty((na, 3, n_points))
-            err = np.empty((3, n_points))
-            jac = np.empty((3, na, n_points))
-            gram = np.empty((6, n_points))  # 00 01 02 11 12 22
-            x = np.empty((3, n_points))
-            dummy = np.empty((1, 3, 1))
-            for s in range(blk * BLOCK, min(n_samples, (blk + 1) * BLOCK)):
+                        dd[i] += err[a, i] * err[a, i]
+                out[1, s] = np.sqrt(_max_inplace(dd))
+                for i in range(n_points):
+                    acc_v[i] = 0
+                    acc_p[i] = 0
                 for j in range(n_joints):
-                    _basis(theta[s, j], pt0, q[j])
-                _fk(q[:nb], rb, tb, pb, ib, rot_b, pos_b, dummy, dummy, False)
-                _fk(q[nb:], ra, ta, pa, ia, rot_a, pos_a, axz, axo, True)
-                _relative(rot_b, pos_b, pos_a, desired_t, m, err)
-                for k in range(na):
-                    prismatic = pa[k]
+                    lo, hi = lim[0, j], lim[1, j]
                     for i in range(n_points):
-                        z0, z1, z2 = axz[k, 0, i], axz[k, 1, i], axz[k, 2, i]
-                        if prismatic:
-                            w0, w1, w2 = z0, z1, z2
-                        else:
-                            r0 = pos_a[0, i] - axo[k, 0, i]
-                            r1 = pos_a[1, i] - axo[k, 1, i]
-                            r2 = pos_a[2, i] - axo[k, 2, i]
-                            w0 = z1 * r2 - z2 * r1
-                            w1 = z2 * r0 - z0 * r2
-                            w2 = z0 * r1 - z1 * r0
-                        for a in range(m):
-                            jac[a, k, i] = (
-                                rot_b[0, a, i] * w0 + rot_b[1, a, i] * w1 + rot_b[2, a, i] * w2
-                            )
-                gram[:, :] = 0.0
-                for k in range(na):
+                        v = q[j, i]
+                        a = lo - v
+                        b = v - hi
+                        a = a if a > b else b
+                        acc_p[i] = a if a > acc_p[i] else acc_p[i]
+                    _basis(c[j], bt1, dd)
+                    iu, il = lim[2, j], lim[3, j]
                     for i in range(n_points):
-                        j0 = jac[0, k, i]
-                        j1 = jac[1, k, i]
-                        gram[0, i] += j0 * j0
-                        gram[1, i] += j0 * j1
-                        gram[3, i] += j1 * j1
-                    if m == 3:
-                        for i in range(n_points):
-                            j0 = jac[0, k, i]
-                            j1 = jac[1, k, i]
-                            j2 = jac[2, k, i]
-                            gram[2, i] += j0 * j2
-                            gram[4, i] += j1 * j2
-                            gram[5, i] += j2 * j2
-                if m == 2:
+                        a = dd[i] * iu
+                        b = dd[i] * il
+                        a = a if a > b else b
+                        a = a * a
+                        acc_v[i] = a if a > acc_v[i] else acc_v[i]
+                    _basis(c[j], bt2, dd)
+                    iu, il = lim[4, j], lim[5, j]
                     for i in range(n_points):
-                        g00 = gram[0, i] + damping
-                        g01 = gram[1, i]
-                        g11 = gram[3, i] + damping
-                        det = g00 * g11 - g01 * g01
-                        x[0, i] = (g11 * err[0, i] - g01 * err[1, i]) / det
-                        x[1, i] = (g00 * err[1, i] - g01 * err[0, i]) / det
-                else:
-                    for i in range(n_points):
-                        g00 = gram[0, i] + damping
-                        g01 = gram[1, i]
-                        g02 = gram[2, i]
-                        g11 = gram[3, i] + damping
-                        g12 = gram[4, i]
-                        g22 = gram[5, i] + damping
-                        c00 = g11 * g22 - g12 * g12
-                        c01 = g02 * g12 - g01 * g22
-                        c02 = g01 * g12 - g02 * g11
-                        c11 = g00 * g22 - g02 * g02
-                        c12 = g01 * g02 - g00 * g12
-                        c22 = g00 * g11 - g01 * g01
-                        det = g00 * c00 + g01 * c01 + g02 * c02
-                        e0, e1, e2 = err[0, i], err[1, i], err[2, i]
-                        x[0, i] = (c00 * e0 + c01 * e1 + c02 * e2) / det
-                        x[1, i] = (c01 * e0 + c11 * e1 + c12 * e2) / det
-                        x[2, i] = (c02 * e0 + c12 * e1 + c22 * e2) / det
-                for k in range(na):
-                    for i in range(n_points):
-                        out[s, k, i] = jac[0, k, i] * x[0, i]
-                    for a in range(1, m):
-                        for i in range(n_points):
-                            out[s, k, i] += jac[a, k, i] * x[a, i]
-        return out
+                        a = dd[i] * iu
+                        b = dd[i] * il
+                        a = a if a > b else b
+                        acc_v[i] = a if a > acc_v[i] else acc_v[i]
+                out[0, s] = _max_inplace(acc_v)
+                out[2, s] = _max_inplace(acc_p)
+        return ctrl_out, out
 
 
 class FastChain:
-    """The kernels bound to one :class:`~redundant_mbd.kinematics.DualChain` and one problem's
-    basis rows and path.
+    """The kernels bound to one relative chain, one path and one set of limits.
+
+    The kernels take Bernstein control points (well scaled, so float32 is safe) instead of
+    monomial coefficients: :meth:`evaluate` and :meth:`corrections` convert in float64 first.
 
     Args:
         chain: The relative chain.
-        p0, p1, p2: Basis rows at the path points and their derivatives, shape (N, d).
+        s: Path parameters, shape (N,).
+        degree: Polynomial degree of the trajectories.
+        to_control: Matrix mapping monomial coefficients to Bernstein control points (d x d):
+            ``control = theta @ to_control.T``.
         desired: Desired path, shape (N, m).
-        lower, upper: Position limits, shape (n,).
-        velocity_upper, velocity_lower, acceleration_upper, acceleration_lower: Two-sided limits,
-            shape (n,) (lower ones negative).
+        limits: Rows lower, upper, velocity upper, velocity lower, acceleration upper,
+            acceleration lower; shape (6, n).
+        precision: ``"float64"`` or ``"float32"`` arithmetic in the kernels.
     """
 
     def __init__(
         self,
         chain: DualChain,
-        p0: np.ndarray,
-        p1: np.ndarray,
-        p2: np.ndarray,
+        s: np.ndarray,
+        degree: int,
+        to_control: np.ndarray,
         desired: np.ndarray,
         limits: np.ndarray,
+        precision: str = "float64",
     ) -> None:
         if not AVAILABLE:
             raise ImportError("numba is not installed: use backend='numpy'")
+        from .basis import BernsteinBasis
+
+        self.dtype = {"float64": np.float64, "float32": np.float32}[precision]
         self.nb = chain.n_workpiece
-        self.args = (*chain_arrays(chain.workpiece), *chain_arrays(chain.tool))
-        self.pt0 = np.ascontiguousarray(p0.T)
-        self.pt1 = np.ascontiguousarray(p1.T)
-        self.pt2 = np.ascontiguousarray(p2.T)
-        self.desired_t = np.ascontiguousarray(desired.T)
-        self.limits = np.ascontiguousarray(limits, dtype=np.float64)
+        offset = 0.5 * (chain.workpiece.translations[0] + chain.tool.translations[0])
+        self.args = (
+            *chain_arrays(chain.workpiece, self.dtype, offset),
+            *chain_arrays(chain.tool, self.dtype, offset),
+        )
+        basis = BernsteinBasis(degree)
+        self.to_control = np.asarray(to_control, dtype=np.float64)
+        self.from_control = np.linalg.inv(self.to_control)
+        rows = [basis.evaluate(s, k) for k in range(3)]
+        self.bt = [np.ascontiguousarray(r.T, dtype=self.dtype) for r in rows]
+        self.fit = np.ascontiguousarray(np.linalg.pinv(rows[0]), dtype=self.dtype)
+        self.desired_t = np.ascontiguousarray(desired.T, dtype=self.dtype)
+        lim = np.array(limits, dtype=np.float64)
+        lim[2:] = 1.0 / lim[2:]  # the kernel multiplies by inverse limits
+        self.limits = np.ascontiguousarray(lim, dtype=self.dtype)
 
     @staticmethod
     def threads() -> int:
+        """Threads the kernels run on (``NUMBA_NUM_THREADS``)."""
         return int(get_num_threads())
 
-    def evaluate(self, theta: np.ndarray) -> np.ndarray:
-        """``[V, E, position violation]`` of a batch ``theta`` (S, n, d) -> (3, S).
+    def project_evaluate(
+        self, theta: np.ndarray, iterations: int, damping: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Project a batch of monomial coefficients (S, n, d) and evaluate the result.
 
-        Rows of non-finite samples are NaN (the kernel itself assumes finite input).
+        Returns:
+            ``(theta_out, values)``: projected coefficients (float64, S x n x d) and ``[V, E,
+            position violation]`` (3, S). Non-finite samples come back unchanged with NaN values.
         """
-        theta = np.ascontiguousarray(theta, dtype=np.float64)
+        theta = np.asarray(theta, dtype=np.float64)
         finite = np.isfinite(theta).all(axis=(1, 2))
         if not finite.all():
             safe = np.where(finite[:, None, None], theta, 0.0)
-            out = self.evaluate(safe)
-            out[:, ~finite] = np.nan
-            return out
-        return evaluate_kernel(
-            theta, self.pt0, self.pt1, self.pt2, self.desired_t, self.limits, self.nb, *self.args
+            theta_out, values = self.project_evaluate(safe, iterations, damping)
+            theta_out[~finite] = theta[~finite]
+            values[:, ~finite] = np.nan
+            return theta_out, values
+        ctrl = np.ascontiguousarray(theta @ self.to_control.T, dtype=self.dtype)
+        b0, b1, b2 = self.bt
+        ctrl_out, values = project_evaluate_kernel(
+            ctrl,
+            b0,
+            b1,
+            b2,
+            self.fit,
+            self.desired_t,
+            self.limits,
+            iterations,
+            self.dtype(damping),
+            self.nb,
+            *self.args,
         )
+        theta_out = theta.copy()
+        if iterations > 0:  # only the tool arm moved: add its change, keep the rest exact
+            tool = slice(self.nb, theta.shape[1])
+            delta = ctrl_out[:, tool].astype(np.float64) - ctrl[:, tool].astype(np.float64)
+            theta_out[:, tool] += delta @ self.from_control.T
+        return theta_out, values
 
-    def corrections(self, theta: np.ndarray, damping: float) -> np.ndarray:
-        """Tool-joint corrections at the path points, shape (S, n_tool, N)."""
-        theta = np.ascontiguousarray(theta, dtype=np.float64)
-        return correction_kernel(theta, self.pt0, self.desired_t, damping, self.nb, *self.args)
+    def evaluate(self, theta: np.ndarray) -> np.ndarray:
+        """``[V, E, position violation]`` of a batch ``theta`` (S, n, d) -> (3, S), float64."""
+        return self.project_evaluate(theta, 0, 0.0)[1]
 
 
 __all__ = ["AVAILABLE", "FastChain", "chain_arrays"]

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Literal
 
@@ -26,7 +26,7 @@ import numpy as np
 from .basis import BernsteinBasis, MonomialBasis
 from .constants import COST_STD_FLOOR, POSITION_LIMIT_SLACK
 from .exceptions import InputError
-from .problem import MinTimeProblem, Verification
+from .problem import Evaluation, MinTimeProblem, Verification
 
 logger = logging.getLogger(__name__)
 
@@ -35,6 +35,12 @@ SpreadRule = Literal["absolute", "paper"]
 NoiseRule = Literal["reference", "paper"]
 InitRule = Literal["zeros", "normal"]
 DualRule = Literal["ascent", "paper"]
+Precision = Literal["float64", "float32"]
+RngLike = np.random.Generator | int | None
+
+#: Tolerance margin (m) a float32-scored sample needs to count as feasible (float32 E is within
+#: about 1e-6 m of float64 on the shipped scene; see tests/test_fast.py).
+FLOAT32_MARGIN = 1e-5
 
 
 @dataclass(frozen=True)
@@ -68,6 +74,10 @@ class MBDSettings:
         elitism: Track the best sample meeting the tolerance and the position limits (theta0
             included) and return it when it beats the final iterate.
         clip: Clip samples to [-1, 1] (Algorithm 1, line 6).
+        precision: Arithmetic of the compiled kernels that score the samples, ``"float64"`` or
+            ``"float32"``. The returned trajectory is always re-verified in float64; with float32,
+            a sample counts as feasible only if it meets the tolerance with a margin of
+            ``FLOAT32_MARGIN``.
     """
 
     steps: int = 200
@@ -87,6 +97,7 @@ class MBDSettings:
     projection_iterations: int = 2
     elitism: bool = True
     clip: bool = True
+    precision: Precision = "float32"
 
     def __post_init__(self) -> None:
         def need(ok: bool, key: str, what: str) -> None:
@@ -119,6 +130,7 @@ class MBDSettings:
             ("noise", ("reference", "paper")),
             ("init", ("zeros", "normal")),
             ("dual_update", ("ascent", "paper")),
+            ("precision", ("float64", "float32")),
         ):
             need(getattr(self, key) in choices, key, f"choose one of {list(choices)}")
 
@@ -216,11 +228,24 @@ def sampling_map(
     return change, sigma
 
 
+def _generators(rng: RngLike | Sequence[RngLike], n: int) -> list[np.random.Generator]:
+    """One generator per start: a Generator is used as is (n = 1 only), a seed seeds each start."""
+    if isinstance(rng, Sequence) and not isinstance(rng, str):
+        if len(rng) != n:
+            raise InputError(f"got {len(rng)} random generators for {n} starts")
+        return [r if isinstance(r, np.random.Generator) else np.random.default_rng(r) for r in rng]
+    if isinstance(rng, np.random.Generator):
+        if n != 1:
+            raise InputError("pass one Generator per start (a list), or a seed")
+        return [rng]
+    return [np.random.default_rng(rng) for _ in range(n)]
+
+
 def solve_mbd(
     problem: MinTimeProblem,
     theta0: np.ndarray,
     settings: MBDSettings | None = None,
-    rng: np.random.Generator | int | None = 0,
+    rng: RngLike = 0,
     callback: Callable[[int, dict[str, float]], None] | None = None,
 ) -> MBDResult:
     """Minimise ``V(theta)`` s.t. ``E(theta) <= tolerance`` and position limits, by MBD.
@@ -236,142 +261,210 @@ def solve_mbd(
     Returns:
         The result; ``feasible`` is set from a float64 re-verification of the returned ``theta``.
     """
-    settings = settings or MBDSettings()
-    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    theta0 = np.array(problem._check_theta(theta0), dtype=float)
+    theta0 = np.asarray(problem._check_theta(theta0), dtype=float)
     if theta0.ndim != 2:
         raise InputError(f"theta0 must have shape {problem.theta_shape}, got {theta0.shape}")
+    batch_callback = None
+    if callback is not None:
+
+        def batch_callback(step: int, entries: list[dict[str, float]]) -> None:
+            callback(step, entries[0])
+
+    return solve_mbd_batch(problem, theta0[None], settings, [rng], batch_callback)[0]
+
+
+def solve_mbd_batch(
+    problem: MinTimeProblem,
+    theta0: np.ndarray,
+    settings: MBDSettings | None = None,
+    rng: RngLike | Sequence[RngLike] = 0,
+    callback: Callable[[int, list[dict[str, float]]], None] | None = None,
+) -> list[MBDResult]:
+    """:func:`solve_mbd` for several starts in one vectorised run.
+
+    Every step scores the samples of all starts in one kernel call (``starts x samples``
+    candidates), which keeps both cores busy. Each start has its own random stream, so start ``k``
+    gives exactly what ``solve_mbd(problem, theta0[k], settings, rng[k])`` gives.
+
+    Args:
+        problem: The problem.
+        theta0: Initial coefficients of the starts, shape (n_starts, n_joints, n_coeffs).
+        settings: Solver settings, shared by all starts.
+        rng: A seed (each start is seeded with it), or one Generator/seed per start.
+        callback: Called after each step with the step index and one history entry per start.
+
+    Returns:
+        One result per start. Each ``runtime_s`` is the wall time of the whole batch divided by
+        the number of starts.
+    """
+    settings = settings or MBDSettings()
+    theta0 = np.array(problem._check_theta(theta0), dtype=float)
+    if theta0.ndim != 3:
+        raise InputError(
+            f"theta0 must have shape (n_starts, {problem.n_joints}, {problem.n_coeffs}), "
+            f"got {theta0.shape}"
+        )
+    n_starts = theta0.shape[0]
+    rngs = _generators(rng, n_starts)
     start = time.perf_counter()
     shape = problem.theta_shape
-    change, sigma = sampling_map(problem, theta0, settings)
+    n_samples = settings.samples
+    maps = [sampling_map(problem, t0, settings) for t0 in theta0]
+    change = maps[0][0]
     change_inv = np.linalg.inv(change)
+    sigma = np.stack([m[1] for m in maps])  # (K, n, d)
     safe_sigma = np.where(sigma > 0, sigma, 1.0)
     tol = problem.tolerance
+    precision = settings.precision
 
-    def to_theta(y: np.ndarray) -> np.ndarray:
-        return theta0 + (sigma * y) @ change.T
+    def to_theta(y: np.ndarray) -> np.ndarray:  # y (K, ..., n, d)
+        extra = (slice(None),) + (None,) * (y.ndim - 3)
+        return theta0[extra] + (sigma[extra] * y) @ change.T
 
-    def to_y(theta: np.ndarray) -> np.ndarray:
-        return np.where(sigma > 0, ((theta - theta0) @ change_inv.T) / safe_sigma, 0.0)
+    def to_y(theta: np.ndarray) -> np.ndarray:  # theta (K, S, n, d)
+        dev = ((theta - theta0[:, None]) @ change_inv.T) / safe_sigma[:, None]
+        return np.where(sigma[:, None] > 0, dev, 0.0)
 
-    initial = problem.evaluate(theta0)
-    v0 = float(initial.speed_bound)
-    v_scale = v0 if v0 > 0 else 1.0
+    margin = FLOAT32_MARGIN if precision == "float32" else 0.0
 
-    def feasible_mask(ev) -> np.ndarray:  # type: ignore[no-untyped-def]
+    def feasible(ev: Evaluation, margin: float) -> np.ndarray:
         return (
             np.isfinite(ev.speed_bound)
-            & (ev.max_error <= tol)
+            & (ev.max_error <= tol - margin)
             & (ev.position_violation <= POSITION_LIMIT_SLACK)
         )
 
-    best_theta, best_v = None, np.inf
-    if settings.elitism and bool(feasible_mask(initial)):
-        best_theta, best_v = theta0.copy(), v0
+    initial = problem.evaluate(theta0, "float64")
+    v0 = initial.speed_bound
+    v_scale = np.where(v0 > 0, v0, 1.0)
+    best_theta = theta0.copy()
+    best_v = np.where(settings.elitism & feasible(initial, 0.0), v0, np.inf)
 
     alphas, abar = _schedule(settings)
-    y = np.zeros(shape) if settings.init == "zeros" else rng.standard_normal(shape)
-    lam = float(settings.penalty_weight)
-    n_eval, n_invalid = 1, 0
-    hist: dict[str, list[float]] = {
-        k: [] for k in ("duration", "max_error", "penalty_weight", "best_duration", "n_feasible")
-    }
+    if settings.init == "zeros":
+        y = np.zeros((n_starts, *shape))
+    else:
+        y = np.stack([r.standard_normal(shape) for r in rngs])
+    lam = np.full(n_starts, float(settings.penalty_weight))
+    n_invalid = np.zeros(n_starts, dtype=int)
+    keys = ("duration", "max_error", "penalty_weight", "best_duration", "n_feasible")
+    hist: list[dict[str, list[float]]] = [{k: [] for k in keys} for _ in range(n_starts)]
     for step, t in enumerate(range(settings.steps, 0, -1)):
         if settings.noise == "paper":
             std = np.sqrt(1.0 / abar[t - 1] - 1.0)
         else:
             std = np.sqrt(1.0 - abar[t])
         center = y / np.sqrt(abar[t - 1])
-        ys = center + std * rng.standard_normal((settings.samples, *shape))
+        noise = np.stack([r.standard_normal((n_samples, *shape)) for r in rngs])
+        ys = center[:, None] + std * noise
         if settings.clip:
             np.clip(ys, -1.0, 1.0, out=ys)
-        thetas = to_theta(ys)
+        thetas = to_theta(ys).reshape(-1, *shape)
         if settings.projection:
-            thetas = problem.project(thetas, iterations=settings.projection_iterations)
+            thetas, ev = problem.project_evaluate(
+                thetas, settings.projection_iterations, precision=precision
+            )
+            thetas = thetas.reshape(n_starts, n_samples, *shape)
             ys = to_y(thetas)
-        ev = problem.evaluate(thetas)
-        n_eval += settings.samples
-        finite = np.isfinite(ev.speed_bound) & np.isfinite(ev.max_error)
-        n_invalid += int((~finite).sum())
-        valid = finite & (ev.position_violation <= POSITION_LIMIT_SLACK)
-
-        feas = feasible_mask(ev) & valid
-        if settings.elitism and feas.any():
-            k = int(np.argmin(np.where(feas, ev.speed_bound, np.inf)))
-            if ev.speed_bound[k] < best_v:
-                best_theta, best_v = thetas[k].copy(), float(ev.speed_bound[k])
-
-        if valid.any():
-            cost = np.full(settings.samples, np.inf)
-            cost[valid] = ev.speed_bound[valid] / v_scale + lam * (ev.max_error[valid] / tol - 1.0)
-            c = -cost[valid]
-            spread_c = c.std()
-            if spread_c > COST_STD_FLOOR:
-                z = (c - c.mean()) / (spread_c * settings.temperature)
-                w = np.exp(z - z.max())
-            else:
-                w = np.ones_like(c)
-            w /= w.sum()
-            y_bar = np.tensordot(w, ys[valid], axes=1)
         else:
-            y_bar = center  # nothing usable: keep the (rescaled) state
+            ev = problem.evaluate(thetas, precision)
+            thetas = thetas.reshape(n_starts, n_samples, *shape)
+        v_s = ev.speed_bound.reshape(n_starts, n_samples)
+        e_s = ev.max_error.reshape(n_starts, n_samples)
+        p_s = ev.position_violation.reshape(n_starts, n_samples)
+        finite = np.isfinite(v_s) & np.isfinite(e_s)
+        n_invalid += (~finite).sum(axis=1)
+        valid = finite & (p_s <= POSITION_LIMIT_SLACK)
+        feas = valid & (e_s <= tol - margin)
+
+        y_bar = center.copy()  # a start with nothing usable keeps its (rescaled) state
+        for k in range(n_starts):
+            if settings.elitism and feas[k].any():
+                i = int(np.argmin(np.where(feas[k], v_s[k], np.inf)))
+                if v_s[k, i] < best_v[k]:
+                    best_theta[k], best_v[k] = thetas[k, i], v_s[k, i]
+            if valid[k].any():
+                c = -(v_s[k, valid[k]] / v_scale[k] + lam[k] * (e_s[k, valid[k]] / tol - 1.0))
+                spread_c = c.std()
+                if spread_c > COST_STD_FLOOR:
+                    z = (c - c.mean()) / (spread_c * settings.temperature)
+                    w = np.exp(z - z.max())
+                else:
+                    w = np.ones_like(c)
+                y_bar[k] = np.tensordot(w / w.sum(), ys[k, valid[k]], axes=1)
         score = (-y + np.sqrt(abar[t]) * y_bar) / (1.0 - abar[t])
         y = (y + (1.0 - abar[t]) * score) / np.sqrt(alphas[t])
 
-        it = problem.evaluate(to_theta(y))
-        n_eval += 1
-        e_it = float(it.max_error)
+        iterate = to_theta(y)
+        it = problem.evaluate(iterate, "float64")
+        e_it = it.max_error
         if settings.dual_update == "ascent":
-            lam = max(0.0, lam + settings.dual_step * (e_it / tol - 1.0))
+            lam = np.maximum(0.0, lam + settings.dual_step * (e_it / tol - 1.0))
         else:
-            lam = max(0.0, lam - settings.dual_step * (e_it - tol))
-        if settings.elitism and bool(feasible_mask(it)) and float(it.speed_bound) < best_v:
-            best_theta, best_v = to_theta(y), float(it.speed_bound)
-        entry = {
-            "duration": float(np.sqrt(it.speed_bound)),
-            "max_error": e_it,
-            "penalty_weight": lam,
-            "best_duration": float(np.sqrt(best_v)),
-            "n_feasible": float(feas.sum()),
-        }
-        for key, value in entry.items():
-            hist[key].append(value)
+            lam = np.maximum(0.0, lam - settings.dual_step * (e_it - tol))
+        better = settings.elitism & feasible(it, 0.0) & (it.speed_bound < best_v)
+        best_theta[better] = iterate[better]
+        best_v = np.where(better, it.speed_bound, best_v)
+        entries = []
+        for k in range(n_starts):
+            entry = {
+                "duration": float(np.sqrt(it.speed_bound[k])),
+                "max_error": float(e_it[k]),
+                "penalty_weight": float(lam[k]),
+                "best_duration": float(np.sqrt(best_v[k])),
+                "n_feasible": float(feas[k].sum()),
+            }
+            for key, value in entry.items():
+                hist[k][key].append(value)
+            entries.append(entry)
         if callback is not None:
-            callback(step, entry)
+            callback(step, entries)
 
     final = to_theta(y)
-    final_ver = problem.verify(final)
-    theta, source, ver = final, "iterate", final_ver
-    if best_theta is not None:
-        best_ver = problem.verify(best_theta)
-        better = best_ver.feasible and (
-            not final_ver.feasible or best_ver.duration < final_ver.duration
+    runtime = (time.perf_counter() - start) / n_starts
+    results = []
+    for k in range(n_starts):
+        candidates = [("iterate", final[k])]
+        if settings.elitism:
+            candidates += [("elite", best_theta[k]), ("initial", theta0[k])]
+        source, theta, ver = _select(problem, candidates)
+        if np.array_equal(theta, theta0[k]):
+            source = "initial"
+        logger.info(
+            "MBD: t_f %.4f -> %.4f s, E %.3g m, %s",
+            np.sqrt(v0[k]),
+            ver.duration,
+            ver.max_error,
+            source,
         )
-        if better:
-            theta, ver = best_theta, best_ver
-            source = "initial" if np.array_equal(best_theta, theta0) else "elite"
-    runtime = time.perf_counter() - start
-    logger.info(
-        "MBD: t_f %.4f -> %.4f s, E %.3g m, %s, %.2f s",
-        np.sqrt(v0),
-        ver.duration,
-        ver.max_error,
-        source,
-        runtime,
-    )
-    return MBDResult(
-        theta=theta,
-        theta0=theta0,
-        duration=ver.duration,
-        max_error=ver.max_error,
-        feasible=ver.feasible,
-        initial_duration=float(np.sqrt(v0)),
-        initial_max_error=float(initial.max_error),
-        source=source,
-        runtime_s=runtime,
-        n_evaluations=n_eval,
-        n_invalid=n_invalid,
-        verification=ver,
-        history={k: np.asarray(v) for k, v in hist.items()},
-        settings=settings,
-    )
+        results.append(
+            MBDResult(
+                theta=theta,
+                theta0=theta0[k].copy(),
+                duration=ver.duration,
+                max_error=ver.max_error,
+                feasible=ver.feasible,
+                initial_duration=float(np.sqrt(v0[k])),
+                initial_max_error=float(initial.max_error[k]),
+                source=source,
+                runtime_s=runtime,
+                n_evaluations=1 + settings.steps * (n_samples + 1),
+                n_invalid=int(n_invalid[k]),
+                verification=ver,
+                history={key: np.asarray(v) for key, v in hist[k].items()},
+                settings=settings,
+            )
+        )
+    return results
+
+
+def _select(
+    problem: MinTimeProblem, candidates: list[tuple[str, np.ndarray]]
+) -> tuple[str, np.ndarray, Verification]:
+    """Re-verify every candidate in float64 (NumPy reference); the fastest feasible one wins, or,
+    if none is feasible, the one with the smallest error."""
+    verified = [(name, theta, problem.verify(theta)) for name, theta in candidates]
+    feasible = [c for c in verified if c[2].feasible]
+    if feasible:
+        return min(feasible, key=lambda c: c[2].duration)
+    return min(verified, key=lambda c: c[2].max_error)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .basis import Basis, MonomialBasis
+from .basis import Basis, BernsteinBasis, MonomialBasis
 from .constants import DEFAULT_TOLERANCE, POSITION_LIMIT_SLACK, PROJECTION_DAMPING
 from .dual_arm import DualArm
 from .exceptions import InputError
@@ -80,6 +80,9 @@ class MinTimeProblem:
         backend: Evaluator of ``E`` and of the projection in batches: ``"numba"`` (compiled
             kernels, :mod:`redundant_mbd.fast`), ``"numpy"`` (the reference) or ``"auto"``
             (numba when installed). :meth:`verify` always uses the NumPy reference.
+        precision: Arithmetic of the compiled kernels, ``"float64"`` or ``"float32"`` (about twice
+            as fast; E within about a micrometre of float64). Results are always re-verified in
+            float64.
     """
 
     def __init__(
@@ -89,6 +92,7 @@ class MinTimeProblem:
         tolerance: float = DEFAULT_TOLERANCE,
         basis: Basis | None = None,
         backend: str = "auto",
+        precision: str = "float64",
     ) -> None:
         if not np.isfinite(tolerance) or tolerance <= 0.0:
             raise InputError(f"tolerance must be a finite number > 0 (metres), got {tolerance!r}")
@@ -116,8 +120,19 @@ class MinTimeProblem:
         if backend == "numba" and not fast.AVAILABLE:
             raise InputError("backend 'numba' requested but numba is not installed")
         self.backend = "numba" if backend != "numpy" and fast.AVAILABLE else "numpy"
-        self._fast = None
-        if self.backend == "numba":
+        self.precision = _check_precision(precision)
+        self._kernels: dict[str, object] = {}
+
+    def _fast(self, precision: str | None):  # type: ignore[no-untyped-def]
+        """The compiled kernels in ``precision`` (None: the problem's), or None for NumPy."""
+        if self.backend != "numba":
+            return None
+        precision = self.precision if precision is None else _check_precision(precision)
+        if precision not in self._kernels:
+            from . import fast
+
+            if not isinstance(self.basis, MonomialBasis):
+                raise InputError("the numba backend takes monomial coefficients; use 'numpy'")
             limits = np.stack(
                 [
                     self.lower,
@@ -128,7 +143,17 @@ class MinTimeProblem:
                     self.acceleration_lower,
                 ]
             )
-            self._fast = fast.FastChain(self.chain, self.p0, self.p1, self.p2, self.desired, limits)
+            to_control = self.basis.change_to(BernsteinBasis(self.basis.degree))
+            self._kernels[precision] = fast.FastChain(
+                self.chain,
+                self.path.s,
+                self.basis.degree,
+                to_control,
+                self.desired,
+                limits,
+                precision,
+            )
+        return self._kernels[precision]
 
     @property
     def n_joints(self) -> int:
@@ -209,21 +234,29 @@ class MinTimeProblem:
         diff = self.relative_positions(theta) - self.desired
         return np.sqrt((diff**2).sum(axis=-1))
 
-    def max_error(self, theta: np.ndarray) -> np.ndarray:
-        """``E(theta)``: the L-infinity norm over path points of the position error (m), shape (...)."""
+    def max_error(self, theta: np.ndarray, precision: str | None = None) -> np.ndarray:
+        """``E(theta)``: the L-infinity norm over path points of the position error (m), shape (...).
+
+        A single ``theta`` is always evaluated with the float64 NumPy reference.
+        """
         theta = self._check_theta(theta)
-        if self._fast is None or theta.ndim == 2:
+        if self._fast(precision) is None or theta.ndim == 2:
             return self.tracking_errors(theta).max(axis=-1)
-        return self.evaluate(theta).max_error
+        return self.evaluate(theta, precision).max_error
 
     # --- all at once ------------------------------------------------------------------------------
 
-    def evaluate(self, theta: np.ndarray) -> Evaluation:
-        """``V``, ``E`` and the position-limit violation of one or many ``theta``."""
+    def evaluate(self, theta: np.ndarray, precision: str | None = None) -> Evaluation:
+        """``V``, ``E`` and the position-limit violation of one or many ``theta``.
+
+        Batches go to the compiled kernels (in ``precision``, default the problem's) when the
+        backend is numba; a single ``theta`` is always evaluated with the float64 NumPy reference.
+        """
         theta = self._check_theta(theta)
-        if self._fast is not None and theta.ndim > 2:
+        kernels = self._fast(precision)
+        if kernels is not None and theta.ndim > 2:
             lead = theta.shape[:-2]
-            out = self._fast.evaluate(theta.reshape(-1, *self.theta_shape))
+            out = kernels.evaluate(theta.reshape(-1, *self.theta_shape))
             v, e, viol = (row.reshape(lead) for row in out)
             return Evaluation(speed_bound=v, max_error=e, position_violation=viol)
         return Evaluation(
@@ -263,7 +296,11 @@ class MinTimeProblem:
         )
 
     def project(
-        self, theta: np.ndarray, iterations: int = 1, damping: float = PROJECTION_DAMPING
+        self,
+        theta: np.ndarray,
+        iterations: int = 1,
+        damping: float = PROJECTION_DAMPING,
+        precision: str | None = None,
     ) -> np.ndarray:
         """Gauss-Newton projection of the tool arm's coefficients onto the path constraint.
 
@@ -277,6 +314,7 @@ class MinTimeProblem:
             theta: Coefficients, shape (..., n_joints, n_coeffs).
             iterations: Gauss-Newton iterations.
             damping: Damping of the min-norm solve, m^2.
+            precision: Kernel precision (numba backend), default the problem's.
 
         Returns:
             Projected coefficients, same shape as ``theta`` (a new array).
@@ -284,12 +322,10 @@ class MinTimeProblem:
         theta = np.array(self._check_theta(theta), dtype=float)
         lead = theta.shape[:-2]
         tool = self.dual_arm.tool_slice
-        if self._fast is not None:
+        kernels = self._fast(precision)
+        if kernels is not None:
             flat = theta.reshape(-1, *self.theta_shape)
-            for _ in range(iterations):
-                dq = self._fast.corrections(flat, damping)  # (S, n_tool, N)
-                flat[:, tool, :] += dq @ self.fit_matrix.T
-            return flat.reshape(theta.shape)
+            return kernels.project_evaluate(flat, iterations, damping)[0].reshape(theta.shape)
         m, n = self.task_dim, self.n_joints
         desired = self.desired.T.reshape(m, *([1] * len(lead)), self.n_points)
         for _ in range(iterations):
@@ -305,6 +341,23 @@ class MinTimeProblem:
             dq = np.moveaxis(dq.reshape(-1, *lead, self.n_points), 0, -2)
             theta[..., tool, :] += dq @ self.fit_matrix.T
         return theta
+
+    def project_evaluate(
+        self,
+        theta: np.ndarray,
+        iterations: int,
+        damping: float = PROJECTION_DAMPING,
+        precision: str | None = None,
+    ) -> tuple[np.ndarray, Evaluation]:
+        """:meth:`project` a batch ``theta`` (S, n, d), then :meth:`evaluate` it (one fused kernel
+        with the numba backend)."""
+        theta = self._check_theta(theta)
+        kernels = self._fast(precision)
+        if kernels is None or theta.ndim != 3:
+            projected = self.project(theta, iterations, damping) if iterations else theta
+            return projected, self.evaluate(projected)
+        projected, (v, e, viol) = kernels.project_evaluate(theta, iterations, damping)
+        return projected, Evaluation(speed_bound=v, max_error=e, position_violation=viol)
 
     def fit(self, q: np.ndarray) -> np.ndarray:
         """Least-squares coefficients of joint samples at the path points.
@@ -323,6 +376,12 @@ class MinTimeProblem:
         if not hasattr(self, "_fit_matrix"):
             self._fit_matrix = np.linalg.pinv(self.p0, rcond=1e-14)
         return self._fit_matrix
+
+
+def _check_precision(precision: str) -> str:
+    if precision not in ("float64", "float32"):
+        raise InputError(f"precision must be 'float64' or 'float32', got {precision!r}")
+    return precision
 
 
 def _solve_small_spd(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray:
