@@ -1,4 +1,4 @@
-"""Command-line interface: ``redundant-mbd solve | verify | inspect``.
+"""Command-line interface: ``redundant-mbd solve | verify | replay | export | inspect``.
 
 The only module that prints. Exit codes: 0 success (every solve met the tolerance), 1 a solve ran
 but missed the tolerance (results are still written), 2 invalid input (one-line error, no
@@ -21,10 +21,20 @@ import numpy as np
 from . import __version__
 from .exceptions import RedundantMBDError
 from .mbd import MBDResult, MBDSettings, solve_mbd_batch
-from .results import check_against_problem, read_result, result_to_dict, write_json_atomic
+from .results import (
+    check_against_problem,
+    read_result,
+    result_to_dict,
+    write_json_atomic,
+    write_text_atomic,
+)
 from .scene import Scene
 
 EXIT_OK, EXIT_MISSED, EXIT_INPUT = 0, 1, 2
+
+#: Budget of ``--fast``: the smallest steps x samples whose mean t_f over the fan-blade scene's eight
+#: starts stayed within 1 % of 200 x 256 (``benchmarks/solve_speed.py --only quality``).
+FAST_PRESET = {"steps": 50, "samples": 32}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -100,6 +110,18 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--spread", type=_finite_float)
     group.add_argument("--no-projection", dest="projection", action="store_false", default=None)
     group.add_argument("--no-elitism", dest="elitism", action="store_false", default=None)
+    group.add_argument("--projection-iterations", type=_positive_int)
+    group.add_argument(
+        "--precision",
+        choices=["float32", "float64"],
+        help="arithmetic of the sampling kernels (results are re-verified in float64)",
+    )
+    group.add_argument(
+        "--fast",
+        action="store_true",
+        help=f"the smallest budget measured to stay within 1 %% of the default's mean t_f: "
+        f"{FAST_PRESET['steps']} steps x {FAST_PRESET['samples']} samples (README, Performance)",
+    )
 
     verify = sub.add_parser("verify", help="re-verify a result file against its scene")
     verify.add_argument("result", type=Path)
@@ -112,6 +134,39 @@ def build_parser() -> argparse.ArgumentParser:
 
     inspect = sub.add_parser("inspect", help="list a URDF's joints, limits and links")
     inspect.add_argument("urdf", type=Path)
+
+    replay = sub.add_parser("replay", help="replay a result in meshcat (browser) or as HTML")
+    replay.add_argument("result", type=Path)
+    replay.add_argument(
+        "--scene",
+        type=Path,
+        default=None,
+        help="scene file (default: the one recorded in the result)",
+    )
+    replay.add_argument(
+        "--html",
+        type=Path,
+        default=None,
+        help="write a self-contained HTML page (animation included) and exit",
+    )
+    replay.add_argument(
+        "--hold",
+        type=_finite_float,
+        default=None,
+        metavar="SECONDS",
+        help="serve for this long, then stop (default: until Ctrl-C)",
+    )
+
+    export = sub.add_parser("export", help="write the timed joint trajectory as CSV")
+    export.add_argument("result", type=Path)
+    export.add_argument(
+        "--scene",
+        type=Path,
+        default=None,
+        help="scene file (default: the one recorded in the result)",
+    )
+    export.add_argument("--rate", type=_finite_float, default=1000.0, help="samples per second")
+    export.add_argument("--out", type=Path, required=True, help="CSV file to write")
     return parser
 
 
@@ -125,6 +180,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _solve(args)
         if args.command == "verify":
             return _verify(args)
+        if args.command == "replay":
+            return _replay(args)
+        if args.command == "export":
+            return _export(args)
         return _inspect(args)
     except RedundantMBDError as exc:
         print(f"redundant-mbd: error: {exc}", file=sys.stderr)
@@ -136,6 +195,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _settings(args: argparse.Namespace, scene: Scene) -> MBDSettings:
     settings = MBDSettings.paper() if args.paper else scene.solver
+    if args.fast:
+        settings = replace(settings, **FAST_PRESET)
     overrides = {
         f.name: getattr(args, f.name)
         for f in fields(MBDSettings)
@@ -246,12 +307,17 @@ def _table(rows: list[tuple[float, MBDResult, Path]], tolerance: float) -> str:
     return "\n".join(lines)
 
 
-def _verify(args: argparse.Namespace) -> int:
+def _load_result(args: argparse.Namespace) -> tuple[dict[str, Any], Scene]:
+    """The result file and its scene (checked to match)."""
     doc = read_result(args.result)
-    scene_file = args.scene if args.scene is not None else Path(doc["scene"])
-    scene = Scene.load(scene_file)
+    scene = Scene.load(args.scene if args.scene is not None else Path(doc["scene"]))
+    check_against_problem(doc, scene.problem, args.result)
+    return doc, scene
+
+
+def _verify(args: argparse.Namespace) -> int:
+    doc, scene = _load_result(args)
     problem = scene.problem
-    check_against_problem(doc, problem, args.result)
     ver = problem.verify(np.asarray(doc["theta"], dtype=float))
     recorded: dict[str, Any] = {
         "t_f": doc["t_f"],
@@ -273,6 +339,67 @@ def _verify(args: argparse.Namespace) -> int:
         print(f"{args.result}: recorded values do not match the re-verification", file=sys.stderr)
         return EXIT_MISSED
     return EXIT_OK if ver.feasible else EXIT_MISSED
+
+
+def _replay(args: argparse.Namespace) -> int:
+    import contextlib
+    import io
+    import time
+
+    import meshcat
+
+    from .trajectory import Trajectory
+    from .viz.meshcat_replay import build_replay, close_viewer, static_html
+
+    doc, scene = _load_result(args)
+    trajectory = Trajectory.from_result(doc)
+    with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL itself
+        viewer = meshcat.Visualizer()
+    try:
+        replay = build_replay(scene.problem, trajectory, viewer)
+    except BaseException:
+        close_viewer(viewer)
+        raise
+    try:
+        if args.html is not None:
+            write_text_atomic(static_html(replay), args.html)
+            print(f"wrote {args.html} (t_f {trajectory.duration:.3f} s, open it in a browser)")
+            return EXIT_OK
+        print(
+            f"meshcat replay at {replay.viewer.url()} (t_f {trajectory.duration:.3f} s); "
+            "Ctrl-C to stop",
+            flush=True,
+        )
+        if args.hold is not None:
+            time.sleep(args.hold)
+        else:
+            while True:
+                time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        close_viewer(replay.viewer)
+    return EXIT_OK
+
+
+def _export(args: argparse.Namespace) -> int:
+    from .trajectory import Trajectory, export_csv, limit_ratios
+
+    doc, scene = _load_result(args)
+    dual = scene.dual_arm
+    t, _, qd, qdd = export_csv(Trajectory.from_result(doc), args.rate, args.out)
+    vel, acc = limit_ratios(qd, qdd, dual.velocity_limits, dual.acceleration_limits)
+    print(
+        f"wrote {args.out}: {len(t)} samples at {args.rate:g} Hz over {t[-1]:.4f} s; worst "
+        f"velocity / limit {vel:.4f}, acceleration / limit {acc:.4f}"
+    )
+    if max(vel, acc) > 1.0 + 1e-6:
+        print(
+            "note: t_f is exact at the path points; between them the polynomial exceeds a "
+            f"limit by {100 * (max(vel, acc) - 1):.2f} %",
+            file=sys.stderr,
+        )
+    return EXIT_OK
 
 
 def _inspect(args: argparse.Namespace) -> int:

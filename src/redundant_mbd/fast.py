@@ -15,19 +15,34 @@ tested against. numba is optional at import time: :data:`AVAILABLE` tells whethe
 
 from __future__ import annotations
 
+import itertools
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from .kinematics import DualChain, SerialChain
 
 try:
-    from numba import get_num_threads, njit, prange
+    from numba import njit
 
     AVAILABLE = True
 except ImportError:  # pragma: no cover - exercised only without numba
     AVAILABLE = False
 
-#: Candidates per work block of a thread (amortises the per-block scratch allocation).
-BLOCK = 8
+#: Threads that evaluate candidates (disjoint ranges, the kernels release the GIL).
+THREADS = max(1, int(os.environ.get("REDUNDANT_MBD_THREADS", os.cpu_count() or 1)))
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None or _POOL._max_workers != THREADS:
+        if _POOL is not None:
+            _POOL.shutdown()
+        _POOL = ThreadPoolExecutor(max_workers=THREADS, thread_name_prefix="redundant_mbd")
+    return _POOL
+
 
 # fdlibm: pi/2 in three parts for the Cody-Waite reduction, and the sin/cos kernels on [-pi/4, pi/4].
 _INV_PIO2 = 6.36619772367581382433e-01
@@ -286,9 +301,11 @@ if AVAILABLE:
                 for i in range(n_points):
                     dq[k, i] += jac[a, k, i] * x[a, i]
 
-    @njit(cache=True, parallel=True)
-    def project_evaluate_kernel(
+    @njit(cache=True, nogil=True)
+    def project_evaluate_block(
         ctrl,
+        first,
+        last,
         bt0,
         bt1,
         bt2,
@@ -306,11 +323,14 @@ if AVAILABLE:
         ta,
         pa,
         ia,
+        out,
     ):
-        """Project (``iterations`` Gauss-Newton steps on the tool arm) and evaluate candidates.
+        """Project (``iterations`` Gauss-Newton steps on the tool arm) and evaluate candidates
+        ``first`` to ``last - 1``, in place. Runs without the GIL: threads take disjoint ranges.
 
         Args:
-            ctrl: Bernstein control points, (S, n, d); a projected copy is returned.
+            ctrl: Bernstein control points, (S, n, d); projected in place.
+            first, last: The range of candidates to process.
             bt0, bt1, bt2: Bernstein rows and derivatives at the path points, transposed, (d, N).
             fit: Least-squares fit of point values onto control points, (d, N).
             desired_t: Desired path, (m, N).
@@ -318,84 +338,87 @@ if AVAILABLE:
                 1/acceleration lower, (6, n).
             iterations: Gauss-Newton iterations (0: evaluate only).
             damping: Damping of the min-norm solve.
-
-        Returns:
-            ``(ctrl_out, values)`` with values (3, S): V, E, position-limit violation.
+            nb, rb, ...: Workpiece joint count and the two chains' arrays (:func:`chain_arrays`).
+            out: (3, S) output: V, E and the position-limit violation of each candidate.
         """
-        n_samples, n_joints, d = ctrl.shape
+        _, n_joints, d = ctrl.shape
         m, n_points = desired_t.shape
         na = n_joints - nb
         dt = ctrl.dtype
-        out = np.empty((3, n_samples))
-        ctrl_out = ctrl.copy()
-        n_blocks = (n_samples + BLOCK - 1) // BLOCK
-        for blk in prange(n_blocks):
-            q = np.empty((n_joints, n_points), dt)
-            dd = np.empty(n_points, dt)
-            rot_b = np.empty((3, 3, n_points), dt)
-            pos_b = np.empty((3, n_points), dt)
-            rot_a = np.empty((3, 3, n_points), dt)
-            pos_a = np.empty((3, n_points), dt)
-            axz = np.empty((na, 3, n_points), dt)
-            axo = np.empty((na, 3, n_points), dt)
-            err = np.empty((3, n_points), dt)
-            jac = np.empty((3, na, n_points), dt)
-            gram = np.empty((6, n_points), dt)  # 00 01 02 11 12 22
-            x = np.empty((3, n_points), dt)
-            dq = np.empty((na, n_points), dt)
-            acc_v = np.empty(n_points, dt)
-            acc_p = np.empty(n_points, dt)
-            dummy = np.empty((1, 3, 1), dt)
-            for s in range(blk * BLOCK, min(n_samples, (blk + 1) * BLOCK)):
-                c = ctrl_out[s]
-                for j in range(n_joints):
-                    _basis(c[j], bt0, q[j])
-                _fk(q[:nb], rb, tb, pb, ib, rot_b, pos_b, dummy, dummy, False)
-                for _ in range(iterations):
-                    _fk(q[nb:], ra, ta, pa, ia, rot_a, pos_a, axz, axo, True)
-                    _relative(rot_b, pos_b, pos_a, desired_t, m, err)
-                    _corrections(err, rot_b, pos_a, axz, axo, pa, m, damping, jac, gram, x, dq)
-                    for k in range(na):
-                        for cc in range(d):
-                            c[nb + k, cc] += _dot(fit[cc], dq[k])
-                        _basis(c[nb + k], bt0, q[nb + k])
-                _fk(q[nb:], ra, ta, pa, ia, rot_a, pos_a, dummy, dummy, False)
+        # Thread-local copies of the arrays sliced in the loops: a view bumps its parent's
+        # reference count atomically, and threads sharing a parent would contend on it.
+        fit = fit.copy()
+        rb = rb.copy()
+        ra = ra.copy()
+        local = ctrl[first:last].copy()
+        values = np.empty((3, last - first))
+        q = np.empty((n_joints, n_points), dt)
+        dd = np.empty(n_points, dt)
+        rot_b = np.empty((3, 3, n_points), dt)
+        pos_b = np.empty((3, n_points), dt)
+        rot_a = np.empty((3, 3, n_points), dt)
+        pos_a = np.empty((3, n_points), dt)
+        axz = np.empty((na, 3, n_points), dt)
+        axo = np.empty((na, 3, n_points), dt)
+        err = np.empty((3, n_points), dt)
+        jac = np.empty((3, na, n_points), dt)
+        gram = np.empty((6, n_points), dt)  # 00 01 02 11 12 22
+        x = np.empty((3, n_points), dt)
+        dq = np.empty((na, n_points), dt)
+        acc_v = np.empty(n_points, dt)
+        acc_p = np.empty(n_points, dt)
+        dummy = np.empty((1, 3, 1), dt)
+        for s in range(last - first):
+            c = local[s]
+            for j in range(n_joints):
+                _basis(c[j], bt0, q[j])
+            _fk(q[:nb], rb, tb, pb, ib, rot_b, pos_b, dummy, dummy, False)
+            for _ in range(iterations):
+                _fk(q[nb:], ra, ta, pa, ia, rot_a, pos_a, axz, axo, True)
                 _relative(rot_b, pos_b, pos_a, desired_t, m, err)
+                _corrections(err, rot_b, pos_a, axz, axo, pa, m, damping, jac, gram, x, dq)
+                for k in range(na):
+                    for cc in range(d):
+                        c[nb + k, cc] += _dot(fit[cc], dq[k])
+                    _basis(c[nb + k], bt0, q[nb + k])
+            _fk(q[nb:], ra, ta, pa, ia, rot_a, pos_a, dummy, dummy, False)
+            _relative(rot_b, pos_b, pos_a, desired_t, m, err)
+            for i in range(n_points):
+                dd[i] = err[0, i] * err[0, i]
+            for a in range(1, m):
                 for i in range(n_points):
-                    dd[i] = err[0, i] * err[0, i]
-                for a in range(1, m):
-                    for i in range(n_points):
-                        dd[i] += err[a, i] * err[a, i]
-                out[1, s] = np.sqrt(_max_inplace(dd))
+                    dd[i] += err[a, i] * err[a, i]
+            values[1, s] = np.sqrt(_max_inplace(dd))
+            for i in range(n_points):
+                acc_v[i] = 0
+                acc_p[i] = 0
+            for j in range(n_joints):
+                lo, hi = lim[0, j], lim[1, j]
                 for i in range(n_points):
-                    acc_v[i] = 0
-                    acc_p[i] = 0
-                for j in range(n_joints):
-                    lo, hi = lim[0, j], lim[1, j]
-                    for i in range(n_points):
-                        v = q[j, i]
-                        a = lo - v
-                        b = v - hi
-                        a = a if a > b else b
-                        acc_p[i] = a if a > acc_p[i] else acc_p[i]
-                    _basis(c[j], bt1, dd)
-                    iu, il = lim[2, j], lim[3, j]
-                    for i in range(n_points):
-                        a = dd[i] * iu
-                        b = dd[i] * il
-                        a = a if a > b else b
-                        a = a * a
-                        acc_v[i] = a if a > acc_v[i] else acc_v[i]
-                    _basis(c[j], bt2, dd)
-                    iu, il = lim[4, j], lim[5, j]
-                    for i in range(n_points):
-                        a = dd[i] * iu
-                        b = dd[i] * il
-                        a = a if a > b else b
-                        acc_v[i] = a if a > acc_v[i] else acc_v[i]
-                out[0, s] = _max_inplace(acc_v)
-                out[2, s] = _max_inplace(acc_p)
-        return ctrl_out, out
+                    v = q[j, i]
+                    a = lo - v
+                    b = v - hi
+                    a = a if a > b else b
+                    acc_p[i] = a if a > acc_p[i] else acc_p[i]
+                _basis(c[j], bt1, dd)
+                iu, il = lim[2, j], lim[3, j]
+                for i in range(n_points):
+                    a = dd[i] * iu
+                    b = dd[i] * il
+                    a = a if a > b else b
+                    a = a * a
+                    acc_v[i] = a if a > acc_v[i] else acc_v[i]
+                _basis(c[j], bt2, dd)
+                iu, il = lim[4, j], lim[5, j]
+                for i in range(n_points):
+                    a = dd[i] * iu
+                    b = dd[i] * il
+                    a = a if a > b else b
+                    acc_v[i] = a if a > acc_v[i] else acc_v[i]
+            values[0, s] = _max_inplace(acc_v)
+            values[2, s] = _max_inplace(acc_p)
+        ctrl[first:last] = local
+        out[:, first:last] = values
 
 
 class FastChain:
@@ -450,8 +473,8 @@ class FastChain:
 
     @staticmethod
     def threads() -> int:
-        """Threads the kernels run on (``NUMBA_NUM_THREADS``)."""
-        return int(get_num_threads())
+        """Threads the kernels run on (``REDUNDANT_MBD_THREADS``, default: the CPU count)."""
+        return THREADS
 
     def project_evaluate(
         self, theta: np.ndarray, iterations: int, damping: float
@@ -471,9 +494,11 @@ class FastChain:
             values[:, ~finite] = np.nan
             return theta_out, values
         ctrl = np.ascontiguousarray(theta @ self.to_control.T, dtype=self.dtype)
+        ctrl_out = ctrl.copy()
+        n = ctrl.shape[0]
+        values = np.empty((3, n))
         b0, b1, b2 = self.bt
-        ctrl_out, values = project_evaluate_kernel(
-            ctrl,
+        args = (
             b0,
             b1,
             b2,
@@ -484,7 +509,18 @@ class FastChain:
             self.dtype(damping),
             self.nb,
             *self.args,
+            values,
         )
+        bounds = np.linspace(0, n, min(THREADS, n) + 1).astype(int)
+        if len(bounds) == 2:
+            project_evaluate_block(ctrl_out, 0, n, *args)
+        else:
+            jobs = [
+                _pool().submit(project_evaluate_block, ctrl_out, int(a), int(b), *args)
+                for a, b in itertools.pairwise(bounds)
+            ]
+            for job in jobs:
+                job.result()
         theta_out = theta.copy()
         if iterations > 0:  # only the tool arm moved: add its change, keep the rest exact
             tool = slice(self.nb, theta.shape[1])

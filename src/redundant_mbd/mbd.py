@@ -334,7 +334,14 @@ def solve_mbd_batch(
             & (ev.position_violation <= POSITION_LIMIT_SLACK)
         )
 
-    initial = problem.evaluate(theta0, "float64")
+    # theta0 with the float64 NumPy reference (one trajectory each)
+    initial_ev = [problem.evaluate(t0) for t0 in theta0]
+    initial = Evaluation(
+        *(
+            np.array([getattr(e, f) for e in initial_ev])
+            for f in ("speed_bound", "max_error", "position_violation")
+        )
+    )
     v0 = initial.speed_bound
     v_scale = np.where(v0 > 0, v0, 1.0)
     best_theta = theta0.copy()
@@ -396,13 +403,13 @@ def solve_mbd_batch(
         y = (y + (1.0 - abar[t]) * score) / np.sqrt(alphas[t])
 
         iterate = to_theta(y)
-        it = problem.evaluate(iterate, "float64")
+        it = problem.evaluate(iterate, precision)
         e_it = it.max_error
         if settings.dual_update == "ascent":
             lam = np.maximum(0.0, lam + settings.dual_step * (e_it / tol - 1.0))
         else:
             lam = np.maximum(0.0, lam - settings.dual_step * (e_it - tol))
-        better = settings.elitism & feasible(it, 0.0) & (it.speed_bound < best_v)
+        better = settings.elitism & feasible(it, margin) & (it.speed_bound < best_v)
         best_theta[better] = iterate[better]
         best_v = np.where(better, it.speed_bound, best_v)
         entries = []

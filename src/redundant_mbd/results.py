@@ -90,20 +90,27 @@ def result_to_dict(
     }
 
 
-def write_json_atomic(doc: dict[str, Any], file: str | Path) -> Path:
-    """Write ``doc`` to ``file`` through a temporary file and a rename (no half-written file)."""
+def write_text_atomic(text: str, file: str | Path) -> Path:
+    """Write ``text`` to ``file`` through a temporary file and a rename (no half-written file)."""
     file = Path(file)
     file.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{file.name}.", suffix=".tmp", dir=file.parent)
     try:
         with os.fdopen(fd, "w") as fh:
-            json.dump(doc, fh, indent=1, allow_nan=False)
-            fh.write("\n")
+            fh.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; give the usual permissions
         os.replace(tmp, file)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return file
+
+
+def write_json_atomic(doc: dict[str, Any], file: str | Path) -> Path:
+    """Write ``doc`` as JSON to ``file`` atomically (see :func:`write_text_atomic`)."""
+    return write_text_atomic(json.dumps(doc, indent=1, allow_nan=False) + "\n", file)
 
 
 def read_result(file: str | Path) -> dict[str, Any]:

@@ -1,0 +1,140 @@
+"""Meshcat replay of a result: both arms, both TCP frames, the desired and the traced path.
+
+The desired path and the traced path hang off the workpiece TCP (so they move with the part), and
+the trajectory plays in real time at the optimised t_f as a meshcat animation that the browser can
+scrub. Arms are drawn from their URDF visuals through Pinocchio's ``MeshcatVisualizer``.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import InputError
+from ..problem import MinTimeProblem
+from ..robot import Arm
+from ..trajectory import Trajectory
+
+logger = logging.getLogger(__name__)
+
+#: Frames per second of the replay animation.
+FPS = 30
+
+
+@dataclass
+class ReplayScene:
+    """A meshcat visualizer holding the scene and its animation (see :func:`build_replay`)."""
+
+    viewer: Any  # meshcat.Visualizer
+    animation: Any  # meshcat.animation.Animation
+    duration: float
+
+
+def _arm_visualizer(arm: Arm, viewer: Any, name: str, color: np.ndarray) -> Any:
+    from pinocchio.visualize import MeshcatVisualizer
+
+    if arm.urdf_path is None:
+        raise InputError(f"{arm.source}: the {name} arm has no URDF file to draw")
+    try:
+        visual = pin.buildGeomFromUrdf(
+            arm.model, str(arm.urdf_path), pin.GeometryType.VISUAL, None, list(arm.package_dirs)
+        )
+    except Exception as exc:  # missing meshes, unknown package:// paths
+        raise InputError(f"{arm.urdf_path}: cannot load the visual geometry: {exc}") from exc
+    for obj in visual.geometryObjects:
+        if not obj.overrideMaterial and np.allclose(obj.meshColor, [0.9, 0.9, 0.9, 1.0]):
+            obj.meshColor = color
+    viz = MeshcatVisualizer(arm.model, pin.GeometryModel(), visual)
+    viz.initViewer(viewer=viewer)
+    viz.loadViewerModel(rootNodeName=name)
+    viewer[name].set_transform(arm.base.homogeneous)
+    return viz
+
+
+def build_replay(
+    problem: MinTimeProblem, trajectory: Trajectory, viewer: Any | None = None
+) -> ReplayScene:
+    """Load the scene into meshcat and record the replay animation.
+
+    Args:
+        problem: The scene's problem (arms and desired path).
+        trajectory: The result's trajectory.
+        viewer: A ``meshcat.Visualizer`` to draw into; by default a new one (which starts a
+            meshcat server process on 127.0.0.1: stop it with :func:`close_viewer`).
+    """
+    import meshcat
+    import meshcat.geometry as g
+    from meshcat.animation import Animation
+
+    dual = problem.dual_arm
+    viewer = viewer if viewer is not None else meshcat.Visualizer()
+    viewer.delete()
+    vizs = {
+        "workpiece": _arm_visualizer(
+            dual.workpiece, viewer, "workpiece", np.array([0.35, 0.55, 0.85, 1.0])
+        ),
+        "tool": _arm_visualizer(dual.tool, viewer, "tool", np.array([0.95, 0.5, 0.1, 1.0])),
+    }
+    desired = problem.desired
+    if desired.shape[1] == 2:
+        desired = np.column_stack([desired, np.zeros(len(desired))])
+    q_path = problem.joint_positions(trajectory.theta)  # (n, N) at the path points
+    traced = dual.chain.relative_position(q_path.T)
+    if problem.task_dim == 2:
+        traced[:, 2] = 0.0
+    part = viewer["part"]
+    part["desired"].set_object(
+        g.Line(g.PointsGeometry(desired.T.astype(np.float32)), g.LineBasicMaterial(color=0x2266DD))
+    )
+    part["traced"].set_object(
+        g.Line(g.PointsGeometry(traced.T.astype(np.float32)), g.LineBasicMaterial(color=0xDD3311))
+    )
+    part["tcp"].set_object(g.triad(0.3))
+    viewer["tool_tcp"].set_object(g.triad(0.3))
+
+    times = np.linspace(
+        0.0, trajectory.duration, max(2, int(np.ceil(trajectory.duration * FPS)) + 1)
+    )
+    q_t = trajectory.sample(times)[0]
+    animation = Animation(default_framerate=FPS)
+    for frame, q in enumerate(q_t):
+        q_tool, q_work = dual.split(q)
+        with animation.at_frame(viewer, frame) as f:
+            for name, arm_q in (("workpiece", q_work), ("tool", q_tool)):
+                viz = vizs[name]
+                viz.viewer = f
+                viz.display(arm_q)
+                f[name].set_transform(getattr(dual, name).base.homogeneous)
+            f["part"].set_transform(dual.workpiece.tcp_placement(q_work).homogeneous)
+            f["tool_tcp"].set_transform(dual.tool.tcp_placement(q_tool).homogeneous)
+    for viz in vizs.values():
+        viz.viewer = viewer
+    viewer.set_animation(animation, play=True, repetitions=0)
+    return ReplayScene(viewer=viewer, animation=animation, duration=trajectory.duration)
+
+
+def static_html(replay: ReplayScene) -> str:
+    """A self-contained HTML page of the scene and its animation (no server, no network)."""
+    return replay.viewer.static_html()
+
+
+def close_viewer(viewer: Any) -> None:
+    """Stop the meshcat server process a ``meshcat.Visualizer()`` started (0.3.2's ``close()``
+    raises instead)."""
+    proc = getattr(getattr(viewer, "window", None), "server_proc", None)
+    if proc is not None and proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except Exception:  # still alive: kill it
+            proc.kill()
+            proc.wait(timeout=5)
+
+
+def serve_replay(replay: ReplayScene) -> str:
+    """The URL of the viewer's server (127.0.0.1)."""
+    return str(replay.viewer.url())
