@@ -113,3 +113,18 @@ def test_export_rejects_a_bad_rate(result_file, tmp_path, capsys):
     assert main(["export", str(result_file[0]), "--rate", "-5", "--out", str(out)]) == 2
     assert "rate must be > 0 Hz" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_plots_are_written_with_content(result_file, tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "plots"
+    assert main(["plot", str(result_file[0]), "--out", str(out)]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["error.png", "history.png", "joints.png", "path.png"]
+    import matplotlib.image as mpimg
+
+    for name in names:
+        img = mpimg.imread(out / name)
+        assert img.shape[0] > 200 and img.shape[1] > 400
+        # Not blank: many distinct colours (lines, labels, limits).
+        assert len(np.unique(img.reshape(-1, img.shape[-1]), axis=0)) > 50

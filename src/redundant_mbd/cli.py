@@ -1,4 +1,4 @@
-"""Command-line interface: ``redundant-mbd solve | verify | replay | export | inspect``.
+"""Command-line interface: ``redundant-mbd solve | verify | replay | plot | export | inspect``.
 
 The only module that prints. Exit codes: 0 success (every solve met the tolerance), 1 a solve ran
 but missed the tolerance (results are still written), 2 invalid input (one-line error, no
@@ -157,6 +157,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="serve for this long, then stop (default: until Ctrl-C)",
     )
 
+    plot = sub.add_parser("plot", help="write PNG plots of a result (needs matplotlib)")
+    plot.add_argument("result", type=Path)
+    plot.add_argument(
+        "--scene",
+        type=Path,
+        default=None,
+        help="scene file (default: the one recorded in the result)",
+    )
+    plot.add_argument("--out", type=Path, required=True, help="folder for the PNG files")
+
     export = sub.add_parser("export", help="write the timed joint trajectory as CSV")
     export.add_argument("result", type=Path)
     export.add_argument(
@@ -184,6 +194,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _replay(args)
         if args.command == "export":
             return _export(args)
+        if args.command == "plot":
+            return _plot(args)
         return _inspect(args)
     except RedundantMBDError as exc:
         print(f"redundant-mbd: error: {exc}", file=sys.stderr)
@@ -379,6 +391,15 @@ def _replay(args: argparse.Namespace) -> int:
         pass
     finally:
         close_viewer(replay.viewer)
+    return EXIT_OK
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from .viz.plots import plot_result
+
+    doc, scene = _load_result(args)
+    for file in plot_result(doc, scene.problem, args.out):
+        print(f"wrote {file}")
     return EXIT_OK
 
 
