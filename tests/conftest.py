@@ -64,6 +64,24 @@ def spatial_urdf(tmp_path_factory) -> Path:
     return path
 
 
+def make_spatial_dual(urdf: Path):
+    """Two copies of the spatial test arm with non-identity bases (TCPs "tool" and "l4")."""
+    from redundant_mbd import Arm, DualArm
+
+    tool = Arm.from_urdf(
+        urdf, "tool", [5.0] * 4, base_xyz=(0.1, -0.2, 0.05), base_rpy=(0.1, -0.2, 0.7), name="tool"
+    )
+    work = Arm.from_urdf(
+        urdf,
+        "l4",
+        [5.0] * 4,
+        base_xyz=(1.2, 0.4, -0.1),
+        base_rpy=(-0.3, 0.25, 2.0),
+        name="workpiece",
+    )
+    return DualArm(tool, work)
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)

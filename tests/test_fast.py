@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import make_spatial_dual
 from redundant_mbd import (
-    Arm,
     BernsteinBasis,
     CartesianPath,
-    DualArm,
     MinTimeProblem,
     MonomialBasis,
     fast,
@@ -19,23 +18,7 @@ pytestmark = pytest.mark.skipif(not fast.AVAILABLE, reason="numba not installed"
 
 
 def _spatial_problem(spatial_urdf, backend, dim=3):
-    tool = Arm.from_urdf(
-        spatial_urdf,
-        "tool",
-        [5.0] * 4,
-        base_xyz=(0.1, -0.2, 0.05),
-        base_rpy=(0.1, -0.2, 0.7),
-        name="tool",
-    )
-    work = Arm.from_urdf(
-        spatial_urdf,
-        "l4",
-        [5.0] * 4,
-        base_xyz=(1.2, 0.4, -0.1),
-        base_rpy=(-0.3, 0.25, 2.0),
-        name="workpiece",
-    )
-    dual = DualArm(tool, work)
+    dual = make_spatial_dual(spatial_urdf)
     # A reachable path: the relative positions of a smooth trajectory theta_true.
     theta_true = _smooth_theta(dual, np.random.default_rng(5))
     q = theta_true @ MonomialBasis(9).evaluate(np.linspace(0, 1, 60)).T

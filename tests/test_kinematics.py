@@ -6,7 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from redundant_mbd import Arm, DualArm, SerialChain
+from conftest import make_spatial_dual
+from redundant_mbd import SerialChain
 
 
 def planar_fk(q: np.ndarray, base_xy: np.ndarray, lengths=(2.0, 1.5, 1.0)):
@@ -58,28 +59,8 @@ def _fd_jacobian(fun, q, h=1e-6):
     return np.stack(cols, axis=-1)
 
 
-def _spatial_dual(spatial_urdf, planar=False):
-    tool = Arm.from_urdf(
-        spatial_urdf,
-        "tool",
-        [5.0] * 4,
-        base_xyz=(0.1, -0.2, 0.05),
-        base_rpy=(0.1, -0.2, 0.7),
-        name="tool",
-    )
-    work = Arm.from_urdf(
-        spatial_urdf,
-        "l4",
-        [5.0] * 4,
-        base_xyz=(1.2, 0.4, -0.1),
-        base_rpy=(-0.3, 0.25, 2.0),
-        name="workpiece",
-    )
-    return DualArm(tool, work)
-
-
 def test_spatial_chain_matches_pinocchio(spatial_urdf, rng):
-    dual = _spatial_dual(spatial_urdf)
+    dual = make_spatial_dual(spatial_urdf)
     q = rng.uniform(dual.lower, dual.upper, size=(30, dual.n_joints))
     batched = dual.chain.relative_position(q)
     for k in range(len(q)):
@@ -96,7 +77,7 @@ def test_spatial_chain_matches_pinocchio(spatial_urdf, rng):
 
 
 def test_relative_jacobian_pinocchio_and_finite_differences(spatial_urdf, rng):
-    dual = _spatial_dual(spatial_urdf)
+    dual = make_spatial_dual(spatial_urdf)
     for _ in range(10):
         q = rng.uniform(dual.lower, dual.upper)
         jac = dual.relative_jacobian(q)
@@ -125,7 +106,7 @@ def test_tool_jacobian_columns_match_pinocchio(dual_arm, rng):
 
 
 def test_frozen_workpiece_equals_single_arm_fk_in_its_frame(spatial_urdf, rng):
-    dual = _spatial_dual(spatial_urdf)
+    dual = make_spatial_dual(spatial_urdf)
     qw = rng.uniform(dual.workpiece.lower, dual.workpiece.upper)
     oMb = dual.workpiece.tcp_placement(qw)
     for _ in range(10):

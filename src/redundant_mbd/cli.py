@@ -62,6 +62,15 @@ def _finite_float(text: str) -> float:
     return value
 
 
+def _scene_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--scene",
+        type=Path,
+        default=None,
+        help="scene file (default: the one recorded in the result)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="redundant-mbd", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -125,24 +134,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     verify = sub.add_parser("verify", help="re-verify a result file against its scene")
     verify.add_argument("result", type=Path)
-    verify.add_argument(
-        "--scene",
-        type=Path,
-        default=None,
-        help="scene file (default: the one recorded in the result)",
-    )
+    _scene_option(verify)
 
     inspect = sub.add_parser("inspect", help="list a URDF's joints, limits and links")
     inspect.add_argument("urdf", type=Path)
 
     replay = sub.add_parser("replay", help="replay a result in meshcat (browser) or as HTML")
     replay.add_argument("result", type=Path)
-    replay.add_argument(
-        "--scene",
-        type=Path,
-        default=None,
-        help="scene file (default: the one recorded in the result)",
-    )
+    _scene_option(replay)
     replay.add_argument(
         "--html",
         type=Path,
@@ -159,22 +158,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     plot = sub.add_parser("plot", help="write PNG plots of a result (needs matplotlib)")
     plot.add_argument("result", type=Path)
-    plot.add_argument(
-        "--scene",
-        type=Path,
-        default=None,
-        help="scene file (default: the one recorded in the result)",
-    )
+    _scene_option(plot)
     plot.add_argument("--out", type=Path, required=True, help="folder for the PNG files")
 
     export = sub.add_parser("export", help="write the timed joint trajectory as CSV")
     export.add_argument("result", type=Path)
-    export.add_argument(
-        "--scene",
-        type=Path,
-        default=None,
-        help="scene file (default: the one recorded in the result)",
-    )
+    _scene_option(export)
     export.add_argument("--rate", type=_finite_float, default=1000.0, help="samples per second")
     export.add_argument("--out", type=Path, required=True, help="CSV file to write")
     return parser

@@ -94,6 +94,17 @@ if AVAILABLE:
 
     _FAST = {"nsz", "contract", "reassoc", "nnan", "ninf"}  # reductions only (no NaN inside)
 
+    @njit(cache=True, inline="always")
+    def _quadrant(s, c, n):
+        """(sin x, cos x) from sin r, cos r of the reduced angle and the quadrant n = k mod 4."""
+        sin = c if (n & 1) == 1 else s
+        cos = s if (n & 1) == 1 else c
+        if (n & 2) == 2:
+            sin = -sin
+        if ((n + 1) & 2) == 2:
+            cos = -cos
+        return sin, cos
+
     @overload(_sincos, inline="always")
     def _sincos_overload(x):  # type: ignore[no-untyped-def]
         """Branch-free sin/cos, so that loops over them vectorise; float32 or float64."""
@@ -105,14 +116,7 @@ if AVAILABLE:
                 z = r * r
                 s = r + r * z * (_SF1 + z * (_SF2 + z * _SF3))
                 c = _ONE_F - _HALF_F * z + z * z * (_CF1 + z * (_CF2 + z * _CF3))
-                n = np.int32(k) & 3
-                sin = c if (n & 1) == 1 else s
-                cos = s if (n & 1) == 1 else c
-                if (n & 2) == 2:
-                    sin = -sin
-                if ((n + 1) & 2) == 2:
-                    cos = -cos
-                return sin, cos
+                return _quadrant(s, c, np.int32(k) & 3)
 
             return impl32
 
@@ -126,14 +130,7 @@ if AVAILABLE:
                 - 0.5 * z
                 + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
             )
-            n = np.int64(k) & 3
-            sin = c if (n & 1) == 1 else s
-            cos = s if (n & 1) == 1 else c
-            if (n & 2) == 2:
-                sin = -sin
-            if ((n + 1) & 2) == 2:
-                cos = -cos
-            return sin, cos
+            return _quadrant(s, c, np.int64(k) & 3)
 
         return impl64
 
