@@ -128,3 +128,51 @@ def test_plots_are_written_with_content(result_file, tmp_path, capsys):
         assert img.shape[0] > 200 and img.shape[1] > 400
         # Not blank: many distinct colours (lines, labels, limits).
         assert len(np.unique(img.reshape(-1, img.shape[-1]), axis=0)) > 50
+
+
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+def test_static_html_renders_in_headless_chromium(result_file, tmp_path):
+    import os
+    import shutil
+
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        if os.environ.get("CI"):
+            pytest.fail("chromium is not installed in CI (.ci/run installs Debian's chromium)")
+        pytest.skip("chromium not installed (Debian: apt-get install chromium); CI runs this test")
+    html = tmp_path / "replay.html"
+    assert main(["replay", str(result_file[0]), "--html", str(html)]) == 0
+    shot = tmp_path / "shot.png"
+    subprocess.run(
+        [
+            chromium,
+            *CHROMIUM_FLAGS,
+            f"--user-data-dir={tmp_path / 'profile'}",
+            "--window-size=800,600",
+            "--virtual-time-budget=3000",
+            f"--screenshot={shot}",
+            html.as_uri(),
+        ],
+        capture_output=True,
+        timeout=120,
+        check=True,
+    )
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(shot)[..., :3]
+    assert img.shape[:2] == (600, 800)
+    assert len(np.unique((img * 255).astype(int).reshape(-1, 3), axis=0)) > 100  # not blank
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    orange = (r > 0.7) & (g > 0.25) & (g < 0.65) & (b < 0.35)  # the tool arm
+    assert orange.sum() > 200

@@ -45,8 +45,10 @@ def _arm_visualizer(arm: Arm, viewer: Any, name: str, color: np.ndarray) -> Any:
         )
     except Exception as exc:  # missing meshes, unknown package:// paths
         raise InputError(f"{arm.urdf_path}: cannot load the visual geometry: {exc}") from exc
+    import coal
+
     for obj in visual.geometryObjects:
-        if not obj.overrideMaterial and np.allclose(obj.meshColor, [0.9, 0.9, 0.9, 1.0]):
+        if isinstance(obj.geometry, coal.ShapeBase):  # primitives get one colour per arm
             obj.meshColor = color
     viz = MeshcatVisualizer(arm.model, pin.GeometryModel(), visual)
     viz.initViewer(viewer=viewer)
@@ -113,8 +115,28 @@ def build_replay(
             f["tool_tcp"].set_transform(dual.tool.tcp_placement(q_tool).homogeneous)
     for viz in vizs.values():
         viz.viewer = viewer
+    _frame_camera(viewer, dual, q_t)
     viewer.set_animation(animation, play=True, repetitions=0)
     return ReplayScene(viewer=viewer, animation=animation, duration=trajectory.duration)
+
+
+def _frame_camera(viewer: Any, dual: Any, q_t: np.ndarray) -> None:
+    """Aim the camera at the middle of both arms, from above and to the side."""
+    import meshcat.transformations as tf
+
+    points = [dual.tool.base.translation, dual.workpiece.base.translation]
+    for q in q_t[:: max(1, len(q_t) // 10)]:
+        q_tool, q_work = dual.split(q)
+        points += [dual.tool.tcp_placement(q_tool).translation,
+                   dual.workpiece.tcp_placement(q_work).translation]
+    pts = np.array(points)
+    centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    size = float(np.max(pts.max(axis=0) - pts.min(axis=0))) + 1.0
+    viewer["/Cameras/default"].set_transform(tf.translation_matrix(centre))
+    # The camera's "rotated" frame has y up (three.js): look from above, slightly to the side.
+    viewer["/Cameras/default/rotated/<object>"].set_property(
+        "position", [0.2 * size, 0.9 * size, 0.45 * size]
+    )
 
 
 def static_html(replay: ReplayScene) -> str:
