@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--start",
         type=int,
         default=None,
-        help="0-based index into initial_guess.tool_angles (default 0)",
+        help="0-based index into initial_guess.tool_angles or tool_rpys (default 0)",
     )
     which.add_argument(
         "--tool-angle",
@@ -232,24 +232,29 @@ def _solve(args: argparse.Namespace) -> int:
     scene = Scene.load(args.scene)
     settings = _settings(args, scene)
     seed = scene.seed if args.seed is None else args.seed
+    all_starts = scene.starts
     if args.all_starts:
-        starts = list(enumerate(scene.tool_angles))
+        starts = list(enumerate(all_starts))
     elif args.tool_angle is not None:
+        if not scene.tool_angles:
+            raise RedundantMBDError(
+                f"--tool-angle: {scene.file} uses tool_rpys (numerical IK); use --start K"
+            )
         starts = [(None, args.tool_angle)]
     else:
         k = 0 if args.start is None else args.start
-        if not 0 <= k < len(scene.tool_angles):
+        if not 0 <= k < len(all_starts):
             raise RedundantMBDError(
-                f"--start {k}: {scene.file} has {len(scene.tool_angles)} tool angles "
-                f"(valid: 0..{len(scene.tool_angles) - 1})"
+                f"--start {k}: {scene.file} has {len(all_starts)} starts "
+                f"(valid: 0..{len(all_starts) - 1})"
             )
-        starts = [(k, scene.tool_angles[k])]
+        starts = [(k, all_starts[k])]
     if args.output is not None and len(starts) > 1:
         raise RedundantMBDError("--output names one file; with --all-starts use --output-dir")
 
     problem = scene.problem
     guesses = [(k, phi, scene.initial_guess(phi)) for k, phi in starts]  # fail fast on IK errors
-    label = f"{len(starts)} starts" if len(starts) > 1 else f"phi={starts[0][1]:.2f}"
+    label = f"{len(starts)} starts" if len(starts) > 1 else _start_label(starts[0][1])
     results = solve_mbd_batch(
         problem,
         np.stack([g.theta0 for _, _, g in guesses]),
@@ -257,32 +262,49 @@ def _solve(args: argparse.Namespace) -> int:
         rng=seed,
         callback=_Progress(label, settings.steps),
     )
-    rows: list[tuple[float, MBDResult, Path]] = []
+    rows: list[tuple[str, MBDResult, Path]] = []
     for (k, phi, guess), result in zip(guesses, results, strict=True):
         if args.output is not None:
             out = args.output
         else:
-            tag = f"start{k}" if k is not None else f"phi{phi:.4f}"
+            tag = f"start{k}" if k is not None else f"phi{float(phi):.4f}"
             out = args.output_dir / f"{scene.file.stem}_{tag}.json"
+        planar = np.ndim(phi) == 0
         doc = result_to_dict(
-            result, problem, str(args.scene), phi, seed, method="mbd-paper" if args.paper else "mbd"
+            result,
+            problem,
+            str(args.scene),
+            float(phi) if planar else None,
+            seed,
+            method="mbd-paper" if args.paper else "mbd",
         )
-        doc["initial"]["elbow"] = guess.elbow
+        if planar:
+            doc["initial"]["elbow"] = guess.elbow
+        else:
+            doc["tool_rpy"] = [float(v) for v in phi]  # type: ignore[union-attr]
         write_json_atomic(doc, out)
-        rows.append((phi, result, out))
+        rows.append((_start_label(phi), result, out))
     print(_table(rows, problem.tolerance))
     return EXIT_OK if all(r.feasible for _, r, _ in rows) else EXIT_MISSED
 
 
-def _table(rows: list[tuple[float, MBDResult, Path]], tolerance: float) -> str:
+def _start_label(start: object) -> str:
+    """A start's label in the table: the tool angle, or the tool orientation (rpy)."""
+    if np.ndim(start) == 0:
+        return f"{float(start):.2f}"  # type: ignore[arg-type]
+    return "(" + ",".join(f"{float(v):.2f}" for v in start) + ")"  # type: ignore[union-attr]
+
+
+def _table(rows: list[tuple[str, MBDResult, Path]], tolerance: float) -> str:
+    width = max(9, *(len(label) for label, _, _ in rows))
     header = (
-        f"{'phi (rad)':>9}  {'initial t_f (s)':>15}  {'optimized t_f (s)':>17}  "
+        f"{'phi (rad)' if width == 9 else 'tool rpy (rad)':>{width}}  {'initial t_f (s)':>15}  {'optimized t_f (s)':>17}  "
         f"{'max error (mm)':>14}  {'feasible':>8}  {'runtime (s)':>11}  result"
     )
     lines = [header, "-" * len(header)]
-    for phi, r, out in rows:
+    for label, r, out in rows:
         lines.append(
-            f"{phi:9.2f}  {r.initial_duration:15.3f}  {r.duration:17.3f}  "
+            f"{label:>{width}}  {r.initial_duration:15.3f}  {r.duration:17.3f}  "
             f"{1e3 * r.max_error:14.2f}  {'yes' if r.feasible else 'NO':>8}  {r.runtime_s:11.2f}  "
             f"{out}"
         )
@@ -293,11 +315,11 @@ def _table(rows: list[tuple[float, MBDResult, Path]], tolerance: float) -> str:
         rt = np.array([r.runtime_s for _, r, _ in rows])
         lines.append("-" * len(header))
         lines.append(
-            f"{'Avg':>9}  {init.mean():15.3f}  {opt.mean():17.3f}  {err.mean():14.2f}  "
+            f"{'Avg':>{width}}  {init.mean():15.3f}  {opt.mean():17.3f}  {err.mean():14.2f}  "
             f"{sum(r.feasible for _, r, _ in rows):>4}/{len(rows):<3}  {rt.mean():11.2f}"
         )
         lines.append(
-            f"{'Std':>9}  {init.std():15.3f}  {opt.std():17.3f}  {err.std():14.2f}  "
+            f"{'Std':>{width}}  {init.std():15.3f}  {opt.std():17.3f}  {err.std():14.2f}  "
             f"{'':>8}  {rt.std():11.2f}"
         )
         lines.append(

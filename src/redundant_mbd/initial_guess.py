@@ -18,6 +18,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from .exceptions import IKError, UnsupportedModelError
 from .kinematics import SerialChain
@@ -261,3 +262,146 @@ def initial_guess(
         best.max_error,
     )
     return best
+
+
+# --- numerical IK, for arms without an analytic solution ---------------------------------------
+
+
+def numerical_ik(
+    arm: Arm,
+    target: pin.SE3,
+    q_start: np.ndarray,
+    position_only: bool = False,
+    tolerance: float = 1e-7,
+    max_iterations: int = 300,
+    damping: float = 1e-6,
+) -> tuple[np.ndarray, float]:
+    """Damped least-squares (Levenberg-Marquardt) IK of the TCP on Pinocchio, within joint limits.
+
+    Args:
+        arm: The arm (its base placement included).
+        target: Desired TCP placement in the world.
+        q_start: Starting configuration, shape (n_joints,).
+        position_only: Only the TCP position is constrained (orientation free).
+        tolerance: Stop when the error norm (m and rad) is below this.
+        max_iterations: Iteration cap.
+        damping: Levenberg-Marquardt damping.
+
+    Returns:
+        ``(q, residual)``: the configuration and its final error norm (m and rad).
+    """
+    model, data = arm.model, arm.data
+    target_base = arm.base.actInv(target)  # the model's world is the arm's base frame
+    q = np.clip(np.asarray(q_start, dtype=float), arm.lower, arm.upper)
+    residual = np.inf
+    for _ in range(max_iterations):
+        pin.framesForwardKinematics(model, data, q)
+        current = data.oMf[arm.tcp_frame_id]
+        if position_only:
+            err = current.rotation.T @ (target_base.translation - current.translation)
+            jac = pin.computeFrameJacobian(
+                model, data, q, arm.tcp_frame_id, pin.ReferenceFrame.LOCAL
+            )[:3]
+        else:
+            delta = current.actInv(target_base)
+            err = pin.log6(delta).vector
+            jac = pin.Jlog6(delta) @ pin.computeFrameJacobian(
+                model, data, q, arm.tcp_frame_id, pin.ReferenceFrame.LOCAL
+            )
+            # d(log(current^-1 target))/dq = -Jlog6 * J_local (target fixed): step along +J^T
+        residual = float(np.linalg.norm(err))
+        if residual < tolerance:
+            break
+        lam = damping + 1e-3 * residual**2
+        step = jac.T @ np.linalg.solve(jac @ jac.T + lam * np.eye(len(err)), err)
+        q = np.clip(q + step, arm.lower, arm.upper)
+    return q, residual
+
+
+def hold_workpiece_numerical(
+    arm: Arm, tcp_xyz: np.ndarray, tcp_rpy: np.ndarray, rng: np.random.Generator, tries: int = 20
+) -> np.ndarray:
+    """Holding configuration of the workpiece arm by numerical IK (several seeds; the solution
+    nearest the middle of the joint ranges wins).
+
+    Raises:
+        IKError: No seed reached the pose (the message gives the smallest residual).
+    """
+    target = placement_from_xyz_rpy(tcp_xyz, tcp_rpy)
+    mid = 0.5 * (arm.lower + arm.upper)
+    seeds = [mid] + [rng.uniform(arm.lower, arm.upper) for _ in range(tries - 1)]
+    best, best_res = None, np.inf
+    for seed in seeds:
+        q, res = numerical_ik(arm, target, seed)
+        if res < 1e-6 and (best is None or np.linalg.norm(q - mid) < np.linalg.norm(best - mid)):
+            best = q
+        best_res = min(best_res, res)
+    if best is None:
+        raise IKError(
+            f"workpiece TCP pose xyz={_fmt(tcp_xyz)} rpy={_fmt(tcp_rpy)}: numerical IK failed "
+            f"(smallest residual {best_res:.3g} after {tries} seeds)"
+        )
+    return best
+
+
+def initial_guess_numerical(
+    problem: MinTimeProblem,
+    tool_rpy: np.ndarray,
+    workpiece_tcp_xyz: np.ndarray,
+    workpiece_tcp_rpy: np.ndarray,
+    seed: int = 0,
+    tries: int = 20,
+) -> InitialGuess:
+    """theta0 for spatial arms: the workpiece arm holds the part still (numerical IK), the tool arm
+    follows the path point to point by warm-started numerical IK with a constant TCP orientation
+    ``tool_rpy`` (world frame), then the basis fit.
+
+    Raises:
+        IKError: The holding pose or a path point cannot be reached (the message names the path
+            index and the residual).
+    """
+    rng = np.random.default_rng(seed)
+    dual = problem.dual_arm
+    q_work = hold_workpiece_numerical(dual.workpiece, workpiece_tcp_xyz, workpiece_tcp_rpy, rng)
+    world = tool_path_in_world(problem, q_work)
+    rotation = placement_from_xyz_rpy((0.0, 0.0, 0.0), tool_rpy).rotation
+    tool = dual.tool
+    mid = 0.5 * (tool.lower + tool.upper)
+    # First point: several seeds, the solution nearest mid-range; then warm starts along the path.
+    first = pin.SE3(rotation, world[0])
+    starts = [mid] + [rng.uniform(tool.lower, tool.upper) for _ in range(tries - 1)]
+    solutions = [numerical_ik(tool, first, s) for s in starts]
+    good = [q for q, res in solutions if res < 1e-6]
+    if not good:
+        res = min(r for _, r in solutions)
+        raise IKError(
+            f"path point 0 is out of reach of the tool arm with tool_rpy {_fmt(tool_rpy)} "
+            f"(smallest residual {res:.3g})",
+            index=0,
+        )
+    q = min(good, key=lambda x: float(np.linalg.norm(x - mid)))
+    q_tool = np.empty((problem.n_points, tool.n_joints))
+    for i in range(problem.n_points):
+        q, res = numerical_ik(tool, pin.SE3(rotation, world[i]), q)
+        if res > 1e-6:
+            raise IKError(
+                f"path point {i} is out of reach of the tool arm with tool_rpy {_fmt(tool_rpy)} "
+                f"(IK residual {res:.3g})",
+                index=i,
+            )
+        q_tool[i] = q
+    q_all = np.empty((problem.n_joints, problem.n_points))
+    q_all[dual.workpiece_slice] = q_work[:, None]
+    q_all[dual.tool_slice] = q_tool.T
+    theta0 = problem.fit(q_all)
+    theta0[dual.workpiece_slice] = q_work[:, None] * problem.basis.constant()[None, :]
+    ev = problem.evaluate(theta0)
+    return InitialGuess(
+        theta0=theta0,
+        tool_angle=float("nan"),
+        elbow=0,
+        q_workpiece=q_work,
+        q_ik=q_tool,
+        duration=float(np.sqrt(ev.speed_bound)),
+        max_error=float(ev.max_error),
+    )

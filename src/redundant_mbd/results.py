@@ -57,7 +57,7 @@ def result_to_dict(
     result: MBDResult,
     problem: MinTimeProblem,
     scene: str,
-    tool_angle: float,
+    tool_angle: float | None,
     seed: int | None,
     method: str = "mbd",
 ) -> dict[str, Any]:
@@ -71,7 +71,7 @@ def result_to_dict(
         "basis": problem.basis.to_dict(),
         "theta": result.theta.tolist(),
         "theta0": result.theta0.tolist(),
-        "tool_angle": float(tool_angle),
+        "tool_angle": None if tool_angle is None else float(tool_angle),
         "t_f": result.duration,
         "path_speed": 1.0 / result.duration if result.duration > 0 else None,
         "max_error": result.max_error,

@@ -27,6 +27,53 @@ SUPPORTED_JOINTS = (
 )
 
 
+#: Robots of the ``example-robot-data`` package that scenes can name as ``example-robot-data:NAME``
+#: (URDF path below the package's ``robots`` folder).
+EXAMPLE_ROBOTS = {
+    "ur3": "ur_description/urdf/ur3_robot.urdf",
+    "ur5": "ur_description/urdf/ur5_robot.urdf",
+    "ur10": "ur_description/urdf/ur10_robot.urdf",
+    "panda": "panda_description/urdf/panda.urdf",
+    "xarm7": "xarm_description/urdf/xarm7.urdf",
+}
+EXAMPLE_ROBOT_PREFIX = "example-robot-data:"
+
+
+def example_robot_data_dir() -> Path:
+    """The installed ``example-robot-data`` share folder (holding ``robots/``).
+
+    Raises:
+        URDFError: The package is not installed.
+    """
+    import site
+    import sysconfig
+
+    roots = [sysconfig.get_paths()["purelib"], *site.getsitepackages()]
+    for root in roots:
+        share = Path(root) / "cmeel.prefix" / "share" / "example-robot-data"
+        if (share / "robots").is_dir():
+            return share
+    raise URDFError(
+        "example-robot-data is not installed: pip install 'redundant_mbd[robots]' "
+        "(or pip install example-robot-data)"
+    )
+
+
+def resolve_urdf(spec: str, base_dir: Path) -> tuple[Path, tuple[str, ...]]:
+    """A scene's ``urdf`` value -> (URDF file, package directories for ``package://`` meshes).
+
+    ``example-robot-data:NAME`` names a robot of that package (see :data:`EXAMPLE_ROBOTS`);
+    anything else is a file path relative to ``base_dir``.
+    """
+    if spec.startswith(EXAMPLE_ROBOT_PREFIX):
+        name = spec[len(EXAMPLE_ROBOT_PREFIX) :]
+        if name not in EXAMPLE_ROBOTS:
+            raise URDFError(f"unknown robot {name!r} in {spec!r}; known: {sorted(EXAMPLE_ROBOTS)}")
+        share = example_robot_data_dir()
+        return share / "robots" / EXAMPLE_ROBOTS[name], (str(share.parent),)
+    return (base_dir / spec).resolve(), ()
+
+
 def placement_from_xyz_rpy(xyz: Sequence[float], rpy: Sequence[float]) -> pin.SE3:
     """An SE(3) placement from a translation (m) and roll-pitch-yaw angles (rad), URDF convention.
 
@@ -174,6 +221,7 @@ class Arm:
         position_limits: tuple[Sequence[float], Sequence[float]] | None = None,
         name: str = "arm",
         package_dirs: Sequence[str | Path] = (),
+        locked_joints: dict[str, float] | None = None,
     ) -> Arm:
         """Load an arm from a URDF file (validated with yourdfpy first, then parsed by Pinocchio).
 
@@ -187,6 +235,8 @@ class Arm:
             position_limits: Optional override of the URDF position limits, ``(lower, upper)``.
             name: Label used in messages.
             package_dirs: Directories that resolve ``package://`` mesh URIs (unused for kinematics).
+            locked_joints: Joints to lock at the given positions (rad or m), removed from the model
+                with Pinocchio's reduced model (e.g. a gripper's fingers).
 
         Raises:
             URDFError: The file is missing or malformed.
@@ -197,6 +247,8 @@ class Arm:
             model = pin.buildModelFromUrdf(str(path))
         except Exception as exc:  # Pinocchio raises std::invalid_argument / RuntimeError
             raise URDFError(f"{path}: Pinocchio cannot build the model: {exc}") from exc
+        if locked_joints:
+            model = _lock_joints(model, locked_joints, path)
         arm = cls(
             model,
             tcp_frame,
@@ -209,10 +261,12 @@ class Arm:
         )
         arm.urdf_path = path
         arm.package_dirs = tuple(str(p) for p in package_dirs)
+        arm.locked_joints = dict(locked_joints) if locked_joints else None
         return arm
 
     urdf_path: Path | None = None
     package_dirs: tuple[str, ...] = ()
+    locked_joints: dict[str, float] | None = None
 
     @property
     def n_joints(self) -> int:
@@ -249,3 +303,20 @@ class Arm:
             f"Arm(name={self.name!r}, source={self.source!r}, joints={list(self.joint_names)}, "
             f"tcp_frame={self.tcp_frame!r})"
         )
+
+
+def _lock_joints(model: pin.Model, locked: dict[str, float], source: Path) -> pin.Model:
+    """The reduced model with ``locked`` joints fixed at the given positions."""
+    q_ref = pin.neutral(model)
+    ids = []
+    for name, value in locked.items():
+        if not model.existJointName(name):
+            raise URDFError(
+                f"{source}: locked joint {name!r} not in model; joints: {list(model.names[1:])}"
+            )
+        jid = model.getJointId(name)
+        if model.joints[jid].nq != 1:
+            raise URDFError(f"{source}: locked joint {name!r} has {model.joints[jid].nq} DoF")
+        q_ref[model.joints[jid].idx_q] = float(value)
+        ids.append(jid)
+    return pin.buildReducedModel(model, ids, q_ref)

@@ -20,11 +20,11 @@ from .basis import make_basis
 from .constants import DEFAULT_TOLERANCE
 from .dual_arm import DualArm
 from .exceptions import InputError, SceneError
-from .initial_guess import InitialGuess, initial_guess
+from .initial_guess import InitialGuess, initial_guess, initial_guess_numerical
 from .mbd import MBDSettings
 from .path import CartesianPath
 from .problem import MinTimeProblem
-from .robot import Arm
+from .robot import Arm, resolve_urdf
 
 _ARM_KEYS = {
     "urdf": "str",
@@ -35,6 +35,7 @@ _ARM_KEYS = {
     "velocity_limits": "floats",
     "position_lower": "floats",
     "position_upper": "floats",
+    "locked_joints": "table_floats",
 }
 _ARM_REQUIRED = ("urdf", "tcp_frame", "acceleration_limits")
 _SECTIONS = ("tool_arm", "workpiece_arm", "path", "problem", "initial_guess", "solver")
@@ -53,6 +54,8 @@ class ArmSpec:
     velocity_limits: tuple[float, ...] | None = None
     position_lower: tuple[float, ...] | None = None
     position_upper: tuple[float, ...] | None = None
+    locked_joints: dict[str, float] | None = None
+    package_dirs: tuple[str, ...] = ()
 
     def load(self, name: str, scene_file: Path) -> Arm:
         """Build the :class:`~redundant_mbd.robot.Arm` (errors name the scene file and table)."""
@@ -73,6 +76,8 @@ class ArmSpec:
                 velocity_limits=self.velocity_limits,
                 position_limits=limits,
                 name=name,
+                package_dirs=self.package_dirs,
+                locked_joints=self.locked_joints,
             )
         except InputError as exc:
             raise exc.prefixed(f"{scene_file}: [{name}_arm] ") from exc
@@ -92,7 +97,10 @@ class Scene:
         degree: Basis degree.
         workpiece_tcp_xyz: Where B holds the part (its TCP position), metres.
         workpiece_tcp_rpy: B's TCP orientation, roll-pitch-yaw, radians.
-        tool_angles: Tool TCP angles of the starts, radians.
+        tool_angles: Tool TCP angles of the starts (planar 3R arms, analytic IK), radians.
+        tool_rpys: Tool TCP orientations of the starts (any arms, numerical IK), roll-pitch-yaw
+            in the world frame, radians.
+        ik_seed: Seed of the numerical IK's random restarts.
         solver: Solver settings (every key optional).
         seed: Random seed of the solver.
     """
@@ -107,6 +115,8 @@ class Scene:
     workpiece_tcp_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
     workpiece_tcp_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
     tool_angles: tuple[float, ...] = ()
+    tool_rpys: tuple[tuple[float, float, float], ...] = ()
+    ik_seed: int = 0
     solver: MBDSettings = field(default_factory=MBDSettings)
     seed: int = 0
 
@@ -149,7 +159,10 @@ class Scene:
                 for k, kind in _ARM_KEYS.items()
                 if k in table
             }
-            values["urdf"] = (base / values["urdf"]).resolve()
+            try:
+                values["urdf"], values["package_dirs"] = resolve_urdf(values["urdf"], base)
+            except InputError as exc:
+                raise exc.prefixed(f"{file}: [{section}] urdf: ") from exc
             return ArmSpec(**values)
 
         path_table = raw["path"]
@@ -179,12 +192,34 @@ class Scene:
 
         guess = raw["initial_guess"]
         _known(
-            guess, ("workpiece_tcp_xyz", "workpiece_tcp_rpy", "tool_angles"), file, "initial_guess"
+            guess,
+            ("workpiece_tcp_xyz", "workpiece_tcp_rpy", "tool_angles", "tool_rpys", "ik_seed"),
+            file,
+            "initial_guess",
         )
-        for key in ("workpiece_tcp_xyz", "tool_angles"):
-            if key not in guess:
-                raise SceneError(f"{file}: [initial_guess] missing key {key!r}")
-        angles = _typed(guess["tool_angles"], "floats", file, "initial_guess.tool_angles")
+        if "workpiece_tcp_xyz" not in guess:
+            raise SceneError(f"{file}: [initial_guess] missing key 'workpiece_tcp_xyz'")
+        if ("tool_angles" in guess) == ("tool_rpys" in guess):
+            raise SceneError(
+                f"{file}: [initial_guess] give either tool_angles (planar 3R arms, analytic IK) "
+                "or tool_rpys (any arms, numerical IK)"
+            )
+        angles: tuple[float, ...] = ()
+        rpys: tuple[tuple[float, float, float], ...] = ()
+        if "tool_angles" in guess:
+            angles = _typed(guess["tool_angles"], "floats", file, "initial_guess.tool_angles")
+        else:
+            value = guess["tool_rpys"]
+            if not isinstance(value, list) or not value:
+                raise SceneError(
+                    f"{file}: initial_guess.tool_rpys must be a list of [roll, pitch, yaw], got "
+                    f"{value!r}"
+                )
+            rpys = tuple(
+                _typed(v, "vec3", file, f"initial_guess.tool_rpys[{k}]")
+                for k, v in enumerate(value)
+            )
+        ik_seed = _typed(guess.get("ik_seed", 0), "int", file, "initial_guess.ik_seed")
 
         solver_table = dict(raw.get("solver", {}))
         _known(solver_table, (*_SOLVER_TYPES, "seed"), file, "solver")
@@ -217,6 +252,8 @@ class Scene:
                 "initial_guess.workpiece_tcp_rpy",
             ),
             tool_angles=angles,
+            tool_rpys=rpys,
+            ik_seed=ik_seed,
             solver=settings,
             seed=seed,
         )
@@ -243,13 +280,19 @@ class Scene:
             self.dual_arm, self.path, self.tolerance, make_basis(self.basis, self.degree)
         )
 
-    def initial_guess(self, tool_angle: float) -> InitialGuess:
-        """theta0 for one tool angle (radians)."""
-        return initial_guess(
-            self.problem,
-            tool_angle,
-            np.asarray(self.workpiece_tcp_xyz),
-            np.asarray(self.workpiece_tcp_rpy),
+    @property
+    def starts(self) -> tuple[float | tuple[float, float, float], ...]:
+        """The starts: tool angles (planar scenes) or tool orientations (numerical IK)."""
+        return self.tool_angles if self.tool_angles else self.tool_rpys
+
+    def initial_guess(self, start: float | tuple[float, float, float]) -> InitialGuess:
+        """theta0 for one start: a tool angle (radians, analytic planar IK) or a tool orientation
+        ``(roll, pitch, yaw)`` (numerical IK)."""
+        xyz, rpy = np.asarray(self.workpiece_tcp_xyz), np.asarray(self.workpiece_tcp_rpy)
+        if np.ndim(start) == 0:
+            return initial_guess(self.problem, float(start), xyz, rpy)  # type: ignore[arg-type]
+        return initial_guess_numerical(
+            self.problem, np.asarray(start, dtype=float), xyz, rpy, seed=self.ik_seed
         )
 
 
@@ -285,6 +328,10 @@ def _typed(value: Any, kind: str, file: Path, key: str) -> Any:
         return value
     if kind == "float":
         return number(value)
+    if kind == "table_floats":
+        if not isinstance(value, dict) or not value:
+            raise fail("a table of joint = value")
+        return {str(k): number(v) for k, v in value.items()}
     if kind in ("floats", "vec3"):
         if not isinstance(value, list) or not value:
             raise fail("a non-empty list of numbers")

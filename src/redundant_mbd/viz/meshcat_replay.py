@@ -127,8 +127,10 @@ def _frame_camera(viewer: Any, dual: Any, q_t: np.ndarray) -> None:
     points = [dual.tool.base.translation, dual.workpiece.base.translation]
     for q in q_t[:: max(1, len(q_t) // 10)]:
         q_tool, q_work = dual.split(q)
-        points += [dual.tool.tcp_placement(q_tool).translation,
-                   dual.workpiece.tcp_placement(q_work).translation]
+        points += [
+            dual.tool.tcp_placement(q_tool).translation,
+            dual.workpiece.tcp_placement(q_work).translation,
+        ]
     pts = np.array(points)
     centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
     size = float(np.max(pts.max(axis=0) - pts.min(axis=0))) + 1.0
