@@ -11,9 +11,6 @@ DEFAULT_TOLERANCE = 5e-3
 #: Relative slack allowed when re-verifying joint position limits (radians or metres).
 POSITION_LIMIT_SLACK = 1e-9
 
-#: Tolerance of the batched evaluator against Pinocchio, in metres.
-KINEMATICS_ATOL = 1e-9
-
 #: Smallest standard deviation of the costs treated as non-zero in the softmax normalisation.
 COST_STD_FLOOR = 1e-12
 

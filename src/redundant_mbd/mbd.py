@@ -18,7 +18,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -158,7 +158,7 @@ class MBDResult:
     """Outcome of :func:`solve_mbd`.
 
     Attributes:
-        theta: Returned coefficients, shape (n_joints, n_coeffs), monomial... in the problem's basis.
+        theta: Returned monomial coefficients, shape (n_joints, n_coeffs).
         theta0: Initial coefficients, same shape.
         duration: ``t_f`` of ``theta`` (float64 re-verification), seconds.
         max_error: ``E(theta)``, metres.
@@ -166,7 +166,8 @@ class MBDResult:
         initial_duration: ``t_f(theta0)``, seconds.
         initial_max_error: ``E(theta0)``, metres.
         source: Which candidate was returned: ``"iterate"``, ``"elite"`` or ``"initial"``.
-        runtime_s: Wall time of the solve, seconds.
+        runtime_s: Wall time of the solve, seconds (a batched solve's wall time divided by its
+            number of starts).
         n_evaluations: Trajectories evaluated (samples and iterates).
         n_invalid: Samples excluded for non-finite values.
         verification: The float64 verification of ``theta``.
@@ -190,7 +191,6 @@ class MBDResult:
     verification: Verification
     history: dict[str, np.ndarray]
     settings: MBDSettings
-    extras: dict[str, object] = field(default_factory=dict)
 
     @property
     def improvement(self) -> float:

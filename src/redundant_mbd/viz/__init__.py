@@ -4,6 +4,6 @@ meshcat is imported lazily inside the functions, so that the rest of the library
 headless install.
 """
 
-from .meshcat_replay import ReplayScene, build_replay, serve_replay, static_html
+from .meshcat_replay import ReplayScene, build_replay, close_viewer, static_html
 
-__all__ = ["ReplayScene", "build_replay", "serve_replay", "static_html"]
+__all__ = ["ReplayScene", "build_replay", "close_viewer", "static_html"]

@@ -157,8 +157,3 @@ def close_viewer(viewer: Any) -> None:
         except Exception:  # still alive: kill it
             proc.kill()
             proc.wait(timeout=5)
-
-
-def serve_replay(replay: ReplayScene) -> str:
-    """The URL of the viewer's server (127.0.0.1)."""
-    return str(replay.viewer.url())
