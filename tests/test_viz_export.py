@@ -72,9 +72,8 @@ def test_export_reintegrates_and_respects_limits(result_file, scene, tmp_path):
     assert main(["export", str(file), "--rate", "1000", "--out", str(out)]) == 0
     rows = list(csv.reader(out.open()))
     header, data = rows[0], np.array(rows[1:], dtype=float)
-    assert (
-        header[0] == "t" and header[1] == "workpiece/joint1/q" and header[-1] == "tool/joint3/qdd"
-    )
+    assert header[0] == "t [s]" and header[1] == "workpiece/joint1/q [rad]"
+    assert header[7] == "workpiece/joint1/qd [rad/s]" and header[-1] == "tool/joint3/qdd [rad/s^2]"
     t, q, qd = data[:, 0], data[:, 1:7], data[:, 7:13]
     assert t[0] == 0.0 and t[-1] == pytest.approx(result.duration)
     assert np.allclose(np.diff(t)[:-1], 1e-3)

@@ -419,7 +419,9 @@ def _export(args: argparse.Namespace) -> int:
 
     doc, scene = _load_result(args)
     dual = scene.dual_arm
-    t, _, qd, qdd = export_csv(Trajectory.from_result(doc), args.rate, args.out)
+    chain = dual.chain
+    prismatic = np.concatenate([chain.workpiece.prismatic, chain.tool.prismatic])
+    t, _, qd, qdd = export_csv(Trajectory.from_result(doc), args.rate, args.out, prismatic)
     vel, acc = limit_ratios(qd, qdd, dual.velocity_limits, dual.acceleration_limits)
     print(
         f"wrote {args.out}: {len(t)} samples at {args.rate:g} Hz over {t[-1]:.4f} s; worst "

@@ -74,16 +74,32 @@ def limit_ratios(
     )
 
 
-def export_csv(trajectory: Trajectory, rate: float, file: str | Path) -> tuple[np.ndarray, ...]:
+def export_csv(
+    trajectory: Trajectory,
+    rate: float,
+    file: str | Path,
+    prismatic: np.ndarray | None = None,
+) -> tuple[np.ndarray, ...]:
     """Write ``t, q..., qd..., qdd...`` at ``rate`` Hz to ``file`` (atomically).
 
-    Columns are named ``<arm>/<joint>/q`` (rad or m), ``.../qd`` (per s) and ``.../qdd``
-    (per s^2) after ``t`` (s). Returns ``(t, q, qd, qdd)``.
+    Columns are ``t [s]`` then ``<arm>/<joint>/q [rad]``, ``.../qd [rad/s]`` and
+    ``.../qdd [rad/s^2]`` for every joint (``m``, ``m/s``, ``m/s^2`` for the joints flagged in
+    ``prismatic``, shape (n_joints,)). Returns ``(t, q, qd, qdd)``.
     """
     t = trajectory.times(rate)
     q, qd, qdd = trajectory.sample(t)
     names = [f"{j.arm}/{j.name}" for j in trajectory.joints]
-    header = ["t"] + [f"{n}/{k}" for k in ("q", "qd", "qdd") for n in names]
+    linear = np.zeros(len(names), bool) if prismatic is None else np.asarray(prismatic, bool)
+    units = {
+        "q": ("rad", "m"),
+        "qd": ("rad/s", "m/s"),
+        "qdd": ("rad/s^2", "m/s^2"),
+    }
+    header = ["t [s]"] + [
+        f"{n}/{k} [{units[k][int(lin)]}]"
+        for k in ("q", "qd", "qdd")
+        for n, lin in zip(names, linear, strict=True)
+    ]
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(header)
