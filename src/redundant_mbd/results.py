@@ -45,7 +45,7 @@ REQUIRED_KEYS = (
 def versions() -> dict[str, str]:
     """Versions of the library, Python and the numerical dependencies."""
     out = {"python": platform.python_version()}
-    for dist in ("redundant_mbd", "pin", "numpy", "scipy"):
+    for dist in ("redundant_mbd", "pin", "numpy", "numba"):
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
