@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from _common import SCENE, machine, median_time, seven_dof_urdf
 
+from _common import SCENE, machine, median_time, seven_dof_urdf
 from redundant_mbd import (
     Arm,
     BernsteinBasis,

@@ -20,8 +20,8 @@ import tempfile
 import time
 
 import numpy as np
-from _common import ROOT, SCENE, machine, median_time
 
+from _common import ROOT, SCENE, machine, median_time
 from redundant_mbd import (
     MBDSettings,
     Scene,
