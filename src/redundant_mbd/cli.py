@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -34,11 +34,11 @@ EXIT_OK, EXIT_MISSED, EXIT_INPUT = 0, 1, 2
 
 #: Budget of ``--fast``: the smallest steps x samples whose mean t_f over the fan-blade scene's eight
 #: starts stayed within 1 % of 200 x 256 (``benchmarks/solve_speed.py --only quality``).
-FAST_PRESET = {"steps": 50, "samples": 32}
+FAST_PRESET: dict[str, Any] = {"steps": 50, "samples": 32}
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2 (argparse's default too)
+    def error(self, message: str) -> NoReturn:  # one line, exit 2 (argparse's default too)
         self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
 
 
@@ -233,6 +233,7 @@ def _solve(args: argparse.Namespace) -> int:
     settings = _settings(args, scene)
     seed = scene.seed if args.seed is None else args.seed
     all_starts = scene.starts
+    starts: list[tuple[int | None, Any]]
     if args.all_starts:
         starts = list(enumerate(all_starts))
     elif args.tool_angle is not None:
@@ -281,18 +282,18 @@ def _solve(args: argparse.Namespace) -> int:
         if planar:
             doc["initial"]["elbow"] = guess.elbow
         else:
-            doc["tool_rpy"] = [float(v) for v in phi]  # type: ignore[union-attr]
+            doc["tool_rpy"] = [float(v) for v in phi]
         write_json_atomic(doc, out)
         rows.append((_start_label(phi), result, out))
     print(_table(rows, problem.tolerance))
     return EXIT_OK if all(r.feasible for _, r, _ in rows) else EXIT_MISSED
 
 
-def _start_label(start: object) -> str:
+def _start_label(start: Any) -> str:
     """A start's label in the table: the tool angle, or the tool orientation (rpy)."""
     if np.ndim(start) == 0:
-        return f"{float(start):.2f}"  # type: ignore[arg-type]
-    return "(" + ",".join(f"{float(v):.2f}" for v in start) + ")"  # type: ignore[union-attr]
+        return f"{float(start):.2f}"
+    return "(" + ",".join(f"{float(v):.2f}" for v in start) + ")"
 
 
 def _table(rows: list[tuple[str, MBDResult, Path]], tolerance: float) -> str:

@@ -106,11 +106,11 @@ if AVAILABLE:
         return sin, cos
 
     @overload(_sincos, inline="always")
-    def _sincos_overload(x):  # type: ignore[no-untyped-def]
+    def _sincos_overload(x):
         """Branch-free sin/cos, so that loops over them vectorise; float32 or float64."""
         if isinstance(x, types.Float) and x.bitwidth == 32:
 
-            def impl32(x):  # type: ignore[no-untyped-def]
+            def impl32(x):
                 k = np.floor(x * _INV_PIO2_F + _HALF_F)
                 r = ((x - k * _DP1_F) - k * _DP2_F) - k * _DP3_F
                 z = r * r
@@ -120,7 +120,7 @@ if AVAILABLE:
 
             return impl32
 
-        def impl64(x):  # type: ignore[no-untyped-def]
+        def impl64(x):
             k = np.floor(x * _INV_PIO2 + 0.5)
             r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
             z = r * r

@@ -42,8 +42,9 @@ def _joint_axis(joint: pin.JointModel) -> tuple[np.ndarray, bool]:
     if name.endswith("Unaligned"):
         axis = np.array(joint.extract().axis, dtype=float)
     else:
-        axis = {"X": [1.0, 0.0, 0.0], "Y": [0.0, 1.0, 0.0], "Z": [0.0, 0.0, 1.0]}[name[-1]]
-        axis = np.array(axis)
+        axis = np.array(
+            {"X": [1.0, 0.0, 0.0], "Y": [0.0, 1.0, 0.0], "Z": [0.0, 0.0, 1.0]}[name[-1]]
+        )
     return axis / np.linalg.norm(axis), prismatic
 
 

@@ -366,16 +366,16 @@ def solve_mbd_batch(
         ys = center[:, None] + std * noise
         if settings.clip:
             np.clip(ys, -1.0, 1.0, out=ys)
-        thetas = to_theta(ys).reshape(-1, *shape)
+        flat = to_theta(ys).reshape(-1, *shape)
         if settings.projection:
-            thetas, ev = problem.project_evaluate(
-                thetas, settings.projection_iterations, precision=precision
+            flat, ev = problem.project_evaluate(
+                flat, settings.projection_iterations, precision=precision
             )
-            thetas = thetas.reshape(n_starts, n_samples, *shape)
+            thetas = flat.reshape(n_starts, n_samples, *shape)
             ys = to_y(thetas)
         else:
-            ev = problem.evaluate(thetas, precision)
-            thetas = thetas.reshape(n_starts, n_samples, *shape)
+            ev = problem.evaluate(flat, precision)
+            thetas = flat.reshape(n_starts, n_samples, *shape)
         v_s = ev.speed_bound.reshape(n_starts, n_samples)
         e_s = ev.max_error.reshape(n_starts, n_samples)
         p_s = ev.position_violation.reshape(n_starts, n_samples)

@@ -123,7 +123,7 @@ class MinTimeProblem:
         self.precision = _check_precision(precision)
         self._kernels: dict[str, object] = {}
 
-    def _fast(self, precision: str | None):  # type: ignore[no-untyped-def]
+    def _fast(self, precision: str | None):
         """The compiled kernels in ``precision`` (None: the problem's), or None for NumPy."""
         if self.backend != "numba":
             return None

@@ -160,7 +160,8 @@ def check_against_problem(doc: dict[str, Any], problem: MinTimeProblem, file: st
     expected = [(j.arm, j.name) for j in problem.dual_arm.joints]
     if joints != expected:
         raise ResultError(f"{file}: joints {joints} do not match the scene's {expected}")
-    if doc["basis"].get("kind") != problem.basis.kind or list(
-        doc["basis"].get("powers", [])
-    ) != list(problem.basis.to_dict().get("powers", [])):
+    expected_basis = problem.basis.to_dict()
+    if doc["basis"].get("kind") != expected_basis["kind"] or doc["basis"].get(
+        "powers"
+    ) != expected_basis.get("powers"):
         raise ResultError(f"{file}: basis {doc['basis']} does not match the scene's")

@@ -74,7 +74,9 @@ def resolve_urdf(spec: str, base_dir: Path) -> tuple[Path, tuple[str, ...]]:
     return (base_dir / spec).resolve(), ()
 
 
-def placement_from_xyz_rpy(xyz: Sequence[float], rpy: Sequence[float]) -> pin.SE3:
+def placement_from_xyz_rpy(
+    xyz: Sequence[float] | np.ndarray, rpy: Sequence[float] | np.ndarray
+) -> pin.SE3:
     """An SE(3) placement from a translation (m) and roll-pitch-yaw angles (rad), URDF convention.
 
     Args:
@@ -100,7 +102,7 @@ def _limit_vector(
         )
     bad = ~np.isfinite(arr) | (arr <= 0.0)
     if bad.any():
-        names = [joint_names[i] for i in np.flatnonzero(bad)]
+        names = [joint_names[int(i)] for i in np.flatnonzero(bad)]
         raise LimitsError(
             f"{source}: {what} must be finite and > 0, got {arr.tolist()} (joints {names})"
         )

@@ -42,7 +42,7 @@ class Trajectory:
         return MonomialBasis(self.theta.shape[1] - 1)
 
     @classmethod
-    def from_result(cls, doc: dict) -> Trajectory:  # type: ignore[type-arg]
+    def from_result(cls, doc: dict) -> Trajectory:
         """From a result document (see :func:`redundant_mbd.results.read_result`)."""
         joints = tuple(JointRef(j["arm"], j["name"]) for j in doc["joints"])
         return cls(np.asarray(doc["theta"], dtype=float), float(doc["t_f"]), joints)

@@ -125,7 +125,12 @@ def inspect_urdf(path: str | Path) -> URDFInfo:
         raise URDFError(f"{path}: cannot parse URDF ({type(exc).__name__}: {detail})") from exc
 
     errors: list[str] = []
-    urdf.validate(validation_fn=lambda errs: errors.extend(str(e) for e in errs) or not errs)
+
+    def collect(errs: list[object]) -> bool:
+        errors.extend(str(e) for e in errs)
+        return not errs
+
+    urdf.validate(validation_fn=collect)
     if errors:
         raise URDFError(f"{path}: invalid URDF: {'; '.join(errors)}")
 

@@ -13,7 +13,7 @@ from ..problem import MinTimeProblem
 from ..trajectory import Trajectory
 
 
-def _pyplot():  # type: ignore[no-untyped-def]
+def _pyplot():
     try:
         import matplotlib
     except ImportError:
