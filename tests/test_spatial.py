@@ -8,7 +8,7 @@ import pytest
 
 from conftest import ROOT
 from redundant_mbd import Arm, MBDSettings, Scene, UnsupportedModelError, URDFError, solve_mbd
-from redundant_mbd.initial_guess import numerical_ik, tool_path_in_world
+from redundant_mbd.initial_guess import _tool_rotations, numerical_ik, tool_path_in_world
 from redundant_mbd.robot import example_robot_data_dir, resolve_urdf
 
 
@@ -79,15 +79,105 @@ def test_two_ur5_initial_guess_and_reduced_solve():
     scene = Scene.load(ROOT / "robots" / "two_ur5_helix.toml")
     problem = scene.problem
     guess = scene.initial_guess(scene.starts[0])
-    # The IK reaches every path point with the start's orientation (the guess's only error is
-    # the basis fit).
+    # The IK reaches every path point with the target orientation (the start's, turned onto the
+    # path's normals); the guess's only error is the basis fit.
     world = tool_path_in_world(problem, guess.q_workpiece)
-    rotation = pin.rpy.rpyToMatrix(np.array(scene.starts[0]))
+    rotations = _tool_rotations(problem, guess.q_workpiece, np.array(scene.starts[0]))
     for i in range(0, problem.n_points, 7):
         placement = problem.dual_arm.tool.tcp_placement(guess.q_ik[i])
         assert np.linalg.norm(placement.translation - world[i]) < 1e-6
-        assert np.linalg.norm(pin.log3(placement.rotation.T @ rotation)) < 1e-6
+        assert np.linalg.norm(pin.log3(placement.rotation.T @ rotations[i])) < 1e-6
     assert guess.max_error < 1e-4
     result = solve_mbd(problem, guess.theta0, MBDSettings(steps=30, samples=64, spread=0.03), rng=0)
     assert result.feasible and result.max_error <= problem.tolerance
     assert result.duration < guess.duration
+
+
+def _orientation_problem(spatial_urdf, axis="z", tol=0.1):
+    """A reachable 3D path with the directions of the tool's z axis along a smooth trajectory."""
+    from conftest import make_spatial_dual
+    from redundant_mbd import BernsteinBasis, CartesianPath, MinTimeProblem, MonomialBasis
+
+    dual = make_spatial_dual(spatial_urdf)
+    change = BernsteinBasis(9).change_to(MonomialBasis(9))
+    rng = np.random.default_rng(3)
+    mid = 0.5 * (dual.lower + dual.upper)
+    theta = (mid[:, None] + np.cumsum(rng.normal(scale=0.1, size=(8, 10)), 1)) @ change.T
+    s = np.linspace(0, 1, 40)
+    q = (theta @ MonomialBasis(9).evaluate(s).T).T
+    pts = dual.chain.relative_position(q)
+    normals = np.array([dual.relative_placement(qi).rotation[:, 2] for qi in q])
+    path = CartesianPath(pts, normals=normals)
+    return MinTimeProblem(dual, path, 0.01, tool_axis=axis, angle_tolerance=tol), theta
+
+
+def test_angle_errors_hand_made(spatial_urdf):
+    problem, theta = _orientation_problem(spatial_urdf)
+    # On the trajectory that generated the directions: zero angle everywhere.
+    np.testing.assert_allclose(problem.angle_errors(theta), 0.0, atol=1e-6)
+    # The opposite axis is at pi everywhere; an orthogonal axis at pi / 2.
+    flipped, _ = _orientation_problem(spatial_urdf, axis="-z")
+    np.testing.assert_allclose(flipped.angle_errors(theta), np.pi, atol=1e-6)
+    side, _ = _orientation_problem(spatial_urdf, axis="x")
+    np.testing.assert_allclose(side.angle_errors(theta), np.pi / 2, atol=1e-9)
+    # Rotating the last tool joint (about an axis tilted from z) changes the angle, and the
+    # batched kernels agree with the reference.
+    from redundant_mbd import MinTimeProblem
+
+    ref = MinTimeProblem(
+        problem.dual_arm, problem.path, 0.01, backend="numpy", tool_axis="z", angle_tolerance=0.1
+    )
+    moved = np.stack([theta, theta.copy(), theta.copy()])
+    moved[1, 7, -1] += 0.2
+    moved[2, 7, -1] -= 0.4
+    expected = ref.max_angle_error(moved)
+    assert expected[0] < 1e-6 < expected[1] < expected[2]
+    for precision, atol in (("float64", 1e-7), ("float32", 1e-3)):
+        got = problem.evaluate(moved, precision).max_angle_error
+        np.testing.assert_allclose(got, expected, atol=atol)
+    ver = ref.verify(moved[2])
+    assert ver.max_angle_error == pytest.approx(expected[2]) and not ver.feasible
+
+
+def test_orientation_inputs(spatial_urdf, tmp_path):
+    from redundant_mbd import CartesianPath, InputError, MinTimeProblem, PathError
+
+    bad = tmp_path / "zero_normal.csv"
+    bad.write_text("x,y,z,nx,ny,nz\n0,0,0,1,0,0\n1,0,0,0,0,0\n")
+    with pytest.raises(PathError, match="point 1 has a normal of zero length"):
+        CartesianPath.from_csv(bad)
+    cols = tmp_path / "cols.csv"
+    cols.write_text("x,y,z,nx\n0,0,0,1\n1,0,0,1\n")
+    with pytest.raises(PathError, match="header"):
+        CartesianPath.from_csv(cols)
+    problem, _ = _orientation_problem(spatial_urdf)
+    with pytest.raises(InputError, match="angle_tolerance goes with a path that has normals"):
+        MinTimeProblem(problem.dual_arm, problem.path, 0.01)
+    with pytest.raises(InputError, match="tool_axis must be one of"):
+        MinTimeProblem(problem.dual_arm, problem.path, 0.01, tool_axis="w", angle_tolerance=0.1)
+
+
+@needs_erd
+def test_two_ur5_orientation_task_solve():
+    scene = Scene.load(ROOT / "robots" / "two_ur5_helix.toml")
+    problem = scene.problem
+    assert problem.angle_tolerance == pytest.approx(0.05)
+    guess = scene.initial_guess(scene.starts[0])
+    assert problem.verify(guess.theta0).max_angle_error < 1e-4  # IK puts the axis on the normals
+    result = solve_mbd(problem, guess.theta0, MBDSettings(steps=20, samples=64, spread=0.03), rng=0)
+    ver = problem.verify(result.theta)
+    assert result.feasible and ver.max_angle_error <= 0.05 and ver.max_error <= problem.tolerance
+    assert result.duration < guess.duration
+    assert "angle_weight" in result.history
+
+
+@needs_erd
+def test_panda_ur5_scene_solves_within_both_tolerances():
+    scene = Scene.load(ROOT / "robots" / "panda_ur5_helix.toml")
+    problem = scene.problem
+    assert problem.dual_arm.tool.n_joints == 7  # fingers locked
+    guess = scene.initial_guess(scene.starts[0])
+    assert problem.verify(guess.theta0).feasible
+    result = solve_mbd(problem, guess.theta0, MBDSettings(steps=20, samples=64, spread=0.03), rng=0)
+    assert result.feasible and result.duration < guess.duration
+    assert result.verification.max_angle_error <= problem.angle_tolerance

@@ -298,16 +298,21 @@ def _start_label(start: Any) -> str:
 
 def _table(rows: list[tuple[str, MBDResult, Path]], tolerance: float) -> str:
     width = max(9, *(len(label) for label, _, _ in rows))
+    angles = rows[0][1].verification.angle_tolerance is not None  # an orientation task
+    start = "phi (rad)" if width == 9 else "tool rpy (rad)"
     header = (
-        f"{'phi (rad)' if width == 9 else 'tool rpy (rad)':>{width}}  {'initial t_f (s)':>15}  {'optimized t_f (s)':>17}  "
-        f"{'max error (mm)':>14}  {'feasible':>8}  {'runtime (s)':>11}  result"
+        f"{start:>{width}}  {'initial t_f (s)':>15}  {'optimized t_f (s)':>17}  "
+        f"{'max error (mm)':>14}  "
+        + (f"{'max angle (deg)':>15}  " if angles else "")
+        + f"{'feasible':>8}  {'runtime (s)':>11}  result"
     )
     lines = [header, "-" * len(header)]
     for label, r, out in rows:
+        angle = f"{np.degrees(r.verification.max_angle_error):15.2f}  " if angles else ""
         lines.append(
             f"{label:>{width}}  {r.initial_duration:15.3f}  {r.duration:17.3f}  "
-            f"{1e3 * r.max_error:14.2f}  {'yes' if r.feasible else 'NO':>8}  {r.runtime_s:11.2f}  "
-            f"{out}"
+            f"{1e3 * r.max_error:14.2f}  {angle}{'yes' if r.feasible else 'NO':>8}  "
+            f"{r.runtime_s:11.2f}  {out}"
         )
     if len(rows) > 1:
         init = np.array([r.initial_duration for _, r, _ in rows])
@@ -317,11 +322,13 @@ def _table(rows: list[tuple[str, MBDResult, Path]], tolerance: float) -> str:
         lines.append("-" * len(header))
         lines.append(
             f"{'Avg':>{width}}  {init.mean():15.3f}  {opt.mean():17.3f}  {err.mean():14.2f}  "
-            f"{sum(r.feasible for _, r, _ in rows):>4}/{len(rows):<3}  {rt.mean():11.2f}"
+            + (" " * 17 if angles else "")
+            + f"{sum(r.feasible for _, r, _ in rows):>4}/{len(rows):<3}  {rt.mean():11.2f}"
         )
         lines.append(
             f"{'Std':>{width}}  {init.std():15.3f}  {opt.std():17.3f}  {err.std():14.2f}  "
-            f"{'':>8}  {rt.std():11.2f}"
+            + (" " * 17 if angles else "")
+            + f"{'':>8}  {rt.std():11.2f}"
         )
         lines.append(
             f"mean t_f reduction: {100 * (1 - opt.mean() / init.mean()):.1f} % "

@@ -308,6 +308,8 @@ if AVAILABLE:
         bt2,
         fit,
         desired_t,
+        normals_t,
+        axis,
         lim,
         iterations,
         damping,
@@ -335,8 +337,11 @@ if AVAILABLE:
                 1/acceleration lower, (6, n).
             iterations: Gauss-Newton iterations (0: evaluate only).
             damping: Damping of the min-norm solve.
+            normals_t: Path directions, (3, N) (ignored when ``axis`` is all zeros).
+            axis: The tool axis in the tool TCP frame, (3,), or zeros (no orientation task).
             nb, rb, ...: Workpiece joint count and the two chains' arrays (:func:`chain_arrays`).
-            out: (3, S) output: V, E and the position-limit violation of each candidate.
+            out: (4, S) output: V, E, the position-limit violation and the largest angle between
+                the tool axis and the path direction (0 without orientation task).
         """
         _, n_joints, d = ctrl.shape
         m, n_points = desired_t.shape
@@ -348,7 +353,8 @@ if AVAILABLE:
         rb = rb.copy()
         ra = ra.copy()
         local = ctrl[first:last].copy()
-        values = np.empty((3, last - first))
+        values = np.empty((4, last - first))
+        use_axis = axis[0] != 0 or axis[1] != 0 or axis[2] != 0
         q = np.empty((n_joints, n_points), dt)
         dd = np.empty(n_points, dt)
         rot_b = np.empty((3, 3, n_points), dt)
@@ -386,6 +392,25 @@ if AVAILABLE:
                 for i in range(n_points):
                     dd[i] += err[a, i] * err[a, i]
             values[1, s] = np.sqrt(_max_inplace(dd))
+            if use_axis:  # cos of the angle between R_B^T R_A axis and the path direction
+                a0, a1, a2 = axis[0], axis[1], axis[2]
+                for i in range(n_points):
+                    w0 = rot_a[0, 0, i] * a0 + rot_a[0, 1, i] * a1 + rot_a[0, 2, i] * a2
+                    w1 = rot_a[1, 0, i] * a0 + rot_a[1, 1, i] * a1 + rot_a[1, 2, i] * a2
+                    w2 = rot_a[2, 0, i] * a0 + rot_a[2, 1, i] * a1 + rot_a[2, 2, i] * a2
+                    cos = (
+                        (rot_b[0, 0, i] * w0 + rot_b[1, 0, i] * w1 + rot_b[2, 0, i] * w2)
+                        * normals_t[0, i]
+                        + (rot_b[0, 1, i] * w0 + rot_b[1, 1, i] * w1 + rot_b[2, 1, i] * w2)
+                        * normals_t[1, i]
+                        + (rot_b[0, 2, i] * w0 + rot_b[1, 2, i] * w1 + rot_b[2, 2, i] * w2)
+                        * normals_t[2, i]
+                    )
+                    dd[i] = -cos
+                worst = -_max_inplace(dd)
+                values[3, s] = np.arccos(min(1.0, max(-1.0, worst)))
+            else:
+                values[3, s] = 0.0
             for i in range(n_points):
                 acc_v[i] = 0
                 acc_p[i] = 0
@@ -434,6 +459,8 @@ class FastChain:
         limits: Rows lower, upper, velocity upper, velocity lower, acceleration upper,
             acceleration lower; shape (6, n).
         precision: ``"float64"`` or ``"float32"`` arithmetic in the kernels.
+        normals: Path directions (N, 3) of an orientation task, or None.
+        tool_axis: Tool axis (3,) in the tool TCP frame that must follow ``normals``.
     """
 
     def __init__(
@@ -445,6 +472,8 @@ class FastChain:
         desired: np.ndarray,
         limits: np.ndarray,
         precision: str = "float64",
+        normals: np.ndarray | None = None,
+        tool_axis: np.ndarray | None = None,
     ) -> None:
         if not AVAILABLE:
             raise ImportError("numba is not installed: use backend='numpy'")
@@ -464,6 +493,13 @@ class FastChain:
         self.bt = [np.ascontiguousarray(r.T, dtype=self.dtype) for r in rows]
         self.fit = np.ascontiguousarray(np.linalg.pinv(rows[0]), dtype=self.dtype)
         self.desired_t = np.ascontiguousarray(desired.T, dtype=self.dtype)
+        n_points = desired.shape[0]
+        if normals is None or tool_axis is None:
+            self.normals_t = np.zeros((3, n_points), dtype=self.dtype)
+            self.axis = np.zeros(3, dtype=self.dtype)
+        else:
+            self.normals_t = np.ascontiguousarray(normals.T, dtype=self.dtype)
+            self.axis = np.ascontiguousarray(tool_axis, dtype=self.dtype)
         lim = np.array(limits, dtype=np.float64)
         lim[2:] = 1.0 / lim[2:]  # the kernel multiplies by inverse limits
         self.limits = np.ascontiguousarray(lim, dtype=self.dtype)
@@ -480,7 +516,7 @@ class FastChain:
 
         Returns:
             ``(theta_out, values)``: projected coefficients (float64, S x n x d) and ``[V, E,
-            position violation]`` (3, S). Non-finite samples come back unchanged with NaN values.
+            position violation, angle error]`` (4, S). Non-finite samples come back unchanged with NaN values.
         """
         theta = np.asarray(theta, dtype=np.float64)
         finite = np.isfinite(theta).all(axis=(1, 2))
@@ -493,7 +529,7 @@ class FastChain:
         ctrl = np.ascontiguousarray(theta @ self.to_control.T, dtype=self.dtype)
         ctrl_out = ctrl.copy()
         n = ctrl.shape[0]
-        values = np.empty((3, n))
+        values = np.empty((4, n))
         b0, b1, b2 = self.bt
         args = (
             b0,
@@ -501,6 +537,8 @@ class FastChain:
             b2,
             self.fit,
             self.desired_t,
+            self.normals_t,
+            self.axis,
             self.limits,
             iterations,
             self.dtype(damping),
@@ -526,7 +564,7 @@ class FastChain:
         return theta_out, values
 
     def evaluate(self, theta: np.ndarray) -> np.ndarray:
-        """``[V, E, position violation]`` of a batch ``theta`` (S, n, d) -> (3, S), float64."""
+        """``[V, E, position violation, angle error]`` of a batch ``theta`` (S, n, d) -> (4, S)."""
         return self.project_evaluate(theta, 0, 0.0)[1]
 
 

@@ -275,6 +275,7 @@ def numerical_ik(
     tolerance: float = 1e-7,
     max_iterations: int = 300,
     damping: float = 1e-6,
+    axis: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """Damped least-squares (Levenberg-Marquardt) IK of the TCP on Pinocchio, within joint limits.
 
@@ -283,6 +284,9 @@ def numerical_ik(
         target: Desired TCP placement in the world.
         q_start: Starting configuration, shape (n_joints,).
         position_only: Only the TCP position is constrained (orientation free).
+        axis: If given (unit, TCP frame), only the TCP position and the direction of this axis
+            are constrained: the axis must point along the target's ``axis`` direction, the
+            rotation about it is free (5-DoF task).
         tolerance: Stop when the error norm (m and rad) is below this.
         max_iterations: Iteration cap.
         damping: Levenberg-Marquardt damping.
@@ -297,7 +301,16 @@ def numerical_ik(
     for _ in range(max_iterations):
         pin.framesForwardKinematics(model, data, q)
         current = data.oMf[arm.tcp_frame_id]
-        if position_only:
+        if axis is not None:
+            jac6 = pin.computeFrameJacobian(
+                model, data, q, arm.tcp_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            )
+            w = current.rotation @ axis
+            d = target_base.rotation @ axis
+            # residual r = [p - p_t; w x d] with dr/dq = [J_lin; [d]x [w]x J_ang]; step on -r
+            err = np.concatenate([target_base.translation - current.translation, np.cross(d, w)])
+            jac = np.vstack([jac6[:3], pin.skew(d) @ pin.skew(w) @ jac6[3:]])
+        elif position_only:
             err = current.rotation.T @ (target_base.translation - current.translation)
             jac = pin.computeFrameJacobian(
                 model, data, q, arm.tcp_frame_id, pin.ReferenceFrame.LOCAL
@@ -344,6 +357,43 @@ def hold_workpiece_numerical(
     return best
 
 
+def _min_rotation(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector ``u`` to unit vector ``v``."""
+    axis = np.cross(u, v)
+    sin, cos = np.linalg.norm(axis), float(u @ v)
+    if sin < 1e-12:
+        if cos > 0:
+            return np.eye(3)
+        perp = np.cross(u, [1.0, 0.0, 0.0])
+        if np.linalg.norm(perp) < 1e-6:
+            perp = np.cross(u, [0.0, 1.0, 0.0])
+        return np.asarray(pin.exp3(np.pi * perp / np.linalg.norm(perp)))
+    return np.asarray(pin.exp3(axis / sin * np.arctan2(sin, cos)))
+
+
+def _tool_rotations(
+    problem: MinTimeProblem, q_work: np.ndarray, tool_rpy: np.ndarray
+) -> np.ndarray:
+    """Tool TCP orientation (world) at every path point, shape (N, 3, 3).
+
+    Without normals: the constant ``tool_rpy``. With normals: ``tool_rpy`` turned by the smallest
+    rotation that puts the tool axis on the first point's direction, then carried from point to
+    point by the smallest rotations that follow the directions (no twist about the axis).
+    """
+    rotation = placement_from_xyz_rpy((0.0, 0.0, 0.0), tool_rpy).rotation
+    n = problem.n_points
+    if problem.normals is None:
+        return np.broadcast_to(rotation, (n, 3, 3))
+    oMb = problem.dual_arm.workpiece.tcp_placement(q_work)
+    directions = problem.normals @ oMb.rotation.T  # world directions, (N, 3)
+    out = np.empty((n, 3, 3))
+    current = rotation
+    for i in range(n):
+        current = _min_rotation(current @ problem.tool_axis, directions[i]) @ current
+        out[i] = current
+    return out
+
+
 def initial_guess_numerical(
     problem: MinTimeProblem,
     tool_rpy: np.ndarray,
@@ -354,7 +404,9 @@ def initial_guess_numerical(
 ) -> InitialGuess:
     """theta0 for spatial arms: the workpiece arm holds the part still (numerical IK), the tool arm
     follows the path point to point by warm-started numerical IK with a constant TCP orientation
-    ``tool_rpy`` (world frame), then the basis fit.
+    ``tool_rpy`` (world frame) — or, when the path has normals, the orientation that puts the tool
+    axis on each point's direction with the least rotation from the previous point — then the
+    basis fit.
 
     Raises:
         IKError: The holding pose or a path point cannot be reached (the message names the path
@@ -364,11 +416,11 @@ def initial_guess_numerical(
     dual = problem.dual_arm
     q_work = hold_workpiece_numerical(dual.workpiece, workpiece_tcp_xyz, workpiece_tcp_rpy, rng)
     world = tool_path_in_world(problem, q_work)
-    rotation = placement_from_xyz_rpy((0.0, 0.0, 0.0), tool_rpy).rotation
+    rotations = _tool_rotations(problem, q_work, np.asarray(tool_rpy, dtype=float))
     tool = dual.tool
     mid = 0.5 * (tool.lower + tool.upper)
     # First point: several seeds, the solution nearest mid-range; then warm starts along the path.
-    first = pin.SE3(rotation, world[0])
+    first = pin.SE3(rotations[0], world[0])
     starts = [mid] + [rng.uniform(tool.lower, tool.upper) for _ in range(tries - 1)]
     solutions = [numerical_ik(tool, first, s) for s in starts]
     good = [q for q, res in solutions if res < 1e-6]
@@ -381,8 +433,10 @@ def initial_guess_numerical(
         )
     q = min(good, key=lambda x: float(np.linalg.norm(x - mid)))
     q_tool = np.empty((problem.n_points, tool.n_joints))
+    # With normals only the tool axis is prescribed: the rotation about it stays free (5-DoF IK).
+    axis = problem.tool_axis if problem.normals is not None else None
     for i in range(problem.n_points):
-        q, res = numerical_ik(tool, pin.SE3(rotation, world[i]), q)
+        q, res = numerical_ik(tool, pin.SE3(rotations[i], world[i]), q, axis=axis)
         if res > 1e-6:
             raise IKError(
                 f"path point {i} is out of reach of the tool arm with tool_rpy {_fmt(tool_rpy)} "

@@ -169,6 +169,15 @@ class DualChain:
         diff = pos_a - pos_b
         return np.einsum("jim,jm->im", rot_b, diff)
 
+    def relative_axis_cm(self, q: np.ndarray, axis: np.ndarray) -> np.ndarray:
+        """The tool TCP frame's ``axis`` (3,) in the workpiece TCP frame, component-major:
+        ``q`` (n_joints, M) -> (3, M), unit vectors ``R_B^T R_A axis``."""
+        nb = self.n_workpiece
+        rot_b, _, _ = self.workpiece.forward(q[:nb])
+        rot_a, _, _ = self.tool.forward(q[nb:])
+        world = np.einsum("ijm,j->im", rot_a, axis)
+        return np.einsum("jim,jm->im", rot_b, world)
+
     def relative_position_jacobian_cm(
         self, q: np.ndarray, tool_only: bool = False
     ) -> tuple[np.ndarray, np.ndarray]:

@@ -41,6 +41,8 @@ RngLike = np.random.Generator | int | None
 #: Tolerance margin (m) a float32-scored sample needs to count as feasible (float32 E is within
 #: about 1e-6 m of float64 on the shipped scene; see tests/test_fast.py).
 FLOAT32_MARGIN = 1e-5
+#: The same for the angle of an orientation task, radians.
+FLOAT32_ANGLE_MARGIN = 1e-4
 
 
 @dataclass(frozen=True)
@@ -327,25 +329,32 @@ def solve_mbd_batch(
 
     margin = FLOAT32_MARGIN if precision == "float32" else 0.0
 
-    def feasible(ev: Evaluation, margin: float) -> np.ndarray:
-        return (
+    # An orientation task (tool axis vs path normals) has its own tolerance and adaptive weight.
+    angle_tol = problem.angle_tolerance
+    angle_margin = FLOAT32_ANGLE_MARGIN if precision == "float32" else 0.0
+
+    def feasible(ev: Evaluation, margin: float, angle_margin: float = angle_margin) -> np.ndarray:
+        ok = (
             np.isfinite(ev.speed_bound)
             & (ev.max_error <= tol - margin)
             & (ev.position_violation <= POSITION_LIMIT_SLACK)
         )
+        if angle_tol is not None:
+            ok &= np.asarray(ev.max_angle_error) <= angle_tol - angle_margin
+        return ok
 
     # theta0 with the float64 NumPy reference (one trajectory each)
     initial_ev = [problem.evaluate(t0) for t0 in theta0]
     initial = Evaluation(
         *(
             np.array([getattr(e, f) for e in initial_ev])
-            for f in ("speed_bound", "max_error", "position_violation")
+            for f in ("speed_bound", "max_error", "position_violation", "max_angle_error")
         )
     )
     v0 = initial.speed_bound
     v_scale = np.where(v0 > 0, v0, 1.0)
     best_theta = theta0.copy()
-    best_v = np.where(settings.elitism & feasible(initial, 0.0), v0, np.inf)
+    best_v = np.where(settings.elitism & feasible(initial, 0.0, 0.0), v0, np.inf)
 
     alphas, abar = _schedule(settings)
     if settings.init == "zeros":
@@ -353,8 +362,11 @@ def solve_mbd_batch(
     else:
         y = np.stack([r.standard_normal(shape) for r in rngs])
     lam = np.full(n_starts, float(settings.penalty_weight))
+    mu = np.full(n_starts, float(settings.penalty_weight))  # weight of the angle constraint
     n_invalid = np.zeros(n_starts, dtype=int)
     keys = ("duration", "max_error", "penalty_weight", "best_duration", "n_feasible")
+    if angle_tol is not None:
+        keys += ("max_angle_error", "angle_weight")
     hist: list[dict[str, list[float]]] = [{k: [] for k in keys} for _ in range(n_starts)]
     for step, t in enumerate(range(settings.steps, 0, -1)):
         if settings.noise == "paper":
@@ -379,10 +391,15 @@ def solve_mbd_batch(
         v_s = ev.speed_bound.reshape(n_starts, n_samples)
         e_s = ev.max_error.reshape(n_starts, n_samples)
         p_s = ev.position_violation.reshape(n_starts, n_samples)
-        finite = np.isfinite(v_s) & np.isfinite(e_s)
+        a_s = np.broadcast_to(ev.max_angle_error, (n_starts * n_samples,)).reshape(
+            n_starts, n_samples
+        )
+        finite = np.isfinite(v_s) & np.isfinite(e_s) & np.isfinite(a_s)
         n_invalid += (~finite).sum(axis=1)
         valid = finite & (p_s <= POSITION_LIMIT_SLACK)
         feas = valid & (e_s <= tol - margin)
+        if angle_tol is not None:
+            feas &= a_s <= angle_tol - angle_margin
 
         y_bar = center.copy()  # a start with nothing usable keeps its (rescaled) state
         for k in range(n_starts):
@@ -391,7 +408,10 @@ def solve_mbd_batch(
                 if v_s[k, i] < best_v[k]:
                     best_theta[k], best_v[k] = thetas[k, i], v_s[k, i]
             if valid[k].any():
-                c = -(v_s[k, valid[k]] / v_scale[k] + lam[k] * (e_s[k, valid[k]] / tol - 1.0))
+                cost = v_s[k, valid[k]] / v_scale[k] + lam[k] * (e_s[k, valid[k]] / tol - 1.0)
+                if angle_tol is not None:
+                    cost = cost + mu[k] * (a_s[k, valid[k]] / angle_tol - 1.0)
+                c = -cost
                 spread_c = c.std()
                 if spread_c > COST_STD_FLOOR:
                     z = (c - c.mean()) / (spread_c * settings.temperature)
@@ -409,6 +429,9 @@ def solve_mbd_batch(
             lam = np.maximum(0.0, lam + settings.dual_step * (e_it / tol - 1.0))
         else:
             lam = np.maximum(0.0, lam - settings.dual_step * (e_it - tol))
+        if angle_tol is not None:  # dual ascent on the angle constraint (both update rules)
+            a_it = np.asarray(it.max_angle_error)
+            mu = np.maximum(0.0, mu + settings.dual_step * (a_it / angle_tol - 1.0))
         better = settings.elitism & feasible(it, margin) & (it.speed_bound < best_v)
         best_theta[better] = iterate[better]
         best_v = np.where(better, it.speed_bound, best_v)
@@ -421,6 +444,9 @@ def solve_mbd_batch(
                 "best_duration": float(np.sqrt(best_v[k])),
                 "n_feasible": float(feas[k].sum()),
             }
+            if angle_tol is not None:
+                entry["max_angle_error"] = float(np.asarray(it.max_angle_error)[k])
+                entry["angle_weight"] = float(mu[k])
             for key, value in entry.items():
                 hist[k][key].append(value)
             entries.append(entry)

@@ -1,7 +1,8 @@
 """Desired Cartesian paths in the workpiece TCP frame.
 
-File format: CSV with a header row, columns ``x,y`` (planar task) or ``x,y,z`` (3D position task),
-metres, in the workpiece arm's TCP frame. Row ``i`` (0-based, header excluded) is reached at
+File format: CSV with a header row, columns ``x,y`` (planar task), ``x,y,z`` (3D position task) or
+``x,y,z,nx,ny,nz`` (3D position task plus a direction per point, e.g. the surface normal, that a
+chosen tool axis must follow within an angle tolerance), metres, in the workpiece arm's TCP frame. Row ``i`` (0-based, header excluded) is reached at
 ``s_i = i / (N - 1)``: equally spaced points make a constant path speed mean a constant Cartesian
 speed.
 """
@@ -17,7 +18,7 @@ import numpy as np
 from .exceptions import PathError
 
 #: Accepted column sets and the task dimension they define.
-COLUMN_SETS = {("x", "y"): 2, ("x", "y", "z"): 3}
+COLUMN_SETS = {("x", "y"): 2, ("x", "y", "z"): 3, ("x", "y", "z", "nx", "ny", "nz"): 3}
 
 
 @dataclass(frozen=True)
@@ -28,10 +29,13 @@ class CartesianPath:
         points: Desired positions, shape (N, m) with m = 2 (x, y) or 3 (x, y, z), metres, in the
             workpiece TCP frame.
         source: Where the points came from (used in messages).
+        normals: Optional directions per point, shape (N, 3), in the workpiece TCP frame
+            (normalised on construction; zero-length directions are an error).
     """
 
     points: np.ndarray
     source: str = "<array>"
+    normals: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=float)
@@ -50,6 +54,21 @@ class CartesianPath:
             i = int(np.flatnonzero(steps == 0.0)[0])
             raise PathError(f"{self.source}: points {i} and {i + 1} are equal (duplicate point)")
         object.__setattr__(self, "points", pts)
+        if self.normals is not None:
+            nrm = np.asarray(self.normals, dtype=float)
+            if nrm.shape != (pts.shape[0], 3) or pts.shape[1] != 3:
+                raise PathError(
+                    f"{self.source}: normals need shape ({pts.shape[0]}, 3) beside x, y, z points, "
+                    f"got {nrm.shape}"
+                )
+            if not np.all(np.isfinite(nrm)):
+                row = int(np.argwhere(~np.isfinite(nrm))[0, 0])
+                raise PathError(f"{self.source}: point {row} has a non-finite normal")
+            length = np.linalg.norm(nrm, axis=1)
+            if np.any(length < 1e-12):
+                row = int(np.flatnonzero(length < 1e-12)[0])
+                raise PathError(f"{self.source}: point {row} has a normal of zero length")
+            object.__setattr__(self, "normals", nrm / length[:, None])
 
     @property
     def n_points(self) -> int:
@@ -107,4 +126,6 @@ class CartesianPath:
                         f"{file}: line {i + 2}, column {header[j]!r}: {cell.strip()!r} is not a "
                         "number"
                     ) from None
+        if values.shape[1] == 6:
+            return cls(values[:, :3], source=str(file), normals=values[:, 3:])
         return cls(values, source=str(file))

@@ -15,6 +15,7 @@ Everything is evaluated batched, at the path points ``s_i``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,11 +36,14 @@ class Evaluation:
         max_error: ``E(theta)``, metres.
         position_violation: Largest excess over a joint position limit at the path points (rad or
             m); 0 when all limits hold.
+        max_angle_error: Largest angle between the tool axis and the path's direction (rad); 0
+            for problems without an orientation task.
     """
 
     speed_bound: np.ndarray
     max_error: np.ndarray
     position_violation: np.ndarray
+    max_angle_error: np.ndarray | float = 0.0
 
     @property
     def duration(self) -> np.ndarray:
@@ -57,7 +61,10 @@ class Verification:
         tolerance: The tolerance checked against, metres.
         position_violation: Largest excess over a position limit, rad or m (0 if none).
         worst_point: Path index of the largest Cartesian error.
-        feasible: ``E <= tolerance``, no position limit exceeded and a finite ``t_f``.
+        feasible: ``E <= tolerance``, no position limit exceeded, a finite ``t_f`` and, with an
+            orientation task, the tool axis within ``angle_tolerance`` of every path direction.
+        max_angle_error: Largest tool-axis angle error (rad); 0 without an orientation task.
+        angle_tolerance: The angle tolerance checked against (rad), or None.
     """
 
     duration: float
@@ -66,6 +73,8 @@ class Verification:
     position_violation: float
     worst_point: int
     feasible: bool
+    max_angle_error: float = 0.0
+    angle_tolerance: float | None = None
 
 
 class MinTimeProblem:
@@ -83,6 +92,10 @@ class MinTimeProblem:
         precision: Arithmetic of the compiled kernels, ``"float64"`` or ``"float32"`` (about twice
             as fast; E within about a micrometre of float64). Results are always re-verified in
             float64.
+        tool_axis: The tool TCP frame's axis that must follow the path's directions (``"x"``,
+            ``"y"``, ``"z"``, ``"-z"``, ... or a 3-vector); used when the path has normals.
+        angle_tolerance: Largest angle (rad) between that axis and the path's direction at every
+            point; required exactly when the path has normals.
     """
 
     def __init__(
@@ -93,6 +106,8 @@ class MinTimeProblem:
         basis: Basis | None = None,
         backend: str = "auto",
         precision: str = "float64",
+        tool_axis: str | Sequence[float] = "z",
+        angle_tolerance: float | None = None,
     ) -> None:
         if not np.isfinite(tolerance) or tolerance <= 0.0:
             raise InputError(f"tolerance must be a finite number > 0 (metres), got {tolerance!r}")
@@ -113,6 +128,18 @@ class MinTimeProblem:
         self.acceleration_upper = dual_arm.acceleration_limits
         self.acceleration_lower = -dual_arm.acceleration_limits
         self.desired = path.points  # (N, m)
+        self.normals = path.normals  # (N, 3) or None
+        if (path.normals is None) != (angle_tolerance is None):
+            raise InputError(
+                "an angle_tolerance goes with a path that has normals (columns nx, ny, nz), and "
+                f"only with one (path {path.source}, angle_tolerance {angle_tolerance!r})"
+            )
+        if angle_tolerance is not None and not (
+            np.isfinite(angle_tolerance) and 0 < angle_tolerance < np.pi
+        ):
+            raise InputError(f"angle_tolerance must be in (0, pi) rad, got {angle_tolerance!r}")
+        self.angle_tolerance = None if angle_tolerance is None else float(angle_tolerance)
+        self.tool_axis = _axis(tool_axis)
         if backend not in ("auto", "numba", "numpy"):
             raise InputError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
         from . import fast
@@ -152,6 +179,8 @@ class MinTimeProblem:
                 self.desired,
                 limits,
                 precision,
+                normals=self.normals,
+                tool_axis=self.tool_axis,
             )
         return self._kernels[precision]
 
@@ -244,6 +273,22 @@ class MinTimeProblem:
             return self.tracking_errors(theta).max(axis=-1)
         return self.evaluate(theta, precision).max_error
 
+    def angle_errors(self, theta: np.ndarray) -> np.ndarray:
+        """Angle between the tool axis and the path's direction at every point, shape (..., N),
+        radians (zeros without an orientation task)."""
+        q = self.joint_positions(theta)
+        lead = q.shape[:-2]
+        if self.normals is None:
+            return np.zeros((*lead, self.n_points))
+        q_cm = np.ascontiguousarray(np.moveaxis(q, -2, 0).reshape(self.n_joints, -1))
+        axis = self.chain.relative_axis_cm(q_cm, self.tool_axis).reshape(3, *lead, self.n_points)
+        cos = np.einsum("i...n,ni->...n", axis, self.normals)
+        return np.arccos(np.clip(cos, -1.0, 1.0))
+
+    def max_angle_error(self, theta: np.ndarray) -> np.ndarray:
+        """Largest tool-axis angle error over the path points (rad), shape (...)."""
+        return self.angle_errors(theta).max(axis=-1)
+
     # --- all at once ------------------------------------------------------------------------------
 
     def evaluate(self, theta: np.ndarray, precision: str | None = None) -> Evaluation:
@@ -257,12 +302,15 @@ class MinTimeProblem:
         if kernels is not None and theta.ndim > 2:
             lead = theta.shape[:-2]
             out = kernels.evaluate(theta.reshape(-1, *self.theta_shape))
-            v, e, viol = (row.reshape(lead) for row in out)
-            return Evaluation(speed_bound=v, max_error=e, position_violation=viol)
+            v, e, viol, ang = (row.reshape(lead) for row in out)
+            return Evaluation(
+                speed_bound=v, max_error=e, position_violation=viol, max_angle_error=ang
+            )
         return Evaluation(
             speed_bound=self.speed_bound(theta),
             max_error=self.max_error(theta),
             position_violation=self.position_violation(theta),
+            max_angle_error=self.max_angle_error(theta),
         )
 
     def verify(self, theta: np.ndarray) -> Verification:
@@ -280,11 +328,15 @@ class MinTimeProblem:
         v = float(self.speed_bound(theta))
         viol = float(self.position_violation(theta))
         e = float(errors.max())
+        angle = float(self.max_angle_error(theta))
+        angle_ok = self.angle_tolerance is None or angle <= self.angle_tolerance
         feasible = bool(
             np.isfinite(v)
             and np.isfinite(e)
             and e <= self.tolerance
             and viol <= POSITION_LIMIT_SLACK
+            and np.isfinite(angle)
+            and angle_ok
         )
         return Verification(
             duration=float(np.sqrt(v)),
@@ -293,6 +345,8 @@ class MinTimeProblem:
             position_violation=viol,
             worst_point=int(np.argmax(errors)),
             feasible=feasible,
+            max_angle_error=angle,
+            angle_tolerance=self.angle_tolerance,
         )
 
     def project(
@@ -356,8 +410,10 @@ class MinTimeProblem:
         if kernels is None or theta.ndim != 3:
             projected = self.project(theta, iterations, damping) if iterations else theta
             return projected, self.evaluate(projected)
-        projected, (v, e, viol) = kernels.project_evaluate(theta, iterations, damping)
-        return projected, Evaluation(speed_bound=v, max_error=e, position_violation=viol)
+        projected, (v, e, viol, ang) = kernels.project_evaluate(theta, iterations, damping)
+        return projected, Evaluation(
+            speed_bound=v, max_error=e, position_violation=viol, max_angle_error=ang
+        )
 
     def fit(self, q: np.ndarray) -> np.ndarray:
         """Least-squares coefficients of joint samples at the path points.
@@ -376,6 +432,24 @@ class MinTimeProblem:
         if not hasattr(self, "_fit_matrix"):
             self._fit_matrix = np.linalg.pinv(self.p0, rcond=1e-14)
         return self._fit_matrix
+
+
+def _axis(axis: str | Sequence[float]) -> np.ndarray:
+    """A unit axis from ``"x"``, ``"-y"``, ... or a 3-vector."""
+    if isinstance(axis, str):
+        names = {"x": 0, "y": 1, "z": 2}
+        key = axis.strip().lower()
+        sign = -1.0 if key.startswith("-") else 1.0
+        key = key.lstrip("+-")
+        if key not in names:
+            raise InputError(f"tool_axis must be one of x, y, z, -x, -y, -z, got {axis!r}")
+        out = np.zeros(3)
+        out[names[key]] = sign
+        return out
+    vec = np.asarray(axis, dtype=float)
+    if vec.shape != (3,) or not np.all(np.isfinite(vec)) or np.linalg.norm(vec) < 1e-12:
+        raise InputError(f"tool_axis must be a non-zero 3-vector, got {axis!r}")
+    return vec / np.linalg.norm(vec)
 
 
 def _check_precision(precision: str) -> str:

@@ -78,6 +78,8 @@ def result_to_dict(
         "tolerance": problem.tolerance,
         "feasible": result.feasible,
         "position_violation": result.verification.position_violation,
+        "max_angle_error": result.verification.max_angle_error,
+        "angle_tolerance": problem.angle_tolerance,
         "initial": {"t_f": result.initial_duration, "max_error": result.initial_max_error},
         "source": result.source,
         "runtime_s": result.runtime_s,
@@ -85,7 +87,10 @@ def result_to_dict(
         "n_invalid": result.n_invalid,
         "seed": seed,
         "settings": result.settings.to_dict(),
-        "history": {k: np.asarray(v).tolist() for k, v in result.history.items()},
+        "history": {
+            k: [x if np.isfinite(x) else None for x in np.asarray(v, dtype=float).tolist()]
+            for k, v in result.history.items()
+        },
         "versions": versions(),
     }
 

@@ -97,6 +97,8 @@ class Scene:
         degree: Basis degree.
         workpiece_tcp_xyz: Where B holds the part (its TCP position), metres.
         workpiece_tcp_rpy: B's TCP orientation, roll-pitch-yaw, radians.
+        tool_axis: Tool TCP axis that follows the path's normals (orientation task).
+        angle_tolerance: Angle tolerance of the orientation task, radians (paths with normals).
         tool_angles: Tool TCP angles of the starts (planar 3R arms, analytic IK), radians.
         tool_rpys: Tool TCP orientations of the starts (any arms, numerical IK), roll-pitch-yaw
             in the world frame, radians.
@@ -114,6 +116,8 @@ class Scene:
     degree: int = 9
     workpiece_tcp_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
     workpiece_tcp_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    tool_axis: str = "z"
+    angle_tolerance: float | None = None
     tool_angles: tuple[float, ...] = ()
     tool_rpys: tuple[tuple[float, float, float], ...] = ()
     ik_seed: int = 0
@@ -172,7 +176,18 @@ class Scene:
         path_file = (base / _typed(path_table["file"], "str", file, "path.file")).resolve()
 
         problem = raw.get("problem", {})
-        _known(problem, ("tolerance", "basis", "degree"), file, "problem")
+        _known(
+            problem,
+            ("tolerance", "basis", "degree", "tool_axis", "angle_tolerance"),
+            file,
+            "problem",
+        )
+        tool_axis = _typed(problem.get("tool_axis", "z"), "str", file, "problem.tool_axis")
+        angle_tolerance = None
+        if "angle_tolerance" in problem:
+            angle_tolerance = _typed(
+                problem["angle_tolerance"], "float", file, "problem.angle_tolerance"
+            )
         tolerance = _typed(
             problem.get("tolerance", DEFAULT_TOLERANCE), "float", file, "problem.tolerance"
         )
@@ -251,6 +266,8 @@ class Scene:
                 file,
                 "initial_guess.workpiece_tcp_rpy",
             ),
+            tool_axis=tool_axis,
+            angle_tolerance=angle_tolerance,
             tool_angles=angles,
             tool_rpys=rpys,
             ik_seed=ik_seed,
@@ -276,9 +293,17 @@ class Scene:
     @cached_property
     def problem(self) -> MinTimeProblem:
         """The minimum-time problem of this scene."""
-        return MinTimeProblem(
-            self.dual_arm, self.path, self.tolerance, make_basis(self.basis, self.degree)
-        )
+        try:
+            return MinTimeProblem(
+                self.dual_arm,
+                self.path,
+                self.tolerance,
+                make_basis(self.basis, self.degree),
+                tool_axis=self.tool_axis,
+                angle_tolerance=self.angle_tolerance,
+            )
+        except InputError as exc:
+            raise exc.prefixed(f"{self.file}: [problem] ") from exc
 
     @property
     def starts(self) -> tuple[float | tuple[float, float, float], ...]:
