@@ -181,3 +181,14 @@ def test_panda_ur5_scene_solves_within_both_tolerances():
     result = solve_mbd(problem, guess.theta0, MBDSettings(steps=20, samples=64, spread=0.03), rng=0)
     assert result.feasible and result.duration < guess.duration
     assert result.verification.max_angle_error <= problem.angle_tolerance
+
+
+@needs_erd
+@pytest.mark.parametrize("scene_name", ["two_ur5_helix.toml", "panda_ur5_helix.toml"])
+def test_example_pairs_chain_and_jacobian_match_pinocchio(scene_name, rng):
+    dual = Scene.load(ROOT / "robots" / scene_name).dual_arm
+    q = rng.uniform(np.maximum(dual.lower, -3), np.minimum(dual.upper, 3), size=(6, dual.n_joints))
+    pos, jac = dual.chain.relative_position_jacobian(q)
+    for k in range(len(q)):
+        np.testing.assert_allclose(pos[k], dual.relative_position(q[k]), atol=1e-12)
+        np.testing.assert_allclose(jac[k], dual.relative_jacobian(q[k])[:3], atol=1e-12)
