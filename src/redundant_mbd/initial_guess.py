@@ -182,6 +182,18 @@ def _unwrap_towards_zero(q: np.ndarray) -> np.ndarray:
     return q - 2.0 * np.pi * turns
 
 
+def fit_start(problem: MinTimeProblem, q_work: np.ndarray, q_tool: np.ndarray) -> np.ndarray:
+    """theta0 from a still workpiece arm (``q_work``, exactly constant) and the tool arm's IK at the
+    path points (``q_tool``, shape (N, n_tool)), least-squares fitted."""
+    dual = problem.dual_arm
+    q_all = np.empty((problem.n_joints, problem.n_points))
+    q_all[dual.workpiece_slice] = q_work[:, None]
+    q_all[dual.tool_slice] = q_tool.T
+    theta0 = problem.fit(q_all)
+    theta0[dual.workpiece_slice] = q_work[:, None] * problem.basis.constant()[None, :]
+    return theta0
+
+
 def tool_path_in_world(problem: MinTimeProblem, q_workpiece: np.ndarray) -> np.ndarray:
     """The desired path mapped to the world through the workpiece TCP, shape (N, 3), metres."""
     oMb = problem.dual_arm.workpiece.tcp_placement(q_workpiece)
@@ -223,12 +235,7 @@ def initial_guess(
             unreachable.append(int(np.flatnonzero(bad)[0]))
             continue
         q_tool = _unwrap_towards_zero(q_tool)
-        q_all = np.empty((problem.n_joints, problem.n_points))
-        q_all[dual.workpiece_slice] = q_work[:, None]
-        q_all[dual.tool_slice] = q_tool.T
-        theta0 = problem.fit(q_all)
-        # The workpiece arm stays still: a constant trajectory, exactly.
-        theta0[dual.workpiece_slice] = q_work[:, None] * problem.basis.constant()[None, :]
+        theta0 = fit_start(problem, q_work, q_tool)
         ev = problem.evaluate(theta0)
         if float(ev.position_violation) > 0.0:
             continue
@@ -444,11 +451,7 @@ def initial_guess_numerical(
                 index=i,
             )
         q_tool[i] = q
-    q_all = np.empty((problem.n_joints, problem.n_points))
-    q_all[dual.workpiece_slice] = q_work[:, None]
-    q_all[dual.tool_slice] = q_tool.T
-    theta0 = problem.fit(q_all)
-    theta0[dual.workpiece_slice] = q_work[:, None] * problem.basis.constant()[None, :]
+    theta0 = fit_start(problem, q_work, q_tool)
     ev = problem.evaluate(theta0)
     return InitialGuess(
         theta0=theta0,

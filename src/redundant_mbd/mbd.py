@@ -364,7 +364,13 @@ def solve_mbd_batch(
     lam = np.full(n_starts, float(settings.penalty_weight))
     mu = np.full(n_starts, float(settings.penalty_weight))  # weight of the angle constraint
     n_invalid = np.zeros(n_starts, dtype=int)
-    keys = ("duration", "max_error", "penalty_weight", "best_duration", "n_feasible")
+    keys: tuple[str, ...] = (
+        "duration",
+        "max_error",
+        "penalty_weight",
+        "best_duration",
+        "n_feasible",
+    )
     if angle_tol is not None:
         keys += ("max_angle_error", "angle_weight")
     hist: list[dict[str, list[float]]] = [{k: [] for k in keys} for _ in range(n_starts)]
