@@ -359,7 +359,8 @@ def _verify(args: argparse.Namespace) -> int:
         f"{args.result}: t_f {ver.duration:.6f} s (recorded {recorded['t_f']:.6f}), "
         f"max error {1e3 * ver.max_error:.4f} mm (recorded {1e3 * recorded['max_error']:.4f}), "
         f"position limits {'ok' if ver.position_violation <= 0 else 'VIOLATED'}, "
-        f"feasible {ver.feasible} (recorded {recorded['feasible']})"
+        f"feasible {ver.feasible} (recorded {recorded['feasible']}); on 10x the points against a "
+        f"spline of the path: {1e3 * ver.dense_max_error:.4f} mm"
     )
     agree = (
         math.isclose(ver.duration, doc["t_f"], rel_tol=1e-9, abs_tol=1e-12)

@@ -16,3 +16,9 @@ COST_STD_FLOOR = 1e-12
 
 #: Damping of the min-norm (damped least squares) correction in the projection step, in m^2.
 PROJECTION_DAMPING = 1e-8
+
+#: Condition number of the basis fit above which :meth:`MinTimeProblem.fit_matrix` warns.
+FIT_CONDITION_WARNING = 1e12
+
+#: How many times the path points the dense re-check of a result uses.
+DENSE_CHECK_FACTOR = 10

@@ -15,13 +15,20 @@ Everything is evaluated batched, at the path points ``s_i``.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from .basis import Basis, BernsteinBasis, MonomialBasis
-from .constants import DEFAULT_TOLERANCE, POSITION_LIMIT_SLACK, PROJECTION_DAMPING
+from .constants import (
+    DEFAULT_TOLERANCE,
+    DENSE_CHECK_FACTOR,
+    FIT_CONDITION_WARNING,
+    POSITION_LIMIT_SLACK,
+    PROJECTION_DAMPING,
+)
 from .dual_arm import DualArm
 from .exceptions import InputError
 from .path import CartesianPath
@@ -65,6 +72,8 @@ class Verification:
             orientation task, the tool axis within ``angle_tolerance`` of every path direction.
         max_angle_error: Largest tool-axis angle error (rad); 0 without an orientation task.
         angle_tolerance: The angle tolerance checked against (rad), or None.
+        dense_max_error: E on ten times the path points against a cubic spline of the path
+            (reported, not part of ``feasible``: the problem is defined at the path points).
     """
 
     duration: float
@@ -75,6 +84,7 @@ class Verification:
     feasible: bool
     max_angle_error: float = 0.0
     angle_tolerance: float | None = None
+    dense_max_error: float = float("nan")
 
 
 class MinTimeProblem:
@@ -347,6 +357,7 @@ class MinTimeProblem:
             feasible=feasible,
             max_angle_error=angle,
             angle_tolerance=self.angle_tolerance,
+            dense_max_error=self.dense_max_error(theta),
         )
 
     def project(
@@ -430,8 +441,31 @@ class MinTimeProblem:
     def fit_matrix(self) -> np.ndarray:
         """The pseudo-inverse ``P0^+`` of the basis rows, shape (n_coeffs, N)."""
         if not hasattr(self, "_fit_matrix"):
+            cond = float(np.linalg.cond(self.p0))
+            if cond > FIT_CONDITION_WARNING:
+                warnings.warn(
+                    f"the least-squares fit of the {self.basis!r} basis on {self.n_points} path "
+                    f"points is ill-conditioned (condition number {cond:.3g}); lower the degree",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
             self._fit_matrix = np.linalg.pinv(self.p0, rcond=1e-14)
         return self._fit_matrix
+
+    def dense_max_error(self, theta: np.ndarray, factor: int = DENSE_CHECK_FACTOR) -> float:
+        """E of one ``theta`` on ``factor`` times as many points as the path has: the desired
+        path is interpolated by a cubic spline through the path points (in ``s``), metres.
+
+        It shows what happens between the path points, where ``E`` does not look.
+        """
+        from scipy.interpolate import CubicSpline
+
+        theta = self._check_theta(theta)
+        s_dense = np.linspace(0.0, 1.0, factor * (self.n_points - 1) + 1)
+        desired = CubicSpline(self.path.s, self.desired, axis=0)(s_dense)
+        q = theta @ self.basis.evaluate(s_dense, 0).T
+        rel = self.chain.relative_position(np.ascontiguousarray(q.T))[:, : self.task_dim]
+        return float(np.sqrt(((rel - desired) ** 2).sum(axis=1)).max())
 
 
 def _axis(axis: str | Sequence[float]) -> np.ndarray:

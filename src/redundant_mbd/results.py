@@ -79,6 +79,7 @@ def result_to_dict(
         "feasible": result.feasible,
         "position_violation": result.verification.position_violation,
         "max_angle_error": result.verification.max_angle_error,
+        "dense_max_error": result.verification.dense_max_error,
         "angle_tolerance": problem.angle_tolerance,
         "initial": {"t_f": result.initial_duration, "max_error": result.initial_max_error},
         "source": result.source,
