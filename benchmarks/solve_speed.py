@@ -6,6 +6,7 @@ Sections (all by default; pick with --only):
   batch     all eight starts in one batched call
   quality   mean t_f over the eight starts for a grid of budgets (steps x samples), against 200 x 256
   memory    peak resident memory of short solves for samples x points up to 4096 x 2000
+  seeds     the --fast preset and its neighbours against 200 x 256 over three seeds
 Run: ``python benchmarks/solve_speed.py [--only single,batch]``.
 """
 
@@ -141,6 +142,25 @@ def quality(scene: Scene, steps_grid: list[int], samples_grid: list[int]) -> Non
     )
 
 
+def seeds(scene: Scene, budgets: list[tuple[int, int]], seeds: tuple[int, ...] = (0, 1, 2)) -> None:
+    theta0 = np.stack([scene.initial_guess(phi).theta0 for phi in scene.tool_angles])
+    print(f"\nmean t_f of the eight starts per seed {list(seeds)} (one batched call each)")
+    print(f"{'steps':>5} {'samples':>7} {'per seed':>28} {'mean':>7} {'median wall (s)':>15}")
+    for steps, samples in budgets:
+        tfs, walls = [], []
+        for seed in seeds:
+            t0 = time.perf_counter()
+            results = solve_mbd_batch(
+                scene.problem, theta0, MBDSettings(steps=steps, samples=samples), rng=seed
+            )
+            walls.append(time.perf_counter() - t0)
+            tfs.append(np.mean([r.duration for r in results]))
+        per_seed = " ".join(f"{v:.4f}" for v in tfs)
+        print(
+            f"{steps:5d} {samples:7d} {per_seed:>28} {np.mean(tfs):7.4f} {np.median(walls):15.2f}"
+        )
+
+
 def memory(configs: list[tuple[int, int]]) -> None:
     print("\npeak resident memory and time per step of a 3-step solve (one start), float32")
     print(
@@ -172,7 +192,7 @@ def memory(configs: list[tuple[int, int]]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", default="single,cold,batch,quality,memory")
+    parser.add_argument("--only", default="single,cold,batch,quality,memory,seeds")
     args = parser.parse_args()
     sections = set(args.only.split(","))
     print(f"machine: {machine()}")
@@ -185,6 +205,8 @@ def main() -> None:
         batch(scene)
     if "quality" in sections:
         quality(scene, [25, 50, 100, 200], [32, 64, 128, 256])
+    if "seeds" in sections:
+        seeds(scene, [(50, 32), (50, 64), (100, 64), (50, 128), (200, 256)])
     if "memory" in sections:
         memory([(256, 500), (1024, 500), (4096, 500), (1024, 2000), (4096, 2000)])
 
