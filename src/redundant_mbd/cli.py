@@ -108,6 +108,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="folder of the result files (default: ./results)",
     )
     solve.add_argument(
+        "--method",
+        choices=["mbd", "mbd-paper", "bilevel"],
+        default="mbd",
+        help="mbd (default), mbd-paper (Algorithm 1 as printed, like --paper) or bilevel "
+        "(the predecessor's primal-dual method, redundant_mbd.baselines)",
+    )
+    solve.add_argument(
         "--paper",
         action="store_true",
         help="Algorithm 1 as printed in the paper (no projection, no elitism, ...)",
@@ -195,7 +202,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _settings(args: argparse.Namespace, scene: Scene) -> MBDSettings:
-    settings = MBDSettings.paper() if args.paper else scene.solver
+    paper = args.paper or args.method == "mbd-paper"
+    settings = MBDSettings.paper() if paper else scene.solver
     if args.fast:
         settings = replace(settings, **FAST_PRESET)
     overrides = {
@@ -256,13 +264,19 @@ def _solve(args: argparse.Namespace) -> int:
     problem = scene.problem
     guesses = [(k, phi, scene.initial_guess(phi)) for k, phi in starts]  # fail fast on IK errors
     label = f"{len(starts)} starts" if len(starts) > 1 else _start_label(starts[0][1])
-    results = solve_mbd_batch(
-        problem,
-        np.stack([g.theta0 for _, _, g in guesses]),
-        settings,
-        rng=seed,
-        callback=_Progress(label, settings.steps),
-    )
+    method = "mbd-paper" if args.paper else args.method
+    if method == "bilevel":
+        from .baselines import solve_bilevel
+
+        results = [solve_bilevel(problem, g.theta0) for _, _, g in guesses]
+    else:
+        results = solve_mbd_batch(
+            problem,
+            np.stack([g.theta0 for _, _, g in guesses]),
+            settings,
+            rng=seed,
+            callback=_Progress(label, settings.steps),
+        )
     rows: list[tuple[str, MBDResult, Path]] = []
     for (k, phi, guess), result in zip(guesses, results, strict=True):
         if args.output is not None:
@@ -277,7 +291,7 @@ def _solve(args: argparse.Namespace) -> int:
             str(args.scene),
             float(phi) if planar else None,
             seed,
-            method="mbd-paper" if args.paper else "mbd",
+            method=method,
         )
         if planar:
             doc["initial"]["elbow"] = guess.elbow

@@ -1,0 +1,145 @@
+"""The bi-level primal-dual method of Fried & Paternain (arXiv 2506.03982), the predecessor of MBD.
+
+Upper level: projected (sub)gradient steps on the Lagrangian
+``L(theta, mu) = V(theta) / V0 + mu (S(theta) / budget - 1)`` with ``S = sum_i ||e_i||^2`` the
+squared 2-norm of the position errors (its smooth surrogate of the L-infinity tolerance), the
+subgradient of the active max term of ``V`` and the relative Jacobian for ``S``; dual ascent on
+``mu``. The steps are taken on Bernstein control points (well scaled; clipping them to the position
+limits is a projection that keeps the whole trajectory within the limits, by the convex hull) and
+normalised to a step length per iteration that decays as ``1 / sqrt(1 + k / decay)``. The final
+iterate is returned, re-verified like every other method, with its true L-infinity error.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..basis import BernsteinBasis
+from ..exceptions import InputError
+from ..mbd import MBDResult
+from ..problem import MinTimeProblem
+
+
+@dataclass(frozen=True)
+class BilevelSettings:
+    """Settings of :func:`solve_bilevel`.
+
+    Attributes:
+        iterations: Primal-dual iterations.
+        step: Initial step length: the largest change of a control point per iteration, rad.
+        decay: Iterations over which the step length halves (about), ``step / sqrt(1 + k / decay)``.
+        dual_step: Step of the dual ascent on ``S / budget - 1``.
+        rms_fraction: The error budget ``S <= N (rms_fraction * tolerance)^2``: the 2-norm surrogate
+            allows an RMS error of this fraction of the L-infinity tolerance.
+    """
+
+    iterations: int = 5000
+    step: float = 2e-3
+    decay: float = 300.0
+    dual_step: float = 0.5
+    rms_fraction: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.iterations <= 0 or self.step <= 0 or self.decay <= 0 or self.dual_step < 0:
+            raise InputError(f"invalid bilevel settings {self}")
+        if not 0 < self.rms_fraction <= 1:
+            raise InputError(f"rms_fraction must be in (0, 1], got {self.rms_fraction}")
+
+    def to_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+class BilevelObjective:
+    """``V``, ``S`` and their (sub)gradients with respect to Bernstein control points."""
+
+    def __init__(self, problem: MinTimeProblem) -> None:
+        self.problem = problem
+        basis = BernsteinBasis(problem.basis.degree)
+        s = problem.path.s
+        self.b0, self.b1, self.b2 = (basis.evaluate(s, k) for k in range(3))  # (N, d)
+        self.to_monomial = basis.change_to(problem.basis)  # theta = control @ C.T
+
+    def theta(self, control: np.ndarray) -> np.ndarray:
+        return control @ self.to_monomial.T
+
+    def speed_bound(self, control: np.ndarray) -> tuple[float, np.ndarray]:
+        """``V`` and a subgradient (the active max term's gradient), shape (n, d)."""
+        p = self.problem
+        d1, d2 = control @ self.b1.T, control @ self.b2.T  # (n, N)
+        vlim = np.where(d1 >= 0, p.velocity_upper[:, None], p.velocity_lower[:, None])
+        alim = np.where(d2 >= 0, p.acceleration_upper[:, None], p.acceleration_lower[:, None])
+        vel = (d1 / vlim) ** 2
+        acc = d2 / alim
+        grad = np.zeros_like(control)
+        if vel.max() >= acc.max():
+            j, i = np.unravel_index(np.argmax(vel), vel.shape)
+            grad[j] = 2.0 * d1[j, i] / vlim[j, i] ** 2 * self.b1[i]
+            return float(vel[j, i]), grad
+        j, i = np.unravel_index(np.argmax(acc), acc.shape)
+        grad[j] = self.b2[i] / alim[j, i]
+        return float(acc[j, i]), grad
+
+    def squared_error(self, control: np.ndarray) -> tuple[float, np.ndarray]:
+        """``S = sum_i ||e_i||^2`` (m^2) and its gradient, shape (n, d)."""
+        p = self.problem
+        q = control @ self.b0.T  # (n, N)
+        rel, jac = p.chain.relative_position_jacobian_cm(np.ascontiguousarray(q))
+        m = p.task_dim
+        err = p.desired.T - rel[:m]  # (m, N)
+        grad_q = -2.0 * np.einsum("ai,aji->ji", err, jac[:m])  # dS/dq_j(s_i), (n, N)
+        return float((err**2).sum()), grad_q @ self.b0
+
+
+def solve_bilevel(
+    problem: MinTimeProblem, theta0: np.ndarray, settings: BilevelSettings | None = None
+) -> MBDResult:
+    """Run the bi-level primal-dual method from ``theta0`` (shape (n_joints, n_coeffs)).
+
+    Returns an :class:`~redundant_mbd.mbd.MBDResult` (``source="iterate"``; ``settings`` holds the
+    bilevel settings) so that reports treat every method alike. Deterministic: no random numbers.
+    """
+    settings = settings or BilevelSettings()
+    start = time.perf_counter()
+    objective = BilevelObjective(problem)
+    theta0 = np.asarray(problem._check_theta(theta0), dtype=float)
+    control = theta0 @ np.linalg.inv(objective.to_monomial).T
+    lower, upper = problem.lower[:, None], problem.upper[:, None]
+    v0, _ = objective.speed_bound(control)
+    v_scale = v0 if v0 > 0 else 1.0
+    budget = problem.n_points * (settings.rms_fraction * problem.tolerance) ** 2
+    mu = 1.0
+    hist: dict[str, list[float]] = {k: [] for k in ("duration", "squared_error", "dual")}
+    for k in range(settings.iterations):
+        v, grad_v = objective.speed_bound(control)
+        sq, grad_s = objective.squared_error(control)
+        grad = grad_v / v_scale + mu * grad_s / budget
+        size = np.abs(grad).max()
+        if size > 0:
+            step = settings.step / np.sqrt(1.0 + k / settings.decay)
+            control = np.clip(control - step * grad / size, lower, upper)
+        mu = max(0.0, mu + settings.dual_step * (sq / budget - 1.0))
+        hist["duration"].append(float(np.sqrt(v)))
+        hist["squared_error"].append(sq)
+        hist["dual"].append(mu)
+    theta = objective.theta(control)
+    ver = problem.verify(theta)
+    initial = problem.verify(theta0)
+    return MBDResult(
+        theta=theta,
+        theta0=theta0,
+        duration=ver.duration,
+        max_error=ver.max_error,
+        feasible=ver.feasible,
+        initial_duration=initial.duration,
+        initial_max_error=initial.max_error,
+        source="iterate",
+        runtime_s=time.perf_counter() - start,
+        n_evaluations=settings.iterations,
+        n_invalid=0,
+        verification=ver,
+        history={key: np.asarray(val) for key, val in hist.items()},
+        settings=settings,  # type: ignore[arg-type]
+    )

@@ -1,0 +1,85 @@
+"""The bi-level baseline: its (sub)gradients against finite differences, and a reduced solve."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from redundant_mbd.baselines import BilevelSettings, solve_bilevel
+from redundant_mbd.baselines.bilevel import BilevelObjective
+
+
+def _fd(fun, x, h=1e-6):
+    grad = np.zeros_like(x)
+    for idx in np.ndindex(*x.shape):
+        dx = np.zeros_like(x)
+        dx[idx] = h
+        grad[idx] = (fun(x + dx) - fun(x - dx)) / (2 * h)
+    return grad
+
+
+def test_gradients_match_finite_differences(problem, guesses, rng):
+    objective = BilevelObjective(problem)
+    control = guesses[0].theta0 @ np.linalg.inv(objective.to_monomial).T
+    control = control + rng.normal(scale=0.01, size=control.shape)
+    _, grad_s = objective.squared_error(control)
+    fd_s = _fd(lambda c: objective.squared_error(c)[0], control)
+    np.testing.assert_allclose(grad_s, fd_s, rtol=1e-5, atol=1e-9)
+    # V is a max: away from ties its subgradient is the active term's gradient.
+    _, grad_v = objective.speed_bound(control)
+    fd_v = _fd(lambda c: objective.speed_bound(c)[0], control, h=1e-7)
+    np.testing.assert_allclose(grad_v, fd_v, rtol=1e-4, atol=1e-6)
+    assert np.count_nonzero(np.abs(grad_v).sum(axis=1)) == 1  # one active joint
+    # And V agrees with the problem's closed form.
+    v, _ = objective.speed_bound(control)
+    assert v == pytest.approx(float(problem.speed_bound(objective.theta(control))), rel=1e-9)
+
+
+def test_reduced_bilevel_solve_is_reverified(problem, guesses):
+    result = solve_bilevel(problem, guesses[0].theta0, BilevelSettings(iterations=300))
+    ver = problem.verify(result.theta)
+    assert result.duration == ver.duration and result.max_error == ver.max_error
+    assert result.feasible == ver.feasible
+    assert result.duration < guesses[0].duration
+    q = problem.joint_positions(result.theta)
+    assert np.all(q >= problem.lower[:, None] - 1e-9) and np.all(q <= problem.upper[:, None] + 1e-9)
+    assert len(result.history["dual"]) == 300
+
+
+def test_quick_benchmark_writes_its_report(tmp_path):
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "fanblade.py"),
+            "--quick",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    text = (tmp_path / "fanblade_quick.md").read_text()
+    for method in ("mbd", "mbd-fast", "mbd-paper", "bilevel"):
+        assert f"| {method} |" in text
+    assert (tmp_path / "fanblade_quick.json").exists()
+
+
+def test_cli_selects_the_bilevel_method(tmp_path, capsys):
+    from conftest import FANBLADE
+    from redundant_mbd.cli import main
+
+    out = tmp_path / "bl.json"
+    code = main(["solve", str(FANBLADE), "--method", "bilevel", "--output", str(out)])
+    assert code in (0, 1)
+    import json
+
+    doc = json.loads(out.read_text())
+    assert doc["method"] == "bilevel" and doc["settings"]["iterations"] == 5000
+    assert main(["verify", str(out)]) == (0 if doc["feasible"] else 1)
