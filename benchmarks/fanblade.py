@@ -1,7 +1,8 @@
 """Compare the methods on the eight fan-blade starts and write a report.
 
-Methods: ``mbd`` (defaults), ``mbd-fast`` (the --fast budget), ``mbd-paper`` (Algorithm 1 as printed)
-and ``bilevel`` (the predecessor's primal-dual method, ``redundant_mbd.baselines``). Every method
+Methods: ``mbd`` (defaults), ``mbd-fast`` (the --fast budget), ``mbd-paper`` (Algorithm 1 as printed),
+``bilevel`` (the predecessor's primal-dual method, ``redundant_mbd.baselines``) and ``mbd-polish``
+(MBD, then bi-level steps from its answer until they stop improving). Every method
 starts from the same theta0 per start and every result is re-verified in float64 by the same code.
 Writes ``benchmarks/results/fanblade.md`` and ``fanblade.json`` (and ``fanblade.png`` with
 matplotlib). Run: ``python benchmarks/fanblade.py [--quick]``.
@@ -12,13 +13,14 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from _common import ROOT, SCENE, machine
 from redundant_mbd import MBDSettings, Scene, solve_mbd_batch
-from redundant_mbd.baselines import BilevelSettings, solve_bilevel
+from redundant_mbd.baselines import POLISH, BilevelSettings, solve_bilevel, solve_mbd_polish
 
 OUT = ROOT / "benchmarks" / "results"
 
@@ -40,6 +42,13 @@ def run(quick: bool) -> dict:
         "bilevel": lambda: [
             solve_bilevel(problem, t0, BilevelSettings(iterations=5000 // scale)) for t0 in theta0
         ],
+        "mbd-polish": lambda: solve_mbd_polish(
+            problem,
+            theta0,
+            MBDSettings(steps=200 // scale),
+            rng=0,
+            polish=replace(POLISH, iterations=5000 // scale),
+        ),
     }
     solve_mbd_batch(problem, theta0[:1], MBDSettings(steps=2, samples=8), rng=0)  # compile
     report: dict = {

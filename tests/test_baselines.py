@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 
@@ -26,7 +27,7 @@ def test_gradients_match_finite_differences(problem, guesses, rng):
     objective = BilevelObjective(problem)
     control = guesses[0].theta0 @ np.linalg.inv(objective.to_monomial).T
     control = control + rng.normal(scale=0.01, size=control.shape)
-    _, grad_s = objective.squared_error(control)
+    _, grad_s, _ = objective.squared_error(control)
     fd_s = _fd(lambda c: objective.squared_error(c)[0], control)
     np.testing.assert_allclose(grad_s, fd_s, rtol=1e-5, atol=1e-9)
     # V is a max: away from ties its subgradient is the active term's gradient.
@@ -66,7 +67,7 @@ def test_quick_benchmark_writes_its_report(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     text = (tmp_path / "fanblade_quick.md").read_text()
-    for method in ("mbd", "mbd-fast", "mbd-paper", "bilevel"):
+    for method in ("mbd", "mbd-fast", "mbd-paper", "bilevel", "mbd-polish"):
         assert f"| {method} |" in text
     assert (tmp_path / "fanblade_quick.json").exists()
 
@@ -83,3 +84,19 @@ def test_cli_selects_the_bilevel_method(tmp_path, capsys):
     doc = json.loads(out.read_text())
     assert doc["method"] == "bilevel" and doc["settings"]["iterations"] == 5000
     assert main(["verify", str(out)]) == (0 if doc["feasible"] else 1)
+
+
+def test_mbd_polish_never_worse_than_mbd(problem, guesses):
+    from redundant_mbd import MBDSettings, solve_mbd_batch
+    from redundant_mbd.baselines import POLISH, solve_mbd_polish
+
+    theta0 = np.stack([g.theta0 for g in guesses[:2]])
+    settings = MBDSettings(steps=10, samples=32)
+    plain = solve_mbd_batch(problem, theta0, settings, rng=0)
+    polished = solve_mbd_polish(
+        problem, theta0, settings, rng=0, polish=dataclasses.replace(POLISH, iterations=400)
+    )
+    for a, b in zip(plain, polished, strict=True):
+        assert b.feasible and b.duration <= a.duration + 1e-12
+        assert b.initial_duration == a.initial_duration
+        assert problem.verify(b.theta).duration == b.duration

@@ -109,10 +109,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     solve.add_argument(
         "--method",
-        choices=["mbd", "mbd-paper", "bilevel"],
+        choices=["mbd", "mbd-paper", "bilevel", "mbd-polish"],
         default="mbd",
-        help="mbd (default), mbd-paper (Algorithm 1 as printed, like --paper) or bilevel "
-        "(the predecessor's primal-dual method, redundant_mbd.baselines)",
+        help="mbd (default), mbd-paper (Algorithm 1 as printed, like --paper), bilevel "
+        "(the predecessor's primal-dual method) or mbd-polish (mbd, then bilevel steps from its "
+        "answer until they stop improving)",
     )
     solve.add_argument(
         "--paper",
@@ -265,14 +266,19 @@ def _solve(args: argparse.Namespace) -> int:
     guesses = [(k, phi, scene.initial_guess(phi)) for k, phi in starts]  # fail fast on IK errors
     label = f"{len(starts)} starts" if len(starts) > 1 else _start_label(starts[0][1])
     method = "mbd-paper" if args.paper else args.method
+    stacked = np.stack([g.theta0 for _, _, g in guesses])
     if method == "bilevel":
         from .baselines import solve_bilevel
 
         results = [solve_bilevel(problem, g.theta0) for _, _, g in guesses]
+    elif method == "mbd-polish":
+        from .baselines import solve_mbd_polish
+
+        results = solve_mbd_polish(problem, stacked, settings, rng=seed)
     else:
         results = solve_mbd_batch(
             problem,
-            np.stack([g.theta0 for _, _, g in guesses]),
+            stacked,
             settings,
             rng=seed,
             callback=_Progress(label, settings.steps),

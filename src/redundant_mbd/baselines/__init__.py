@@ -2,5 +2,6 @@
 same starts, same re-verification)."""
 
 from .bilevel import BilevelSettings, solve_bilevel
+from .polish import POLISH, solve_mbd_polish
 
-__all__ = ["BilevelSettings", "solve_bilevel"]
+__all__ = ["POLISH", "BilevelSettings", "solve_bilevel", "solve_mbd_polish"]

@@ -34,6 +34,11 @@ class BilevelSettings:
         dual_step: Step of the dual ascent on ``S / budget - 1``.
         rms_fraction: The error budget ``S <= N (rms_fraction * tolerance)^2``: the 2-norm surrogate
             allows an RMS error of this fraction of the L-infinity tolerance.
+        keep_best: Return the best iterate that meets the L-infinity tolerance (checked at every
+            iteration from the same errors, at no extra cost) instead of the last iterate.
+        patience: Stop after this many iterations without a better such iterate (None: run all
+            iterations). With ``keep_best`` this is a local refinement that stops as soon as it
+            stops improving.
     """
 
     iterations: int = 5000
@@ -41,6 +46,8 @@ class BilevelSettings:
     decay: float = 300.0
     dual_step: float = 0.5
     rms_fraction: float = 0.5
+    keep_best: bool = False
+    patience: int | None = None
 
     def __post_init__(self) -> None:
         if self.iterations <= 0 or self.step <= 0 or self.decay <= 0 or self.dual_step < 0:
@@ -82,15 +89,16 @@ class BilevelObjective:
         grad[j] = self.b2[i] / alim[j, i]
         return float(acc[j, i]), grad
 
-    def squared_error(self, control: np.ndarray) -> tuple[float, np.ndarray]:
-        """``S = sum_i ||e_i||^2`` (m^2) and its gradient, shape (n, d)."""
+    def squared_error(self, control: np.ndarray) -> tuple[float, np.ndarray, float]:
+        """``S = sum_i ||e_i||^2`` (m^2), its gradient (n, d) and ``E = max_i ||e_i||`` (m)."""
         p = self.problem
         q = control @ self.b0.T  # (n, N)
         rel, jac = p.chain.relative_position_jacobian_cm(np.ascontiguousarray(q))
         m = p.task_dim
         err = p.desired.T - rel[:m]  # (m, N)
         grad_q = -2.0 * np.einsum("ai,aji->ji", err, jac[:m])  # dS/dq_j(s_i), (n, N)
-        return float((err**2).sum()), grad_q @ self.b0
+        norms2 = (err**2).sum(axis=0)
+        return float(norms2.sum()), grad_q @ self.b0, float(np.sqrt(norms2.max()))
 
 
 def solve_bilevel(
@@ -98,8 +106,8 @@ def solve_bilevel(
 ) -> MBDResult:
     """Run the bi-level primal-dual method from ``theta0`` (shape (n_joints, n_coeffs)).
 
-    Returns an :class:`~redundant_mbd.mbd.MBDResult` (``source="iterate"``; ``settings`` holds the
-    bilevel settings) so that reports treat every method alike. Deterministic: no random numbers.
+    Returns an :class:`~redundant_mbd.mbd.MBDResult` (``settings`` holds the bilevel settings) so
+    that reports treat every method alike. Deterministic: no random numbers.
     """
     settings = settings or BilevelSettings()
     start = time.perf_counter()
@@ -111,10 +119,16 @@ def solve_bilevel(
     v_scale = v0 if v0 > 0 else 1.0
     budget = problem.n_points * (settings.rms_fraction * problem.tolerance) ** 2
     mu = 1.0
+    best_control, best_v, since_best = None, np.inf, 0
     hist: dict[str, list[float]] = {k: [] for k in ("duration", "squared_error", "dual")}
     for k in range(settings.iterations):
         v, grad_v = objective.speed_bound(control)
-        sq, grad_s = objective.squared_error(control)
+        sq, grad_s, e_inf = objective.squared_error(control)
+        since_best += 1
+        if e_inf <= problem.tolerance and v < best_v:
+            best_control, best_v, since_best = control.copy(), v, 0
+        if settings.patience is not None and since_best > settings.patience:
+            break
         grad = grad_v / v_scale + mu * grad_s / budget
         size = np.abs(grad).max()
         if size > 0:
@@ -124,7 +138,11 @@ def solve_bilevel(
         hist["duration"].append(float(np.sqrt(v)))
         hist["squared_error"].append(sq)
         hist["dual"].append(mu)
-    theta = objective.theta(control)
+    theta, source = objective.theta(control), "iterate"
+    if settings.keep_best and best_control is not None:
+        best_theta = objective.theta(best_control)
+        if problem.verify(best_theta).feasible:
+            theta, source = best_theta, "best"
     ver = problem.verify(theta)
     initial = problem.verify(theta0)
     return MBDResult(
@@ -135,9 +153,9 @@ def solve_bilevel(
         feasible=ver.feasible,
         initial_duration=initial.duration,
         initial_max_error=initial.max_error,
-        source="iterate",
+        source=source,
         runtime_s=time.perf_counter() - start,
-        n_evaluations=settings.iterations,
+        n_evaluations=len(hist["duration"]),
         n_invalid=0,
         verification=ver,
         history={key: np.asarray(val) for key, val in hist.items()},
