@@ -1,11 +1,13 @@
-"""Compare the methods on the eight fan-blade starts and write a report.
+"""Compare every method on the eight fan-blade starts and write a report.
 
-Methods: ``mbd`` (defaults), ``mbd-fast`` (the --fast budget), ``mbd-paper`` (Algorithm 1 as printed),
-``bilevel`` (the predecessor's primal-dual method, ``redundant_mbd.baselines``) and ``mbd-polish``
-(MBD, then bi-level steps from its answer until they stop improving). Every method
-starts from the same theta0 per start and every result is re-verified in float64 by the same code.
-Writes ``benchmarks/results/fanblade.md`` and ``fanblade.json`` (and ``fanblade.png`` with
-matplotlib). Run: ``python benchmarks/fanblade.py [--quick]``.
+Methods (``redundant_mbd.baselines.solve``): ``mbd`` (defaults), ``mbd-fast`` (the --fast budget),
+``mbd-paper`` (Algorithm 1 as printed), ``bilevel`` (the predecessor's primal-dual method),
+``ipopt`` (IPOPT on the full NLP, 500 iterations), ``cmaes`` (CMA-ES on MBD's objective and
+budget), ``mbd-polish`` (MBD, then IPOPT from its answer until it stops improving) and
+``mbd-polish-bilevel`` (MBD, then bi-level steps). Every method starts from the same theta0 per
+start and every result is re-verified in float64 by the same code. Writes
+``benchmarks/results/fanblade.md``, ``fanblade.json`` and ``fanblade.png`` (with matplotlib).
+Run: ``python benchmarks/fanblade.py [--quick]`` (needs the ``baselines`` extra).
 """
 
 from __future__ import annotations
@@ -20,9 +22,57 @@ import numpy as np
 
 from _common import ROOT, SCENE, machine
 from redundant_mbd import MBDSettings, Scene, solve_mbd_batch
-from redundant_mbd.baselines import POLISH, BilevelSettings, solve_bilevel, solve_mbd_polish
+from redundant_mbd.baselines import (
+    POLISH,
+    POLISH_BILEVEL,
+    BilevelSettings,
+    CMAESSettings,
+    IpoptSettings,
+    solve,
+)
 
 OUT = ROOT / "benchmarks" / "results"
+BASELINES = ("bilevel", "ipopt", "cmaes")
+#: The paper's own Tables I and II (its geometry, unpublished; not run here).
+PAPER = {
+    "mbd (paper)": (0.89, 3.35, 11.56, "8/8"),
+    "bilevel (paper)": (0.84, 5.09, 413.0, "5/8"),
+}
+
+
+def plan(quick: bool) -> dict[str, tuple[str, MBDSettings | None, object]]:
+    """name -> (method, MBD settings, the method's own settings)."""
+    k = 10 if quick else 1
+    ipopt_iterations = 25 if quick else 500
+    wall = 5.0 if quick else IpoptSettings().max_wall_time
+    mbd = MBDSettings(steps=200 // k)
+    return {
+        "mbd": ("mbd", mbd, None),
+        "mbd-fast": ("mbd", MBDSettings(steps=50, samples=32), None),
+        "mbd-paper": ("mbd-paper", MBDSettings.paper(steps=200 // k), None),
+        "bilevel": ("bilevel", None, BilevelSettings(iterations=5000 // k)),
+        "ipopt": (
+            "ipopt",
+            None,
+            IpoptSettings(max_iterations=ipopt_iterations, max_wall_time=wall),
+        ),
+        "cmaes": ("cmaes", None, CMAESSettings.matching(mbd)),
+        "mbd-polish": (
+            "mbd-polish",
+            mbd,
+            replace(POLISH, max_iterations=ipopt_iterations, max_wall_time=wall),
+        ),
+        "mbd-polish-bilevel": ("mbd-polish", mbd, replace(POLISH_BILEVEL, iterations=5000 // k)),
+    }
+
+
+def _thin(values: np.ndarray, n: int = 200) -> list[float]:
+    """At most ``n`` evenly spaced entries of a history (the last one included)."""
+    values = np.asarray(values, dtype=float)
+    if len(values) <= n:
+        return values.tolist()
+    idx = np.unique(np.linspace(0, len(values) - 1, n).round().astype(int))
+    return values[idx].tolist()
 
 
 def run(quick: bool) -> dict:
@@ -30,38 +80,22 @@ def run(quick: bool) -> dict:
     problem = scene.problem
     angles = scene.tool_angles[:3] if quick else scene.tool_angles
     theta0 = np.stack([scene.initial_guess(phi).theta0 for phi in angles])
-    scale = 10 if quick else 1
-    methods = {
-        "mbd": lambda: solve_mbd_batch(problem, theta0, MBDSettings(steps=200 // scale), rng=0),
-        "mbd-fast": lambda: solve_mbd_batch(
-            problem, theta0, MBDSettings(steps=50, samples=32), rng=0
-        ),
-        "mbd-paper": lambda: solve_mbd_batch(
-            problem, theta0, MBDSettings.paper(steps=200 // scale), rng=0
-        ),
-        "bilevel": lambda: [
-            solve_bilevel(problem, t0, BilevelSettings(iterations=5000 // scale)) for t0 in theta0
-        ],
-        "mbd-polish": lambda: solve_mbd_polish(
-            problem,
-            theta0,
-            MBDSettings(steps=200 // scale),
-            rng=0,
-            polish=replace(POLISH, iterations=5000 // scale),
-        ),
-    }
     solve_mbd_batch(problem, theta0[:1], MBDSettings(steps=2, samples=8), rng=0)  # compile
     report: dict = {
         "machine": machine(),
         "quick": quick,
         "tool_angles": list(angles),
+        "tolerance": problem.tolerance,
         "methods": {},
     }
-    for name, solve in methods.items():
+    for name, (method, settings, own) in plan(quick).items():
         t0 = time.perf_counter()
-        results = solve()
+        results = solve(method, problem, theta0, settings, rng=0, method_settings=own)
         wall = time.perf_counter() - t0
+        used = own if own is not None else settings
         report["methods"][name] = {
+            "method": method,
+            "settings": used.to_dict() if used is not None else {},
             "wall_s": wall,
             "runs": [
                 {
@@ -70,59 +104,177 @@ def run(quick: bool) -> dict:
                     "max_error": r.max_error,
                     "feasible": r.feasible,
                     "runtime_s": r.runtime_s,
+                    "n_evaluations": r.n_evaluations,
                     "initial_t_f": r.initial_duration,
+                    "source": r.source,
+                    "history_t_f": _thin(r.history["duration"]),
                 }
                 for phi, r in zip(angles, results, strict=True)
             ],
         }
+        print(f"{name}: {wall:.1f} s", flush=True)
     return report
 
 
+def _stats(runs: list[dict]) -> dict[str, float]:
+    tf = np.array([r["t_f"] for r in runs])
+    err = 1e3 * np.array([r["max_error"] for r in runs])
+    rt = np.array([r["runtime_s"] for r in runs])
+    return {
+        "tf": tf.mean(),
+        "tf_std": tf.std(),
+        "err": err.mean(),
+        "err_max": err.max(),
+        "feasible": sum(r["feasible"] for r in runs),
+        "rt": rt.mean(),
+        "rt_std": rt.std(),
+        "evals": float(np.mean([r["n_evaluations"] for r in runs])),
+    }
+
+
+def goals(report: dict) -> list[str]:
+    """The issue's goals, each with the measured numbers and whether it holds."""
+    m = report["methods"]
+    s = {name: _stats(data["runs"]) for name, data in m.items()}
+    n = len(report["tool_angles"])
+    lines = []
+
+    def say(ok: bool, text: str) -> None:
+        lines.append(f"- {'met' if ok else '**not met**'}: {text}")
+
+    say(s["mbd"]["feasible"] == n, f"`mbd` within tolerance on {s['mbd']['feasible']}/{n} starts")
+    say(
+        s["mbd"]["tf"] < s["mbd-paper"]["tf"],
+        f"`mbd` mean t_f {s['mbd']['tf']:.3f} s < `mbd-paper` {s['mbd-paper']['tf']:.3f} s",
+    )
+    for base in ("bilevel", "ipopt"):
+        ratio = s[base]["rt"] / s["mbd"]["rt"]
+        say(ratio >= 30, f"`mbd` runtime {ratio:.1f}x below `{base}` (goal: 30x)")
+    feasible_bases = [b for b in BASELINES if s[b]["feasible"] == n]
+    if feasible_bases:
+        best = min(feasible_bases, key=lambda b: s[b]["tf"])
+        limit = 1.02 * s[best]["tf"]
+        say(
+            s["mbd-polish"]["tf"] <= limit and s["mbd-polish"]["feasible"] == n,
+            f"`mbd-polish` mean t_f {s['mbd-polish']['tf']:.3f} s vs 1.02 x the best baseline "
+            f"feasible on every start (`{best}`, {s[best]['tf']:.3f} s) = {limit:.3f} s",
+        )
+    else:
+        lines.append("- no baseline is feasible on every start: the `mbd-polish` goal is moot")
+    ratio = s["ipopt"]["rt"] / s["mbd-polish"]["rt"]
+    say(ratio >= 2, f"`mbd-polish` runtime {ratio:.1f}x below `ipopt` from θ0")
+    mbd_runs = m["mbd"]["runs"]
+    for base in BASELINES:
+        wins = [
+            f"φ = {r['tool_angle']:.2f} ({r['t_f']:.3f} s vs {q['t_f']:.3f} s)"
+            for r, q in zip(m[base]["runs"], mbd_runs, strict=True)
+            if r["feasible"] and r["t_f"] < q["t_f"]
+        ]
+        if wins:
+            lines.append(
+                f"- `{base}` beats `mbd` (feasible and faster) on {len(wins)}/{n} starts: "
+                + ", ".join(wins)
+            )
+        else:
+            lines.append(f"- `{base}` beats `mbd` on no start")
+    return lines
+
+
 def markdown(report: dict) -> str:
-    lines = [
+    m = report["methods"]
+    s = {name: _stats(data["runs"]) for name, data in m.items()}
+    init = np.mean([r["initial_t_f"] for r in next(iter(m.values()))["runs"]])
+    n = len(report["tool_angles"])
+    out = [
         "# Fan-blade comparison",
         "",
         f"Machine: {report['machine']}.",
         "",
-        "Every method from the same theta0 per start; t_f and error re-verified in float64. "
-        "`runtime` is per start (batched MBD: its share of one batched call).",
+        f"{n} starts, every method from the same θ0 per start (mean t_f(θ0) = {init:.3f} s); "
+        "t_f and the error are re-verified in float64 by the same code for every method. "
+        "`runtime` is per start (batched MBD: its share of one batched call); `evals` counts "
+        "trajectory evaluations (IPOPT: constraint evaluations). Speed-up: the baseline's mean "
+        "runtime over the method's.",
+        "",
+        "## Summary",
+        "",
+        "| method | mean t_f (s) | mean / max error (mm) | feasible | runtime mean ± std (s) "
+        "| evals | speed-up vs bilevel | speed-up vs ipopt |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, st in s.items():
+        out.append(
+            f"| {name} | {st['tf']:.3f} | {st['err']:.2f} / {st['err_max']:.2f} | "
+            f"{st['feasible']}/{n} | {st['rt']:.2f} ± {st['rt_std']:.2f} | {st['evals']:.0f} | "
+            f"{s['bilevel']['rt'] / st['rt']:.1f}x | {s['ipopt']['rt'] / st['rt']:.1f}x |"
+        )
+    out += [
+        "",
+        "The paper's own figures (Tables I and II, on the paper's unpublished geometry and "
+        "machine; not comparable with the rows above):",
+        "",
+        "| paper's method | mean t_f (s) | mean error (mm) | runtime (s) | feasible |",
+        "| --- | --- | --- | --- | --- |",
+        *(f"| {k} | {v[0]:.2f} | {v[1]:.2f} | {v[2]:.2f} | {v[3]} |" for k, v in PAPER.items()),
+        "",
+        "## Goals",
+        "",
+        *goals(report),
         "",
     ]
-    summary = [
-        "| method | mean t_f (s) | mean / max error (mm) | feasible | mean runtime (s) |",
-        "| --- | --- | --- | --- | --- |",
-    ]
-    for name, data in report["methods"].items():
-        runs = data["runs"]
-        lines += [
+    for name, data in m.items():
+        st = s[name]
+        out += [
             f"## {name}",
             "",
-            "| φ (rad) | optimized t_f (s) | max Cart. err. (mm) | runtime (s) |",
-            "| --- | --- | --- | --- |",
+            f"Settings: `{json.dumps(data['settings'])}`",
+            "",
+            "| φ (rad) | optimized t_f (s) | max Cart. err. (mm) | runtime (s) | returned |",
+            "| --- | --- | --- | --- | --- |",
         ]
-        for r in runs:
+        for r in data["runs"]:
             flag = "" if r["feasible"] else " (over)"
-            lines.append(
-                f"| {r['tool_angle']:.2f} | {r['t_f']:.3f} | "
-                f"{1e3 * r['max_error']:.2f}{flag} | {r['runtime_s']:.2f} |"
+            out.append(
+                f"| {r['tool_angle']:.2f} | {r['t_f']:.3f} | {1e3 * r['max_error']:.2f}{flag} | "
+                f"{r['runtime_s']:.2f} | {r['source']} |"
             )
-        tf = np.array([r["t_f"] for r in runs])
-        err = 1e3 * np.array([r["max_error"] for r in runs])
-        rt = np.array([r["runtime_s"] for r in runs])
-        lines += [
-            f"| Avg | {tf.mean():.3f} | {err.mean():.2f} | {rt.mean():.2f} |",
-            f"| Std | {tf.std():.3f} | {err.std():.2f} | {rt.std():.2f} |",
+        out += [
+            f"| Avg | {st['tf']:.3f} | {st['err']:.2f} | {st['rt']:.2f} | |",
+            f"| Std | {st['tf_std']:.3f} | "
+            f"{np.std([1e3 * r['max_error'] for r in data['runs']]):.2f} | {st['rt_std']:.2f} | |",
             "",
         ]
-        summary.append(
-            f"| {name} | {tf.mean():.3f} | {err.mean():.2f} / {err.max():.2f} | "
-            f"{sum(r['feasible'] for r in runs)}/{len(runs)} | {rt.mean():.2f} |"
-        )
-    init = np.mean([r["initial_t_f"] for r in next(iter(report["methods"].values()))["runs"]])
-    return (
-        "\n".join(["# Summary", "", f"Mean t_f(θ0) = {init:.3f} s.", "", *summary, "", *lines[1:]])
-        + "\n"
-    )
+    return "\n".join(out) + "\n"
+
+
+def plot(report: dict, file: Path) -> bool:
+    """t_f against the max error per method and start, with the tolerance line."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib is not installed: no plot (pip install '.[plots]')")
+        return False
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    markers = "osD^v<>Px"
+    for k, (name, data) in enumerate(report["methods"].items()):
+        err = [1e3 * r["max_error"] for r in data["runs"]]
+        tf = [r["t_f"] for r in data["runs"]]
+        ax.scatter(err, tf, label=name, marker=markers[k % len(markers)], alpha=0.8)
+    tol = 1e3 * report["tolerance"]
+    ax.axvline(tol, color="red", linestyle="--", label=f"tolerance {tol:g} mm")
+    ax.set_xscale("symlog", linthresh=1.0)
+    ax.set_xlabel("max Cartesian error (mm)")
+    ax.set_ylabel("optimized t_f (s)")
+    ax.set_title("Fan-blade: every method and start (same θ0 per start)")
+    ax.legend(fontsize=8, loc="best")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(file, dpi=120)
+    plt.close(fig)
+    return True
 
 
 def main() -> None:
@@ -136,6 +288,7 @@ def main() -> None:
     (args.out / f"{stem}.json").write_text(json.dumps(report, indent=1) + "\n")
     text = markdown(report)
     (args.out / f"{stem}.md").write_text(text)
+    plot(report, args.out / f"{stem}.png")
     print(text)
 
 

@@ -82,6 +82,23 @@ def make_spatial_dual(urdf: Path):
     return DualArm(tool, work)
 
 
+def make_orientation_problem(spatial_urdf, axis="z", tol=0.1):
+    """A reachable 3D path with the directions of the tool's z axis along a smooth trajectory."""
+    from redundant_mbd import BernsteinBasis, CartesianPath, MinTimeProblem, MonomialBasis
+
+    dual = make_spatial_dual(spatial_urdf)
+    change = BernsteinBasis(9).change_to(MonomialBasis(9))
+    rng = np.random.default_rng(3)
+    mid = 0.5 * (dual.lower + dual.upper)
+    theta = (mid[:, None] + np.cumsum(rng.normal(scale=0.1, size=(8, 10)), 1)) @ change.T
+    s = np.linspace(0, 1, 40)
+    q = (theta @ MonomialBasis(9).evaluate(s).T).T
+    pts = dual.chain.relative_position(q)
+    normals = np.array([dual.relative_placement(qi).rotation[:, 2] for qi in q])
+    path = CartesianPath(pts, normals=normals)
+    return MinTimeProblem(dual, path, 0.01, tool_axis=axis, angle_tolerance=tol), theta
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)

@@ -66,10 +66,27 @@ def test_quick_benchmark_writes_its_report(tmp_path):
         check=False,
     )
     assert proc.returncode == 0, proc.stderr
+    if "casadi" in proc.stderr and "baselines" in proc.stderr:
+        pytest.skip("the baselines extra is not installed")
     text = (tmp_path / "fanblade_quick.md").read_text()
-    for method in ("mbd", "mbd-fast", "mbd-paper", "bilevel", "mbd-polish"):
-        assert f"| {method} |" in text
-    assert (tmp_path / "fanblade_quick.json").exists()
+    for method in (
+        "mbd",
+        "mbd-fast",
+        "mbd-paper",
+        "bilevel",
+        "ipopt",
+        "cmaes",
+        "mbd-polish",
+        "mbd-polish-bilevel",
+    ):
+        assert f"| {method} |" in text and f"## {method}\n" in text
+    assert "## Goals" in text and "speed-up vs ipopt" in text
+    import json
+
+    report = json.loads((tmp_path / "fanblade_quick.json").read_text())
+    assert len(report["methods"]["ipopt"]["runs"]) == 3
+    png = (tmp_path / "fanblade_quick.png").read_bytes()
+    assert png.startswith(b"\x89PNG") and len(png) > 10_000
 
 
 def test_cli_selects_the_bilevel_method(tmp_path, capsys):
@@ -88,13 +105,13 @@ def test_cli_selects_the_bilevel_method(tmp_path, capsys):
 
 def test_mbd_polish_never_worse_than_mbd(problem, guesses):
     from redundant_mbd import MBDSettings, solve_mbd_batch
-    from redundant_mbd.baselines import POLISH, solve_mbd_polish
+    from redundant_mbd.baselines import POLISH_BILEVEL, solve_mbd_polish
 
     theta0 = np.stack([g.theta0 for g in guesses[:2]])
     settings = MBDSettings(steps=10, samples=32)
     plain = solve_mbd_batch(problem, theta0, settings, rng=0)
     polished = solve_mbd_polish(
-        problem, theta0, settings, rng=0, polish=dataclasses.replace(POLISH, iterations=400)
+        problem, theta0, settings, rng=0, polish=dataclasses.replace(POLISH_BILEVEL, iterations=400)
     )
     for a, b in zip(plain, polished, strict=True):
         assert b.feasible and b.duration <= a.duration + 1e-12

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, make_orientation_problem
 from redundant_mbd import Arm, MBDSettings, Scene, UnsupportedModelError, URDFError, solve_mbd
 from redundant_mbd.initial_guess import _tool_rotations, numerical_ik, tool_path_in_world
 from redundant_mbd.robot import example_robot_data_dir, resolve_urdf
@@ -93,32 +93,14 @@ def test_two_ur5_initial_guess_and_reduced_solve():
     assert result.duration < guess.duration
 
 
-def _orientation_problem(spatial_urdf, axis="z", tol=0.1):
-    """A reachable 3D path with the directions of the tool's z axis along a smooth trajectory."""
-    from conftest import make_spatial_dual
-    from redundant_mbd import BernsteinBasis, CartesianPath, MinTimeProblem, MonomialBasis
-
-    dual = make_spatial_dual(spatial_urdf)
-    change = BernsteinBasis(9).change_to(MonomialBasis(9))
-    rng = np.random.default_rng(3)
-    mid = 0.5 * (dual.lower + dual.upper)
-    theta = (mid[:, None] + np.cumsum(rng.normal(scale=0.1, size=(8, 10)), 1)) @ change.T
-    s = np.linspace(0, 1, 40)
-    q = (theta @ MonomialBasis(9).evaluate(s).T).T
-    pts = dual.chain.relative_position(q)
-    normals = np.array([dual.relative_placement(qi).rotation[:, 2] for qi in q])
-    path = CartesianPath(pts, normals=normals)
-    return MinTimeProblem(dual, path, 0.01, tool_axis=axis, angle_tolerance=tol), theta
-
-
 def test_angle_errors_hand_made(spatial_urdf):
-    problem, theta = _orientation_problem(spatial_urdf)
+    problem, theta = make_orientation_problem(spatial_urdf)
     # On the trajectory that generated the directions: zero angle everywhere.
     np.testing.assert_allclose(problem.angle_errors(theta), 0.0, atol=1e-6)
     # The opposite axis is at pi everywhere; an orthogonal axis at pi / 2.
-    flipped, _ = _orientation_problem(spatial_urdf, axis="-z")
+    flipped, _ = make_orientation_problem(spatial_urdf, axis="-z")
     np.testing.assert_allclose(flipped.angle_errors(theta), np.pi, atol=1e-6)
-    side, _ = _orientation_problem(spatial_urdf, axis="x")
+    side, _ = make_orientation_problem(spatial_urdf, axis="x")
     np.testing.assert_allclose(side.angle_errors(theta), np.pi / 2, atol=1e-9)
     # Rotating the last tool joint (about an axis tilted from z) changes the angle, and the
     # batched kernels agree with the reference.
@@ -150,7 +132,7 @@ def test_orientation_inputs(spatial_urdf, tmp_path):
     cols.write_text("x,y,z,nx\n0,0,0,1\n1,0,0,1\n")
     with pytest.raises(PathError, match="header"):
         CartesianPath.from_csv(cols)
-    problem, _ = _orientation_problem(spatial_urdf)
+    problem, _ = make_orientation_problem(spatial_urdf)
     with pytest.raises(InputError, match="angle_tolerance goes with a path that has normals"):
         MinTimeProblem(problem.dual_arm, problem.path, 0.01)
     with pytest.raises(InputError, match="tool_axis must be one of"):

@@ -19,8 +19,10 @@ from typing import Any, NoReturn
 import numpy as np
 
 from . import __version__
+from .baselines.methods import METHODS
+from .baselines.methods import solve as solve_method
 from .exceptions import RedundantMBDError
-from .mbd import MBDResult, MBDSettings, solve_mbd_batch
+from .mbd import MBDResult, MBDSettings
 from .results import (
     check_against_problem,
     read_result,
@@ -109,11 +111,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     solve.add_argument(
         "--method",
-        choices=["mbd", "mbd-paper", "bilevel", "mbd-polish"],
+        choices=list(METHODS),
         default="mbd",
         help="mbd (default), mbd-paper (Algorithm 1 as printed, like --paper), bilevel "
-        "(the predecessor's primal-dual method) or mbd-polish (mbd, then bilevel steps from its "
-        "answer until they stop improving)",
+        "(the predecessor's primal-dual method), ipopt (IPOPT on the full NLP), cmaes (CMA-ES on "
+        "mbd's objective and budget; ipopt and cmaes need the 'baselines' extra) or mbd-polish "
+        "(mbd, then bilevel steps from its answer until they stop improving)",
     )
     solve.add_argument(
         "--paper",
@@ -267,22 +270,9 @@ def _solve(args: argparse.Namespace) -> int:
     label = f"{len(starts)} starts" if len(starts) > 1 else _start_label(starts[0][1])
     method = "mbd-paper" if args.paper else args.method
     stacked = np.stack([g.theta0 for _, _, g in guesses])
-    if method == "bilevel":
-        from .baselines import solve_bilevel
-
-        results = [solve_bilevel(problem, g.theta0) for _, _, g in guesses]
-    elif method == "mbd-polish":
-        from .baselines import solve_mbd_polish
-
-        results = solve_mbd_polish(problem, stacked, settings, rng=seed)
-    else:
-        results = solve_mbd_batch(
-            problem,
-            stacked,
-            settings,
-            rng=seed,
-            callback=_Progress(label, settings.steps),
-        )
+    results = solve_method(
+        method, problem, stacked, settings, rng=seed, callback=_Progress(label, settings.steps)
+    )
     rows: list[tuple[str, MBDResult, Path]] = []
     for (k, phi, guess), result in zip(guesses, results, strict=True):
         if args.output is not None:

@@ -1,5 +1,7 @@
-"""``mbd-polish``: MBD, then a short local refinement of its answer by the bi-level primal-dual
-steps (best feasible iterate kept, stopping as soon as it stops improving)."""
+"""``mbd-polish``: MBD, then a short local refinement warm-started from its answer, stopped as soon
+as it stops improving: IPOPT on the full NLP (default; the ``baselines`` extra) or the bi-level
+primal-dual steps (no extra dependency). The refinement's answer replaces MBD's only when it is
+feasible and faster in the float64 re-verification."""
 
 from __future__ import annotations
 
@@ -11,10 +13,14 @@ import numpy as np
 from ..mbd import MBDResult, MBDSettings, RngLike, solve_mbd_batch
 from ..problem import MinTimeProblem
 from .bilevel import BilevelSettings, solve_bilevel
+from .ipopt import IpoptNLP, IpoptSettings, solve_ipopt
 
-#: The refinement: bi-level steps from MBD's answer, smaller first steps (it starts feasible), the
-#: best feasible iterate kept, stopped after 500 iterations without improvement.
-POLISH = BilevelSettings(iterations=5000, step=1e-3, keep_best=True, patience=500)
+#: IPOPT from MBD's answer, stopped 100 iterations after the best feasible iterate last improved
+#: t_f by 0.1 % (or at 500 iterations).
+POLISH = IpoptSettings(max_iterations=500, patience=100, min_improvement=1e-3)
+#: Bi-level steps from MBD's answer: smaller first steps (it starts feasible), the best feasible
+#: iterate kept, stopped after 500 iterations without improvement.
+POLISH_BILEVEL = BilevelSettings(iterations=5000, step=1e-3, keep_best=True, patience=500)
 
 
 def solve_mbd_polish(
@@ -22,15 +28,20 @@ def solve_mbd_polish(
     theta0: np.ndarray,
     settings: MBDSettings | None = None,
     rng: RngLike = 0,
-    polish: BilevelSettings = POLISH,
+    polish: IpoptSettings | BilevelSettings = POLISH,
 ) -> list[MBDResult]:
     """MBD on every start of ``theta0`` (n_starts, n, d) in one batched call, then the refinement
-    per start. Each result's ``theta0``/``initial_*`` are the MBD start's, its runtime the sum."""
+    ``polish`` per start (:class:`.IpoptSettings` or :class:`.BilevelSettings`). Each result's
+    ``theta0``/``initial_*`` are the MBD start's, its runtime the sum of both stages."""
     mbd = solve_mbd_batch(problem, theta0, settings, rng=rng)
+    nlp = IpoptNLP(problem, polish) if isinstance(polish, IpoptSettings) else None
     out = []
     for first in mbd:
         t0 = time.perf_counter()
-        refined = solve_bilevel(problem, first.theta, polish)
+        if nlp is not None:
+            refined = solve_ipopt(problem, first.theta, nlp=nlp)
+        else:
+            refined = solve_bilevel(problem, first.theta, polish)  # type: ignore[arg-type]
         better = refined.feasible and (not first.feasible or refined.duration < first.duration)
         best = refined if better else first
         out.append(
@@ -40,6 +51,7 @@ def solve_mbd_polish(
                 initial_duration=first.initial_duration,
                 initial_max_error=first.initial_max_error,
                 runtime_s=first.runtime_s + time.perf_counter() - t0,
+                n_evaluations=first.n_evaluations + refined.n_evaluations,
                 source=f"polish-{best.source}" if better else first.source,
             )
         )

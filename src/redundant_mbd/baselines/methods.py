@@ -1,0 +1,90 @@
+"""Every solver of the upper-level problem by name, behind one call (the API and the CLI use it).
+
+====================  ==========================================================================
+``mbd``               the library's MBD solver (:func:`~redundant_mbd.mbd.solve_mbd_batch`)
+``mbd-paper``         Algorithm 1 as printed (:meth:`~redundant_mbd.mbd.MBDSettings.paper`)
+``bilevel``           the predecessor's primal-dual method (:mod:`.bilevel`)
+``ipopt``             IPOPT on the full NLP (:mod:`.ipopt`, needs the ``baselines`` extra)
+``cmaes``             CMA-ES on MBD's objective and budget (:mod:`.cmaes`, ``baselines`` extra)
+``mbd-polish``        MBD, then bi-level steps from its answer (:mod:`.polish`)
+====================  ==========================================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import InputError
+from ..mbd import MBDResult, MBDSettings, RngLike, solve_mbd_batch
+from ..problem import MinTimeProblem
+
+METHODS = ("mbd", "mbd-paper", "bilevel", "ipopt", "cmaes", "mbd-polish")
+
+
+def solve(
+    method: str,
+    problem: MinTimeProblem,
+    theta0: np.ndarray,
+    settings: MBDSettings | None = None,
+    rng: RngLike = 0,
+    method_settings: Any = None,
+    callback: Callable[[int, list[dict[str, float]]], None] | None = None,
+) -> list[MBDResult]:
+    """Solve every start of ``theta0`` (n_starts, n_joints, n_coeffs) with ``method``.
+
+    Args:
+        method: One of :data:`METHODS`.
+        problem: The problem.
+        theta0: Initial coefficients per start (the same for every method).
+        settings: MBD settings of ``mbd`` and ``mbd-polish`` (default :class:`MBDSettings()`) and
+            of ``mbd-paper`` (default :meth:`MBDSettings.paper`).
+        rng: Seed of the random methods (MBD per start, CMA-ES).
+        method_settings: The baseline's own settings (:class:`.BilevelSettings`,
+            :class:`.IpoptSettings`, :class:`.CMAESSettings`, or the polish's
+            :class:`.BilevelSettings`); None: its defaults (for ``cmaes``: the budget, spread
+            and projection of ``settings``, :meth:`.CMAESSettings.matching`). CMA-ES start ``k``
+            gets the seed ``rng + k``.
+        callback: MBD's per-step callback (``mbd``, ``mbd-paper``).
+
+    Returns:
+        One re-verified :class:`~redundant_mbd.mbd.MBDResult` per start.
+    """
+    theta0 = np.asarray(theta0, dtype=float)
+    if theta0.ndim != 3:
+        raise InputError(
+            f"theta0 must have shape (n_starts, n_joints, n_coeffs), got {theta0.shape}"
+        )
+    seed = rng if isinstance(rng, int) or rng is None else 0
+    if method == "mbd":
+        return solve_mbd_batch(problem, theta0, settings, rng=rng, callback=callback)
+    if method == "mbd-paper":
+        paper = settings if settings is not None else MBDSettings.paper()
+        return solve_mbd_batch(problem, theta0, paper, rng=rng, callback=callback)
+    if method == "bilevel":
+        from .bilevel import solve_bilevel
+
+        return [solve_bilevel(problem, t0, method_settings) for t0 in theta0]
+    if method == "ipopt":
+        from .ipopt import IpoptNLP, IpoptSettings, solve_ipopt
+
+        nlp = IpoptNLP(problem, method_settings or IpoptSettings())
+        return [solve_ipopt(problem, t0, nlp=nlp) for t0 in theta0]
+    if method == "cmaes":
+        from .cmaes import CMAESSettings, solve_cmaes
+
+        cma_settings = method_settings or CMAESSettings.matching(settings or MBDSettings())
+        return [
+            solve_cmaes(problem, t0, replace(cma_settings, seed=(seed or 0) + k))
+            for k, t0 in enumerate(theta0)
+        ]
+    if method == "mbd-polish":
+        from .polish import POLISH, solve_mbd_polish
+
+        return solve_mbd_polish(
+            problem, theta0, settings, rng=rng, polish=method_settings or POLISH
+        )
+    raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")

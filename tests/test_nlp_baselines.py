@@ -1,0 +1,175 @@
+"""The IPOPT and CMA-ES baselines (extra ``baselines``): the NLP's own constraint values against the
+library's evaluators, and reduced solves that the float64 re-verification confirms."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import make_orientation_problem
+from redundant_mbd import CartesianPath, MinTimeProblem
+
+pytest.importorskip("casadi")
+pytest.importorskip("cma")
+
+from redundant_mbd.baselines import (
+    METHODS,
+    CMAESSettings,
+    IpoptNLP,
+    IpoptSettings,
+    solve,
+    solve_cmaes,
+    solve_ipopt,
+)
+
+
+@pytest.fixture(scope="module")
+def reduced(scene, problem):
+    """The fan-blade problem on 60 points resampled along the same parameter s (theta0 stays a
+    valid start)."""
+    s = np.linspace(0.0, 1.0, 60)
+    pts = np.stack([np.interp(s, problem.path.s, col) for col in problem.desired.T], axis=1)
+    return MinTimeProblem(scene.dual_arm, CartesianPath(pts), problem.tolerance)
+
+
+def _check_constraints(nlp: IpoptNLP, problem: MinTimeProblem, x: np.ndarray) -> None:
+    """Every block of ``g(x)`` against the library's own evaluators of ``theta(x)``."""
+    theta = nlp.unpack(x)
+    v0 = 0.7  # any positive scale: the blocks are ratios to V0
+    g = nlp.constraints(x, v0)
+    tau = x[-1]
+    n = problem.n_joints
+    block = {name: g[nlp.block_slice(name)] for name, _ in nlp.g_blocks}
+    # Point-major rows, joints fastest.
+    q = problem.joint_positions(theta)  # (n, N)
+    np.testing.assert_allclose(block["position"].reshape(-1, n).T, q, rtol=0, atol=1e-12)
+    err2 = problem.tracking_errors(theta) ** 2 / problem.tolerance**2
+    np.testing.assert_allclose(block["error"], err2, rtol=1e-9, atol=1e-10)
+    # V's max terms: the largest velocity / acceleration row + tau is V / V0, the closed form.
+    v_rows = np.concatenate(
+        [block["velocity"], block["acceleration_upper"], block["acceleration_lower"]]
+    )
+    assert v_rows.max() + tau == pytest.approx(float(problem.speed_bound(theta)) / v0, rel=1e-9)
+    # And the batched (compiled, float64) evaluator agrees on E and V.
+    ev = problem.evaluate(theta[None], precision="float64")
+    assert np.sqrt(block["error"].max()) * problem.tolerance == pytest.approx(
+        float(ev.max_error[0]), rel=1e-9
+    )
+    assert (v_rows.max() + tau) * v0 == pytest.approx(float(ev.speed_bound[0]), rel=1e-9)
+    # The patience rule's V from the rows: V / V0 when the iterate is feasible, else inf.
+    ver = problem.verify(theta)
+    monitored = nlp.iterate_speed_bound(x, g)
+    if ver.feasible:
+        assert monitored * v0 == pytest.approx(ver.duration**2, rel=1e-9)
+    else:
+        assert monitored == np.inf
+    if problem.normals is not None:
+        np.testing.assert_allclose(
+            np.arccos(np.clip(block["angle"], -1, 1)), problem.angle_errors(theta), atol=1e-6
+        )
+
+
+def test_nlp_constraints_match_the_evaluators(reduced, guesses, rng):
+    nlp = IpoptNLP(reduced, IpoptSettings())
+    theta = guesses[0].theta0 + rng.normal(scale=1e-3, size=guesses[0].theta0.shape)
+    x = nlp.pack(theta)
+    np.testing.assert_allclose(nlp.unpack(x), theta, atol=1e-9)
+    _check_constraints(nlp, reduced, np.concatenate([x[:-1], [1.3]]))
+
+
+def test_nlp_orientation_block(spatial_urdf):
+    problem, theta = make_orientation_problem(spatial_urdf, tol=0.2)
+    nlp = IpoptNLP(problem, IpoptSettings())
+    rng = np.random.default_rng(5)
+    x = nlp.pack(theta + rng.normal(scale=0.02, size=theta.shape))
+    _check_constraints(nlp, problem, x)
+
+
+def test_reduced_ipopt_solve_is_reverified_and_consistent(reduced, guesses):
+    theta0 = guesses[0].theta0
+    settings = IpoptSettings(max_iterations=40)
+    nlp = IpoptNLP(reduced, settings)
+    result = solve_ipopt(reduced, theta0, nlp=nlp)
+    ver = reduced.verify(result.theta)
+    assert result.duration == ver.duration and result.max_error == ver.max_error
+    assert result.feasible and result.duration < reduced.verify(theta0).duration
+    assert result.settings is settings and "Maximum_Iterations" in result.source
+    # The recorded iterates are IPOPT's: its constraints at each agree with the evaluators.
+    final = nlp.recorder.iterates[-1]
+    _check_constraints(nlp, reduced, final)
+    assert len(result.history["duration"]) == len(nlp.recorder.iterates) == 41
+
+
+def test_patience_stops_ipopt_early(reduced, guesses):
+    # Demand a 50 % better t_f every 5 iterations: IPOPT is asked to stop soon.
+    settings = IpoptSettings(max_iterations=300, patience=5, min_improvement=0.5)
+    nlp = IpoptNLP(reduced, settings)
+    result = solve_ipopt(reduced, guesses[0].theta0, nlp=nlp)
+    assert "User_Requested_Stop" in result.source
+    assert 6 <= len(nlp.recorder.iterates) < 300
+    assert result.feasible  # the start iterate is feasible and kept
+
+
+def test_reduced_cmaes_solve_is_reverified(reduced, guesses):
+    theta0 = guesses[0].theta0
+    a = solve_cmaes(reduced, theta0, CMAESSettings(evaluations=600, seed=3))
+    b = solve_cmaes(reduced, theta0, CMAESSettings(evaluations=600, seed=3))
+    ver = reduced.verify(a.theta)
+    assert a.duration == ver.duration and a.feasible == ver.feasible and a.feasible
+    assert a.duration < reduced.verify(theta0).duration
+    np.testing.assert_array_equal(a.theta, b.theta)  # seeded: reproducible
+    assert 600 <= a.n_evaluations <= 600 + 2 * len(a.history["duration"]) + 20
+    # MBD's box: every control point within theta0 +- spread (the projection moves the tool arm
+    # only, so the workpiece arm's control points stay in the box).
+    from redundant_mbd import BernsteinBasis
+
+    to_control = np.linalg.inv(BernsteinBasis(9).change_to(reduced.basis)).T
+    offset = (a.theta - theta0) @ to_control
+    nb = reduced.dual_arm.chain.n_workpiece
+    assert np.abs(offset[:nb]).max() <= 0.1 + 1e-9
+
+
+def test_matching_settings_take_mbd_budget():
+    from redundant_mbd import MBDSettings
+
+    cma = CMAESSettings.matching(MBDSettings(steps=50, samples=32, spread=0.2, projection=False))
+    assert (cma.evaluations, cma.spread, cma.projection_iterations) == (1600, 0.2, 0)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_by_name(method, reduced, guesses):
+    """Each method on the reduced instance through the one entry point, re-verified."""
+    from dataclasses import replace
+
+    from redundant_mbd import MBDSettings
+    from redundant_mbd.baselines import POLISH, BilevelSettings
+
+    theta0 = np.stack([g.theta0 for g in guesses[:1]])
+    small = {
+        "bilevel": BilevelSettings(iterations=100),
+        "ipopt": IpoptSettings(max_iterations=15),
+        "cmaes": CMAESSettings(evaluations=300),
+        "mbd-polish": replace(POLISH, max_iterations=15),
+    }.get(method)
+    settings = (
+        MBDSettings.paper(steps=5) if method == "mbd-paper" else MBDSettings(steps=5, samples=16)
+    )
+    (result,) = solve(method, reduced, theta0, settings, rng=0, method_settings=small)
+    ver = reduced.verify(result.theta)
+    assert (result.duration, result.max_error, result.feasible) == (
+        ver.duration,
+        ver.max_error,
+        ver.feasible,
+    )
+    # Methods that keep their best feasible candidate (theta0 is one, or IPOPT's start iterate)
+    # never return worse than the start; the primal-dual bilevel iterate and the printed
+    # algorithm carry no such guarantee.
+    if method not in ("mbd-paper", "bilevel"):
+        assert result.feasible and result.duration <= result.initial_duration
+
+
+def test_unknown_method(reduced, guesses):
+    from redundant_mbd import InputError
+
+    with pytest.raises(InputError, match="unknown method 'gradient'"):
+        solve("gradient", reduced, guesses[0].theta0[None])
