@@ -265,7 +265,7 @@ def plot(report: dict, file: Path) -> bool:
         ax.scatter(err, tf, label=name, marker=markers[k % len(markers)], alpha=0.8)
     tol = 1e3 * report["tolerance"]
     ax.axvline(tol, color="red", linestyle="--", label=f"tolerance {tol:g} mm")
-    ax.set_xscale("symlog", linthresh=1.0)
+    ax.set_xscale("log")
     ax.set_xlabel("max Cartesian error (mm)")
     ax.set_ylabel("optimized t_f (s)")
     ax.set_title("Fan-blade: every method and start (same θ0 per start)")
@@ -281,11 +281,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="3 starts, a tenth of the budgets")
     parser.add_argument("--out", type=Path, default=OUT)
+    parser.add_argument(
+        "--from-json", type=Path, help="re-render the report and plot from a raw-numbers file"
+    )
     args = parser.parse_args()
-    report = run(args.quick)
+    report = json.loads(args.from_json.read_text()) if args.from_json else run(args.quick)
+    args.quick = report["quick"]
     args.out.mkdir(parents=True, exist_ok=True)
     stem = "fanblade_quick" if args.quick else "fanblade"
-    (args.out / f"{stem}.json").write_text(json.dumps(report, indent=1) + "\n")
+    if not args.from_json:
+        (args.out / f"{stem}.json").write_text(json.dumps(report, indent=1) + "\n")
     text = markdown(report)
     (args.out / f"{stem}.md").write_text(text)
     plot(report, args.out / f"{stem}.png")

@@ -173,3 +173,42 @@ def test_unknown_method(reduced, guesses):
 
     with pytest.raises(InputError, match="unknown method 'gradient'"):
         solve("gradient", reduced, guesses[0].theta0[None])
+
+
+@pytest.mark.parametrize(
+    ("method", "extra"),
+    [
+        ("ipopt", ["--iterations", "5"]),
+        ("cmaes", ["--fast"]),
+        ("mbd-polish", ["--iterations", "3"]),
+    ],
+)
+def test_cli_methods_write_verifiable_results(method, extra, tmp_path):
+    import json
+
+    from conftest import FANBLADE
+    from redundant_mbd.cli import main
+
+    out = tmp_path / f"{method}.json"
+    code = main(["solve", str(FANBLADE), "--method", method, *extra, "--output", str(out)])
+    doc = json.loads(out.read_text())
+    assert code == (0 if doc["feasible"] else 1)
+    assert doc["method"] == method
+    if method == "ipopt":
+        assert doc["settings"]["max_iterations"] == 5
+    if method == "cmaes":
+        assert doc["settings"]["evaluations"] == 50 * 32  # the --fast budget, MBD's
+    assert main(["verify", str(out)]) == code
+
+
+def test_cli_baseline_overrides_reject_other_methods(tmp_path, capsys):
+    from conftest import FANBLADE
+    from redundant_mbd.cli import main
+
+    out = tmp_path / "x.json"
+    assert main(["solve", str(FANBLADE), "--iterations", "5", "--output", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--iterations/--max-wall-time apply to" in err[0]
+    assert not out.exists()
+    code = main(["solve", str(FANBLADE), "--method", "bilevel", "--max-wall-time", "5"])
+    assert code == 2 and "--max-wall-time applies to" in capsys.readouterr().err

@@ -142,6 +142,18 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"the smallest budget measured to stay within 1 %% of the default's mean t_f: "
         f"{FAST_PRESET['steps']} steps x {FAST_PRESET['samples']} samples (README, Performance)",
     )
+    base = solve.add_argument_group("baseline overrides (--method bilevel, ipopt, mbd-polish)")
+    base.add_argument(
+        "--iterations",
+        type=_positive_int,
+        help="bilevel iterations (default 5000) or IPOPT's iteration cap (default 500; "
+        "mbd-polish: of its refinement)",
+    )
+    base.add_argument(
+        "--max-wall-time",
+        type=_finite_float,
+        help="IPOPT's wall-time cap per start, seconds (default 300)",
+    )
 
     verify = sub.add_parser("verify", help="re-verify a result file against its scene")
     verify.add_argument("result", type=Path)
@@ -218,6 +230,31 @@ def _settings(args: argparse.Namespace, scene: Scene) -> MBDSettings:
     return replace(settings, **overrides)
 
 
+def _method_settings(args: argparse.Namespace, method: str) -> Any:
+    """The baseline's own settings with the CLI's overrides, or None for its defaults."""
+    if args.iterations is None and args.max_wall_time is None:
+        return None
+    if args.max_wall_time is not None and args.max_wall_time <= 0:
+        raise RedundantMBDError(f"--max-wall-time {args.max_wall_time}: must be > 0 seconds")
+    from .baselines import POLISH, BilevelSettings, IpoptSettings
+
+    if method == "bilevel":
+        if args.max_wall_time is not None:
+            raise RedundantMBDError("--max-wall-time applies to --method ipopt and mbd-polish")
+        return BilevelSettings(iterations=args.iterations)
+    if method in ("ipopt", "mbd-polish"):
+        base = IpoptSettings() if method == "ipopt" else POLISH
+        changes: dict[str, Any] = {}
+        if args.iterations is not None:
+            changes["max_iterations"] = args.iterations
+        if args.max_wall_time is not None:
+            changes["max_wall_time"] = args.max_wall_time
+        return replace(base, **changes)
+    raise RedundantMBDError(
+        f"--iterations/--max-wall-time apply to --method bilevel, ipopt and mbd-polish, not {method}"
+    )
+
+
 class _Progress:
     """A one-line progress bar on stderr, shown only when stderr is a terminal."""
 
@@ -271,7 +308,13 @@ def _solve(args: argparse.Namespace) -> int:
     method = "mbd-paper" if args.paper else args.method
     stacked = np.stack([g.theta0 for _, _, g in guesses])
     results = solve_method(
-        method, problem, stacked, settings, rng=seed, callback=_Progress(label, settings.steps)
+        method,
+        problem,
+        stacked,
+        settings,
+        rng=seed,
+        method_settings=_method_settings(args, method),
+        callback=_Progress(label, settings.steps),
     )
     rows: list[tuple[str, MBDResult, Path]] = []
     for (k, phi, guess), result in zip(guesses, results, strict=True):
