@@ -113,3 +113,17 @@ def test_verify_reports_the_worst_point(problem, guesses):
 def test_bad_theta_shape(problem):
     with pytest.raises(InputError, match="theta must have shape"):
         problem.speed_bound(np.zeros((6, 9)))
+
+
+def test_feasible_checks_every_constraint(problem):
+    from redundant_mbd import Evaluation
+
+    tol = problem.tolerance
+    ev = Evaluation(
+        speed_bound=np.array([1.0, np.inf, 1.0, 1.0, 1.0]),
+        max_error=np.array([tol, 0.0, tol * 1.001, 0.0, tol - 5e-6]),
+        position_violation=np.array([0.0, 0.0, 0.0, 1e-3, 0.0]),
+    )
+    np.testing.assert_array_equal(problem.feasible(ev), [True, False, False, False, True])
+    # A margin tightens the tolerance (float32-scored samples).
+    np.testing.assert_array_equal(problem.feasible(ev, margin=1e-5), [False] * 5)

@@ -194,6 +194,41 @@ class MBDResult:
     history: dict[str, np.ndarray]
     settings: MBDSettings
 
+    @classmethod
+    def verified(
+        cls,
+        problem: MinTimeProblem,
+        theta: np.ndarray,
+        theta0: np.ndarray,
+        source: str,
+        runtime_s: float,
+        n_evaluations: int,
+        history: dict[str, np.ndarray],
+        settings: object,
+        n_invalid: int = 0,
+        verification: Verification | None = None,
+    ) -> MBDResult:
+        """A result whose figures are the float64 re-verification of ``theta`` (and of
+        ``theta0`` for the ``initial_*`` fields): how every baseline reports."""
+        ver = verification if verification is not None else problem.verify(theta)
+        initial = problem.verify(theta0)
+        return cls(
+            theta=theta,
+            theta0=theta0,
+            duration=ver.duration,
+            max_error=ver.max_error,
+            feasible=ver.feasible,
+            initial_duration=initial.duration,
+            initial_max_error=initial.max_error,
+            source=source,
+            runtime_s=runtime_s,
+            n_evaluations=n_evaluations,
+            n_invalid=n_invalid,
+            verification=ver,
+            history=history,
+            settings=settings,  # type: ignore[arg-type]
+        )
+
     @property
     def improvement(self) -> float:
         """Relative reduction of ``t_f`` from theta0 (0.25 means 25 % faster)."""
@@ -333,16 +368,6 @@ def solve_mbd_batch(
     angle_tol = problem.angle_tolerance
     angle_margin = FLOAT32_ANGLE_MARGIN if precision == "float32" else 0.0
 
-    def feasible(ev: Evaluation, margin: float, angle_margin: float = angle_margin) -> np.ndarray:
-        ok = (
-            np.isfinite(ev.speed_bound)
-            & (ev.max_error <= tol - margin)
-            & (ev.position_violation <= POSITION_LIMIT_SLACK)
-        )
-        if angle_tol is not None:
-            ok &= np.asarray(ev.max_angle_error) <= angle_tol - angle_margin
-        return ok
-
     # theta0 with the float64 NumPy reference (one trajectory each)
     initial_ev = [problem.evaluate(t0) for t0 in theta0]
     initial = Evaluation(
@@ -354,7 +379,7 @@ def solve_mbd_batch(
     v0 = initial.speed_bound
     v_scale = np.where(v0 > 0, v0, 1.0)
     best_theta = theta0.copy()
-    best_v = np.where(settings.elitism & feasible(initial, 0.0, 0.0), v0, np.inf)
+    best_v = np.where(settings.elitism & problem.feasible(initial), v0, np.inf)
 
     alphas, abar = _schedule(settings)
     if settings.init == "zeros":
@@ -438,7 +463,11 @@ def solve_mbd_batch(
         if angle_tol is not None:  # dual ascent on the angle constraint (both update rules)
             a_it = np.asarray(it.max_angle_error)
             mu = np.maximum(0.0, mu + settings.dual_step * (a_it / angle_tol - 1.0))
-        better = settings.elitism & feasible(it, margin) & (it.speed_bound < best_v)
+        better = (
+            settings.elitism
+            & problem.feasible(it, margin, angle_margin)
+            & (it.speed_bound < best_v)
+        )
         best_theta[better] = iterate[better]
         best_v = np.where(better, it.speed_bound, best_v)
         entries = []

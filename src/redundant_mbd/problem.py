@@ -323,6 +323,21 @@ class MinTimeProblem:
             max_angle_error=self.max_angle_error(theta),
         )
 
+    def feasible(
+        self, ev: Evaluation, margin: float = 0.0, angle_margin: float = 0.0
+    ) -> np.ndarray:
+        """Which evaluated trajectories meet every constraint: V finite, E within the tolerance
+        less ``margin``, the position limits (up to ``POSITION_LIMIT_SLACK``) and, with an
+        orientation task, the angle tolerance less ``angle_margin``. Shape of ``ev``'s arrays."""
+        ok = (
+            np.isfinite(ev.speed_bound)
+            & (np.asarray(ev.max_error) <= self.tolerance - margin)
+            & (np.asarray(ev.position_violation) <= POSITION_LIMIT_SLACK)
+        )
+        if self.angle_tolerance is not None:
+            ok &= np.asarray(ev.max_angle_error) <= self.angle_tolerance - angle_margin
+        return ok
+
     def verify(self, theta: np.ndarray) -> Verification:
         """Re-verify one trajectory in float64 at the path points.
 

@@ -143,21 +143,13 @@ def solve_bilevel(
         best_theta = objective.theta(best_control)
         if problem.verify(best_theta).feasible:
             theta, source = best_theta, "best"
-    ver = problem.verify(theta)
-    initial = problem.verify(theta0)
-    return MBDResult(
-        theta=theta,
-        theta0=theta0,
-        duration=ver.duration,
-        max_error=ver.max_error,
-        feasible=ver.feasible,
-        initial_duration=initial.duration,
-        initial_max_error=initial.max_error,
-        source=source,
-        runtime_s=time.perf_counter() - start,
-        n_evaluations=len(hist["duration"]),
-        n_invalid=0,
-        verification=ver,
-        history={key: np.asarray(val) for key, val in hist.items()},
-        settings=settings,  # type: ignore[arg-type]
+    return MBDResult.verified(
+        problem,
+        theta,
+        theta0,
+        source,
+        time.perf_counter() - start,
+        len(hist["duration"]),
+        {key: np.asarray(val) for key, val in hist.items()},
+        settings,
     )

@@ -30,6 +30,7 @@ from ..mbd import (
     sampling_map,
 )
 from ..problem import Evaluation, MinTimeProblem
+from ._optional import require
 
 
 @dataclass(frozen=True)
@@ -84,23 +85,13 @@ class CMAESSettings:
         return asdict(self)
 
 
-def _cma() -> Any:
-    try:
-        import cma
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise InputError(
-            "the cmaes baseline needs cma: pip install 'redundant-mbd[baselines]'"
-        ) from exc
-    return cma
-
-
 def solve_cmaes(
     problem: MinTimeProblem, theta0: np.ndarray, settings: CMAESSettings | None = None
 ) -> MBDResult:
     """Run CMA-ES from ``theta0`` (shape (n_joints, n_coeffs)); the returned trajectory (the
     projected final mean, the best feasible candidate or theta0, whichever is fastest and feasible
     in the float64 re-verification) is an :class:`~redundant_mbd.mbd.MBDResult`."""
-    cma = _cma()
+    cma = require("cma", "cmaes")
     settings = settings or CMAESSettings()
     start = time.perf_counter()
     theta0 = np.asarray(problem._check_theta(theta0), dtype=float)
@@ -117,16 +108,6 @@ def solve_cmaes(
                 theta, settings.projection_iterations, precision=settings.precision
             )
         return theta, problem.evaluate(theta, settings.precision)
-
-    def feasible(ev: Evaluation) -> np.ndarray:
-        ok = (
-            np.isfinite(ev.speed_bound)
-            & (ev.max_error <= tol - margin)
-            & (ev.position_violation <= POSITION_LIMIT_SLACK)
-        )
-        if angle_tol is not None:
-            ok &= np.asarray(ev.max_angle_error) <= angle_tol - angle_margin
-        return ok
 
     initial = problem.verify(theta0)
     v_scale = initial.duration**2 if initial.duration > 0 else 1.0
@@ -162,7 +143,7 @@ def solve_cmaes(
         worst = cost[valid].max() if valid.any() else 0.0
         cost[~valid] = worst + 1.0 + np.arange((~valid).sum())  # rank last, distinctly
         es.tell(list(ys), cost.tolist())
-        feas = feasible(ev)
+        feas = problem.feasible(ev, margin, angle_margin)
         if feas.any():
             i = int(np.argmin(np.where(feas, v, np.inf)))
             if v[i] < best_v:
@@ -186,19 +167,15 @@ def solve_cmaes(
     )
     if np.array_equal(theta, theta0):
         source = "initial"
-    return MBDResult(
-        theta=theta,
-        theta0=theta0,
-        duration=ver.duration,
-        max_error=ver.max_error,
-        feasible=ver.feasible,
-        initial_duration=initial.duration,
-        initial_max_error=initial.max_error,
-        source=source,
-        runtime_s=time.perf_counter() - start,
-        n_evaluations=n_evals,
+    return MBDResult.verified(
+        problem,
+        theta,
+        theta0,
+        source,
+        time.perf_counter() - start,
+        n_evals,
+        {key: np.asarray(val) for key, val in hist.items()},
+        settings,
         n_invalid=n_invalid,
         verification=ver,
-        history={key: np.asarray(val) for key, val in hist.items()},
-        settings=settings,  # type: ignore[arg-type]
     )

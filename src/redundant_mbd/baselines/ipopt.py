@@ -34,6 +34,7 @@ from ..exceptions import InputError
 from ..kinematics import SerialChain
 from ..mbd import MBDResult, _select
 from ..problem import MinTimeProblem
+from ._optional import require
 
 
 @dataclass(frozen=True)
@@ -76,16 +77,6 @@ class IpoptSettings:
 
     def to_dict(self) -> dict[str, object]:
         return asdict(self)
-
-
-def _casadi() -> Any:
-    try:
-        import casadi
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise InputError(
-            "the ipopt baseline needs CasADi: pip install 'redundant-mbd[baselines]'"
-        ) from exc
-    return casadi
 
 
 def chain_forward(ca: Any, chain: SerialChain, q: Any) -> tuple[Any, Any]:
@@ -149,7 +140,7 @@ class IpoptNLP:
     """
 
     def __init__(self, problem: MinTimeProblem, settings: IpoptSettings) -> None:
-        ca = _casadi()
+        ca = require("casadi", "ipopt")
         self.problem = problem
         self.settings = settings
         n, d, npts, m = problem.n_joints, problem.n_coeffs, problem.n_points, problem.task_dim
@@ -313,15 +304,12 @@ def solve_ipopt(
     ev = problem.evaluate(iterates, precision="float64") if len(iterates) > 1 else None
     candidates = [("final", final)]
     if ev is not None:
-        ok = (ev.max_error <= problem.tolerance) & (ev.position_violation <= POSITION_LIMIT_SLACK)
-        if problem.angle_tolerance is not None:
-            ok &= np.asarray(ev.max_angle_error) <= problem.angle_tolerance
+        ok = problem.feasible(ev)
         if ok.any():
             candidates.append(
                 ("best", iterates[int(np.argmin(np.where(ok, ev.speed_bound, np.inf)))])
             )
     source, theta, ver = _select(problem, candidates)
-    initial = problem.verify(theta0)
     its = stats.get("iterations", {})
     history = {
         "duration": np.sqrt(ev.speed_bound) if ev is not None else np.array([ver.duration]),
@@ -329,19 +317,14 @@ def solve_ipopt(
         "constraint_violation": np.asarray(its.get("inf_pr", []), dtype=float),
         "dual_infeasibility": np.asarray(its.get("inf_du", []), dtype=float),
     }
-    return MBDResult(
-        theta=theta,
-        theta0=theta0,
-        duration=ver.duration,
-        max_error=ver.max_error,
-        feasible=ver.feasible,
-        initial_duration=initial.duration,
-        initial_max_error=initial.max_error,
-        source=f"{source}: {stats.get('return_status', 'unknown')}",
-        runtime_s=time.perf_counter() - start,
-        n_evaluations=int(stats.get("n_call_nlp_g", 0)),
-        n_invalid=0,
+    return MBDResult.verified(
+        problem,
+        theta,
+        theta0,
+        f"{source}: {stats.get('return_status', 'unknown')}",
+        time.perf_counter() - start,
+        int(stats.get("n_call_nlp_g", 0)),
+        history,
+        nlp.settings,
         verification=ver,
-        history=history,
-        settings=nlp.settings,  # type: ignore[arg-type]
     )
