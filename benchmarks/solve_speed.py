@@ -7,6 +7,7 @@ Sections (all by default; pick with --only):
   quality   mean t_f over the eight starts for a grid of budgets (steps x samples), against 200 x 256
   memory    peak resident memory of short solves for samples x points up to 4096 x 2000
   seeds     the --fast preset and its neighbours against 200 x 256 over three seeds
+  stride    the projection on every k-th path point: kernel time per step and solve quality
 Run: ``python benchmarks/solve_speed.py [--only single,batch]``.
 """
 
@@ -24,11 +25,13 @@ import numpy as np
 
 from _common import ROOT, SCENE, machine, median_time
 from redundant_mbd import (
+    BernsteinBasis,
     MBDSettings,
     Scene,
     solve_mbd,
     solve_mbd_batch,
 )
+from redundant_mbd.fast import projection_points
 
 COLD = """
 import json, sys, time
@@ -161,6 +164,43 @@ def seeds(scene: Scene, budgets: list[tuple[int, int]], seeds: tuple[int, ...] =
         )
 
 
+def stride(scene: Scene, strides: tuple[int, ...] = (1, 2, 4, 8)) -> None:
+    problem = scene.problem
+    guess = scene.initial_guess(scene.tool_angles[0])
+    theta0 = np.stack([scene.initial_guess(phi).theta0 for phi in scene.tool_angles])
+    rng = np.random.default_rng(0)
+    change = BernsteinBasis(9).change_to(problem.basis)
+    samples = guess.theta0 + rng.normal(scale=0.05, size=(256, 6, 10)) @ change.T
+    step: dict[int, list[float]] = {k: [] for k in strides}
+    for _ in range(5):  # interleaved: the machine's drift hits every stride alike
+        for k in strides:
+            step[k].append(
+                median_time(
+                    lambda k=k: problem.project_evaluate(samples, 2, precision="float32", stride=k),
+                    repeat=9,
+                )
+            )
+    print("\nprojection stride: one 256-sample step (2 Gauss-Newton iterations + evaluation)")
+    print("and the eight starts batched, 200 x 256, seed 0")
+    print(
+        f"{'stride':>6} {'points':>6} {'step (ms)':>9} {'vs 1':>6} {'8 starts (s)':>12} "
+        f"{'mean t_f':>9} {'feasible':>8} {'max E (mm)':>10}"
+    )
+    base = float(np.median(step[strides[0]]))
+    for k in strides:
+        t0 = time.perf_counter()
+        results = solve_mbd_batch(problem, theta0, MBDSettings(projection_stride=k), rng=0)
+        wall = time.perf_counter() - t0
+        ms = float(np.median(step[k]))
+        print(
+            f"{k:6d} {len(projection_points(problem.n_points, k, problem.n_coeffs)):6d} "
+            f"{1e3 * ms:9.2f} {ms / base:6.2f} {wall:12.2f} "
+            f"{np.mean([r.duration for r in results]):9.4f} "
+            f"{sum(r.feasible for r in results):>6}/8 "
+            f"{1e3 * max(r.max_error for r in results):10.2f}"
+        )
+
+
 def memory(configs: list[tuple[int, int]]) -> None:
     print("\npeak resident memory and time per step of a 3-step solve (one start), float32")
     print(
@@ -192,7 +232,7 @@ def memory(configs: list[tuple[int, int]]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", default="single,cold,batch,quality,memory,seeds")
+    parser.add_argument("--only", default="single,cold,batch,quality,memory,seeds,stride")
     args = parser.parse_args()
     sections = set(args.only.split(","))
     print(f"machine: {machine()}")
@@ -207,6 +247,8 @@ def main() -> None:
         quality(scene, [25, 50, 100, 200], [32, 64, 128, 256])
     if "seeds" in sections:
         seeds(scene, [(50, 32), (50, 64), (100, 64), (50, 128), (200, 256)])
+    if "stride" in sections:
+        stride(scene)
     if "memory" in sections:
         memory([(256, 500), (1024, 500), (4096, 500), (1024, 2000), (4096, 2000)])
 

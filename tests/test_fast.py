@@ -100,3 +100,37 @@ def test_nan_sample_propagates(scene, guesses):
     theta[1, 4, 3] = np.nan
     e = fast_p.max_error(theta)
     assert np.isfinite(e[0]) and np.isnan(e[1])
+
+
+@pytest.mark.parametrize("stride", [2, 3, 7])
+def test_subsampled_projection_matches_reference(scene, guesses, spatial_urdf, rng, stride):
+    """The kernels' projection on every stride-th point equals the reference's, and the samples
+    are still scored on every point."""
+    from redundant_mbd.fast import projection_points
+
+    idx = projection_points(scene.path.n_points, stride, 10)
+    assert idx[0] == 0 and idx[-1] == scene.path.n_points - 1 and np.all(np.diff(idx) <= stride)
+    assert len(projection_points(500, 4, 10)) == 126
+    # Short paths keep at least 4 points per coefficient: the stride is lowered.
+    assert len(projection_points(60, 7, 10)) >= 40 and len(projection_points(30, 3, 10)) == 30
+    ref_p = MinTimeProblem(scene.dual_arm, scene.path, scene.tolerance, backend="numpy")
+    fast_p = MinTimeProblem(scene.dual_arm, scene.path, scene.tolerance, backend="numba")
+    change = BernsteinBasis(9).change_to(ref_p.basis)
+    theta = guesses[0].theta0 + rng.normal(scale=0.05, size=(16, 6, 10)) @ change.T
+    proj_fast, ev = fast_p.project_evaluate(theta, 2, stride=stride)
+    proj_ref = ref_p.project(theta, 2, stride=stride)
+    np.testing.assert_allclose(
+        ref_p.joint_positions(proj_fast), ref_p.joint_positions(proj_ref), atol=1e-9
+    )
+    np.testing.assert_allclose(ev.max_error, ref_p.max_error(proj_ref), atol=1e-11)
+    # A different stride is a different projection (it is not ignored), and it still projects.
+    assert np.abs(proj_ref - ref_p.project(theta, 2)).max() > 1e-9
+    assert np.all(ref_p.max_error(proj_ref) < 0.1 * ref_p.max_error(theta))
+    # A spatial chain with a prismatic joint and rotated bases.
+    fs, theta_true = _spatial_problem(spatial_urdf, "numba")
+    rs, _ = _spatial_problem(spatial_urdf, "numpy")
+    th = _perturbed(theta_true, rng)
+    q0 = rs.joint_positions(th)
+    dq_fast = rs.joint_positions(fs.project(th, 1, stride=stride)) - q0
+    dq_ref = rs.joint_positions(rs.project(th, 1, stride=stride)) - q0
+    np.testing.assert_allclose(dq_fast, dq_ref, atol=1e-6 * np.abs(dq_ref).max())

@@ -131,6 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--no-projection", dest="projection", action="store_false", default=None)
     group.add_argument("--no-elitism", dest="elitism", action="store_false", default=None)
     group.add_argument("--projection-iterations", type=_positive_int)
+    group.add_argument("--projection-stride", type=_positive_int)
     group.add_argument(
         "--precision",
         choices=["float32", "float64"],

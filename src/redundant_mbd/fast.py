@@ -306,7 +306,9 @@ if AVAILABLE:
         bt0,
         bt1,
         bt2,
+        bt0s,
         fit,
+        desired_s,
         desired_t,
         normals_t,
         axis,
@@ -331,7 +333,10 @@ if AVAILABLE:
             ctrl: Bernstein control points, (S, n, d); projected in place.
             first, last: The range of candidates to process.
             bt0, bt1, bt2: Bernstein rows and derivatives at the path points, transposed, (d, N).
-            fit: Least-squares fit of point values onto control points, (d, N).
+            bt0s: Bernstein rows at the points the projection runs on (every ``stride``-th path
+                point, the last included), (d, Ns).
+            fit: Least-squares fit of values at those points onto control points, (d, Ns).
+            desired_s: Desired path at those points, (m, Ns).
             desired_t: Desired path, (m, N).
             lim: Rows lower, upper, 1/velocity upper, 1/velocity lower, 1/acceleration upper,
                 1/acceleration lower, (6, n).
@@ -345,6 +350,8 @@ if AVAILABLE:
         """
         _, n_joints, d = ctrl.shape
         m, n_points = desired_t.shape
+        n_sub = desired_s.shape[1]
+        same = n_sub == n_points  # the projection runs on every path point
         na = n_joints - nb
         dt = ctrl.dtype
         # Thread-local copies of the arrays sliced in the loops: a view bumps its parent's
@@ -361,29 +368,45 @@ if AVAILABLE:
         pos_b = np.empty((3, n_points), dt)
         rot_a = np.empty((3, 3, n_points), dt)
         pos_a = np.empty((3, n_points), dt)
-        axz = np.empty((na, 3, n_points), dt)
-        axo = np.empty((na, 3, n_points), dt)
         err = np.empty((3, n_points), dt)
-        jac = np.empty((3, na, n_points), dt)
-        gram = np.empty((6, n_points), dt)  # 00 01 02 11 12 22
-        x = np.empty((3, n_points), dt)
-        dq = np.empty((na, n_points), dt)
+        # Buffers of the projection, at its points.
+        qs = np.empty((n_joints, n_sub), dt)
+        rot_bs = np.empty((3, 3, n_sub), dt)
+        pos_bs = np.empty((3, n_sub), dt)
+        rot_as = np.empty((3, 3, n_sub), dt)
+        pos_as = np.empty((3, n_sub), dt)
+        axz = np.empty((na, 3, n_sub), dt)
+        axo = np.empty((na, 3, n_sub), dt)
+        err_s = np.empty((3, n_sub), dt)
+        jac = np.empty((3, na, n_sub), dt)
+        gram = np.empty((6, n_sub), dt)  # 00 01 02 11 12 22
+        x = np.empty((3, n_sub), dt)
+        dq = np.empty((na, n_sub), dt)
         acc_v = np.empty(n_points, dt)
         acc_p = np.empty(n_points, dt)
         dummy = np.empty((1, 3, 1), dt)
         for s in range(last - first):
             c = local[s]
-            for j in range(n_joints):
-                _basis(c[j], bt0, q[j])
-            _fk(q[:nb], rb, tb, pb, ib, rot_b, pos_b, dummy, dummy, False)
-            for _ in range(iterations):
-                _fk(q[nb:], ra, ta, pa, ia, rot_a, pos_a, axz, axo, True)
-                _relative(rot_b, pos_b, pos_a, desired_t, m, err)
-                _corrections(err, rot_b, pos_a, axz, axo, pa, m, damping, jac, gram, x, dq)
-                for k in range(na):
-                    for cc in range(d):
-                        c[nb + k, cc] += _dot(fit[cc], dq[k])
-                    _basis(c[nb + k], bt0, q[nb + k])
+            if iterations > 0:
+                for j in range(n_joints):
+                    _basis(c[j], bt0s, qs[j])
+                _fk(qs[:nb], rb, tb, pb, ib, rot_bs, pos_bs, dummy, dummy, False)
+                for _ in range(iterations):
+                    _fk(qs[nb:], ra, ta, pa, ia, rot_as, pos_as, axz, axo, True)
+                    _relative(rot_bs, pos_bs, pos_as, desired_s, m, err_s)
+                    _corrections(err_s, rot_bs, pos_as, axz, axo, pa, m, damping, jac, gram, x, dq)
+                    for k in range(na):
+                        for cc in range(d):
+                            c[nb + k, cc] += _dot(fit[cc], dq[k])
+                        _basis(c[nb + k], bt0s, qs[nb + k])
+            if iterations > 0 and same:  # reuse what the projection computed at every point
+                q[:] = qs
+                rot_b[:] = rot_bs
+                pos_b[:] = pos_bs
+            else:
+                for j in range(n_joints):
+                    _basis(c[j], bt0, q[j])
+                _fk(q[:nb], rb, tb, pb, ib, rot_b, pos_b, dummy, dummy, False)
             _fk(q[nb:], ra, ta, pa, ia, rot_a, pos_a, dummy, dummy, False)
             _relative(rot_b, pos_b, pos_a, desired_t, m, err)
             for i in range(n_points):
@@ -443,6 +466,25 @@ if AVAILABLE:
         out[:, first:last] = values
 
 
+#: The projection keeps at least this many points per trajectory coefficient (a smaller stride is
+#: used on short paths), so that its least-squares refit stays well overdetermined.
+PROJECTION_POINTS_PER_COEFF = 4
+
+
+def projection_points(n_points: int, stride: int, n_coeffs: int = 1) -> np.ndarray:
+    """Indices of the path points a projection with ``stride`` runs on: every ``stride``-th point
+    and the last one, with the stride lowered until there are at least
+    ``PROJECTION_POINTS_PER_COEFF * n_coeffs`` points (or all of them)."""
+    if stride < 1:
+        raise ValueError(f"projection stride must be >= 1, got {stride}")
+    need = min(n_points, PROJECTION_POINTS_PER_COEFF * n_coeffs)
+    while True:
+        idx = np.unique(np.r_[np.arange(0, n_points, stride), n_points - 1])
+        if stride == 1 or len(idx) >= need:
+            return idx
+        stride -= 1
+
+
 class FastChain:
     """The kernels bound to one relative chain, one path and one set of limits.
 
@@ -491,7 +533,9 @@ class FastChain:
         self.from_control = np.linalg.inv(self.to_control)
         rows = [basis.evaluate(s, k) for k in range(3)]
         self.bt = [np.ascontiguousarray(r.T, dtype=self.dtype) for r in rows]
-        self.fit = np.ascontiguousarray(np.linalg.pinv(rows[0]), dtype=self.dtype)
+        self._rows0 = rows[0]
+        self._desired = np.asarray(desired, dtype=np.float64)
+        self._subsets: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.desired_t = np.ascontiguousarray(desired.T, dtype=self.dtype)
         n_points = desired.shape[0]
         if normals is None or tool_axis is None:
@@ -504,15 +548,31 @@ class FastChain:
         lim[2:] = 1.0 / lim[2:]  # the kernel multiplies by inverse limits
         self.limits = np.ascontiguousarray(lim, dtype=self.dtype)
 
+    def subset(self, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(bt0s, fit, desired_s)`` of the projection on every ``stride``-th path point (the last
+        point included): Bernstein rows (d, Ns), their least-squares fit (d, Ns), the path (m, Ns)."""
+        if stride not in self._subsets:
+            idx = projection_points(self._desired.shape[0], stride, self._rows0.shape[1])
+            rows = self._rows0[idx]
+            self._subsets[stride] = (
+                np.ascontiguousarray(rows.T, dtype=self.dtype),
+                np.ascontiguousarray(np.linalg.pinv(rows), dtype=self.dtype),
+                np.ascontiguousarray(self._desired[idx].T, dtype=self.dtype),
+            )
+        return self._subsets[stride]
+
     @staticmethod
     def threads() -> int:
         """Threads the kernels run on (``REDUNDANT_MBD_THREADS``, default: the CPU count)."""
         return THREADS
 
     def project_evaluate(
-        self, theta: np.ndarray, iterations: int, damping: float
+        self, theta: np.ndarray, iterations: int, damping: float, stride: int = 1
     ) -> tuple[np.ndarray, np.ndarray]:
         """Project a batch of monomial coefficients (S, n, d) and evaluate the result.
+
+        The projection runs on every ``stride``-th path point (:func:`projection_points`); the
+        evaluation always on every point.
 
         Returns:
             ``(theta_out, values)``: projected coefficients (float64, S x n x d) and ``[V, E,
@@ -522,7 +582,7 @@ class FastChain:
         finite = np.isfinite(theta).all(axis=(1, 2))
         if not finite.all():
             safe = np.where(finite[:, None, None], theta, 0.0)
-            theta_out, values = self.project_evaluate(safe, iterations, damping)
+            theta_out, values = self.project_evaluate(safe, iterations, damping, stride)
             theta_out[~finite] = theta[~finite]
             values[:, ~finite] = np.nan
             return theta_out, values
@@ -531,11 +591,14 @@ class FastChain:
         n = ctrl.shape[0]
         values = np.empty((4, n))
         b0, b1, b2 = self.bt
+        b0s, fit, desired_s = self.subset(stride)
         args = (
             b0,
             b1,
             b2,
-            self.fit,
+            b0s,
+            fit,
+            desired_s,
             self.desired_t,
             self.normals_t,
             self.axis,
@@ -568,4 +631,4 @@ class FastChain:
         return self.project_evaluate(theta, 0, 0.0)[1]
 
 
-__all__ = ["AVAILABLE", "FastChain", "chain_arrays"]
+__all__ = ["AVAILABLE", "FastChain", "chain_arrays", "projection_points"]

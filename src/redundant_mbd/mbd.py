@@ -73,6 +73,10 @@ class MBDSettings:
         projection: Project every sample onto the path constraint before it is scored (one
             Gauss-Newton step of the tool arm, :meth:`MinTimeProblem.project`).
         projection_iterations: Gauss-Newton iterations per projection.
+        projection_stride: The projection runs on every ``projection_stride``-th path point (and
+            the last; at least 4 points per coefficient); samples are always scored on every
+            point. 4 by measurement: on the fan-blade scene a 36 % cheaper step than 1, mean t_f
+            and feasibility held (README, Performance).
         elitism: Track the best sample meeting the tolerance and the position limits (theta0
             included) and return it when it beats the final iterate.
         clip: Clip samples to [-1, 1] (Algorithm 1, line 6).
@@ -97,6 +101,7 @@ class MBDSettings:
     dual_update: DualRule = "ascent"
     projection: bool = True
     projection_iterations: int = 2
+    projection_stride: int = 4
     elitism: bool = True
     clip: bool = True
     precision: Precision = "float32"
@@ -106,7 +111,7 @@ class MBDSettings:
             if not ok:
                 raise InputError(f"solver setting {key}={getattr(self, key)!r}: {what}")
 
-        for key in ("steps", "samples", "projection_iterations"):
+        for key in ("steps", "samples", "projection_iterations", "projection_stride"):
             value = getattr(self, key)
             need(
                 isinstance(value, int | np.integer) and not isinstance(value, bool),
@@ -116,6 +121,7 @@ class MBDSettings:
         need(self.steps > 0, "steps", "must be > 0")
         need(self.samples > 1, "samples", "must be > 1")
         need(self.projection_iterations > 0, "projection_iterations", "must be > 0")
+        need(self.projection_stride > 0, "projection_stride", "must be > 0")
         need(np.isfinite(self.temperature) and self.temperature > 0, "temperature", "must be > 0")
         need(0 < self.beta_start < 1, "beta_start", "must be in (0, 1)")
         need(0 < self.beta_end < 1, "beta_end", "must be in (0, 1)")
@@ -412,7 +418,10 @@ def solve_mbd_batch(
         flat = to_theta(ys).reshape(-1, *shape)
         if settings.projection:
             flat, ev = problem.project_evaluate(
-                flat, settings.projection_iterations, precision=precision
+                flat,
+                settings.projection_iterations,
+                precision=precision,
+                stride=settings.projection_stride,
             )
             thetas = flat.reshape(n_starts, n_samples, *shape)
             ys = to_y(thetas)

@@ -381,6 +381,7 @@ class MinTimeProblem:
         iterations: int = 1,
         damping: float = PROJECTION_DAMPING,
         precision: str | None = None,
+        stride: int = 1,
     ) -> np.ndarray:
         """Gauss-Newton projection of the tool arm's coefficients onto the path constraint.
 
@@ -395,6 +396,10 @@ class MinTimeProblem:
             iterations: Gauss-Newton iterations.
             damping: Damping of the min-norm solve, m^2.
             precision: Kernel precision (numba backend), default the problem's.
+            stride: Run on every ``stride``-th path point (and the last one): the corrections
+                are fitted on those points only (a least-squares fit of ``n_coeffs``
+                coefficients needs far fewer than N points); lowered on short paths to keep at
+                least ``4 n_coeffs`` points (:func:`redundant_mbd.fast.projection_points`).
 
         Returns:
             Projected coefficients, same shape as ``theta`` (a new array).
@@ -405,21 +410,27 @@ class MinTimeProblem:
         kernels = self._fast(precision)
         if kernels is not None:
             flat = theta.reshape(-1, *self.theta_shape)
-            return kernels.project_evaluate(flat, iterations, damping)[0].reshape(theta.shape)
+            out = kernels.project_evaluate(flat, iterations, damping, stride)[0]
+            return out.reshape(theta.shape)
+        from .fast import projection_points
+
+        idx = projection_points(self.n_points, stride, self.n_coeffs)
+        p0, n_sub = self.p0[idx], len(idx)
+        fit = self.fit_matrix if n_sub == self.n_points else np.linalg.pinv(p0, rcond=1e-14)
         m, n = self.task_dim, self.n_joints
-        desired = self.desired.T.reshape(m, *([1] * len(lead)), self.n_points)
+        desired = self.desired[idx].T.reshape(m, *([1] * len(lead)), n_sub)
         for _ in range(iterations):
-            q = theta @ self.p0.T
+            q = theta @ p0.T
             q_cm = np.ascontiguousarray(np.moveaxis(q, -2, 0).reshape(n, -1))
             rel, jac = self.chain.relative_position_jacobian_cm(q_cm, tool_only=True)
-            err = (desired - rel[:m].reshape(m, *lead, self.n_points)).reshape(m, -1)
+            err = (desired - rel[:m].reshape(m, *lead, n_sub)).reshape(m, -1)
             jac = jac[:m]  # (m, n_tool, M)
             gram = np.einsum("anm,bnm->abm", jac, jac)
             gram[np.arange(m), np.arange(m)] += damping
             x = _solve_small_spd(gram, err)  # (m, M)
             dq = np.einsum("anm,am->nm", jac, x)  # (n_tool, M)
-            dq = np.moveaxis(dq.reshape(-1, *lead, self.n_points), 0, -2)
-            theta[..., tool, :] += dq @ self.fit_matrix.T
+            dq = np.moveaxis(dq.reshape(-1, *lead, n_sub), 0, -2)
+            theta[..., tool, :] += dq @ fit.T
         return theta
 
     def project_evaluate(
@@ -428,15 +439,18 @@ class MinTimeProblem:
         iterations: int,
         damping: float = PROJECTION_DAMPING,
         precision: str | None = None,
+        stride: int = 1,
     ) -> tuple[np.ndarray, Evaluation]:
-        """:meth:`project` a batch ``theta`` (S, n, d), then :meth:`evaluate` it (one fused kernel
-        with the numba backend)."""
+        """:meth:`project` a batch ``theta`` (S, n, d) (on every ``stride``-th point), then
+        :meth:`evaluate` it on every point (one fused kernel with the numba backend)."""
         theta = self._check_theta(theta)
         kernels = self._fast(precision)
         if kernels is None or theta.ndim != 3:
-            projected = self.project(theta, iterations, damping) if iterations else theta
+            projected = (
+                self.project(theta, iterations, damping, stride=stride) if iterations else theta
+            )
             return projected, self.evaluate(projected)
-        projected, (v, e, viol, ang) = kernels.project_evaluate(theta, iterations, damping)
+        projected, (v, e, viol, ang) = kernels.project_evaluate(theta, iterations, damping, stride)
         return projected, Evaluation(
             speed_bound=v, max_error=e, position_violation=viol, max_angle_error=ang
         )

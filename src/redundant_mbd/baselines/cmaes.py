@@ -43,6 +43,7 @@ class CMAESSettings:
         sigma0: Initial step size in units of the spread (the box is ``[-1, 1]``).
         spread: Radians per Bernstein control point for ``y = 1`` (MBD's spread).
         projection_iterations: Gauss-Newton projection iterations per candidate (0: none).
+        projection_stride: The projection runs on every this-th path point (MBD's setting).
         penalty_weight: Initial ``lambda`` (and angle weight).
         dual_step: Step of the dual ascent on ``E / eps - 1``.
         precision: Kernel precision of the scoring (re-verified in float64 like MBD).
@@ -54,6 +55,7 @@ class CMAESSettings:
     sigma0: float = 0.5
     spread: float = 0.1
     projection_iterations: int = 2
+    projection_stride: int = 4
     penalty_weight: float = 1.0
     dual_step: float = 0.1
     precision: str = "float32"
@@ -75,6 +77,7 @@ class CMAESSettings:
             evaluations=mbd.steps * mbd.samples,
             spread=mbd.spread,
             projection_iterations=mbd.projection_iterations if mbd.projection else 0,
+            projection_stride=mbd.projection_stride,
             penalty_weight=mbd.penalty_weight,
             dual_step=mbd.dual_step,
             precision=mbd.precision,
@@ -105,7 +108,10 @@ def solve_cmaes(
         theta = theta0 + (sigma * y.reshape(-1, *shape)) @ change.T
         if settings.projection_iterations:
             return problem.project_evaluate(
-                theta, settings.projection_iterations, precision=settings.precision
+                theta,
+                settings.projection_iterations,
+                precision=settings.precision,
+                stride=settings.projection_stride,
             )
         return theta, problem.evaluate(theta, settings.precision)
 
