@@ -30,6 +30,7 @@ from redundant_mbd.baselines import (
     IpoptSettings,
     solve,
 )
+from redundant_mbd.cli import FAST_PRESET
 
 OUT = ROOT / "benchmarks" / "results"
 BASELINES = ("bilevel", "ipopt", "cmaes")
@@ -48,7 +49,7 @@ def plan(quick: bool) -> dict[str, tuple[str, MBDSettings | None, object]]:
     mbd = MBDSettings(steps=200 // k)
     return {
         "mbd": ("mbd", mbd, None),
-        "mbd-fast": ("mbd", MBDSettings(steps=50, samples=32), None),
+        "mbd-fast": ("mbd", MBDSettings(**FAST_PRESET), None),
         "mbd-paper": ("mbd-paper", MBDSettings.paper(steps=200 // k), None),
         "bilevel": ("bilevel", None, BilevelSettings(iterations=5000 // k)),
         "ipopt": (

@@ -197,7 +197,10 @@ def test_cli_methods_write_verifiable_results(method, extra, tmp_path):
     if method == "ipopt":
         assert doc["settings"]["max_iterations"] == 5
     if method == "cmaes":
-        assert doc["settings"]["evaluations"] == 50 * 32  # the --fast budget, MBD's
+        from redundant_mbd.cli import FAST_PRESET
+
+        budget = FAST_PRESET["steps"] * FAST_PRESET["samples"]
+        assert doc["settings"]["evaluations"] == budget  # the --fast budget, MBD's
     assert main(["verify", str(out)]) == code
 
 

@@ -36,7 +36,7 @@ EXIT_OK, EXIT_MISSED, EXIT_INPUT = 0, 1, 2
 
 #: Budget of ``--fast``: the smallest steps x samples whose mean t_f over the fan-blade scene's eight
 #: starts stayed within 1 % of 200 x 256 (``benchmarks/solve_speed.py --only quality``).
-FAST_PRESET: dict[str, Any] = {"steps": 50, "samples": 32}
+FAST_PRESET: dict[str, Any] = {"steps": 50, "samples": 64}
 
 
 class _Parser(argparse.ArgumentParser):
