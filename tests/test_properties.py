@@ -63,10 +63,12 @@ def test_scaling_velocity_limits_scales_a_velocity_bound_duration(problem, seed,
     assert scaled.duration(theta) == pytest.approx(problem.duration(theta) / c, rel=1e-9)
 
 
-def _random_chain_urdf(rng: np.random.Generator, n: int, name: str) -> str:
+def _random_chain_urdf(rng: np.random.Generator, kinds: str, name: str) -> str:
+    """A chain with random axes, origins and orientations; ``kinds``: "r"/"p" per joint."""
     joints, links = [], ['<link name="l0"/>']
+    n = len(kinds)
     for k in range(n):
-        kind = "prismatic" if rng.random() < 0.25 else "revolute"
+        kind = "prismatic" if kinds[k] == "p" else "revolute"
         axis = rng.normal(size=3)
         axis /= np.linalg.norm(axis)
         xyz = rng.uniform(-0.4, 0.4, 3)
@@ -86,21 +88,24 @@ def _random_chain_urdf(rng: np.random.Generator, n: int, name: str) -> str:
     return f'<robot name="{name}">{"".join(links)}{"".join(joints)}</robot>'
 
 
+#: Joint kinds (tool, workpiece, task dimension) of the random chains: the compiled kernel is
+#: specialised on these (and on which constant entries are 0 or +-1, never the case for random
+#: geometry), so a few kinds with random geometry cover the values without a compile per example.
+RANDOM_KINDS = [("rrprrrr", "r", 3), ("rp", "rprrr", 2)]
+
+
 @settings(
     max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
-@given(
-    seed=st.integers(0, 2**32 - 1),
-    na=st.integers(1, 7),
-    nb=st.integers(1, 7),
-    dim=st.sampled_from([2, 3]),
-)
-def test_fast_evaluator_equals_reference_on_random_chains(tmp_path, seed, na, nb, dim):
+@given(seed=st.integers(0, 2**32 - 1), kinds=st.sampled_from(RANDOM_KINDS))
+def test_fast_evaluator_equals_reference_on_random_chains(tmp_path, seed, kinds):
+    tool_kinds, work_kinds, dim = kinds
+    na, nb = len(tool_kinds), len(work_kinds)
     rng = np.random.default_rng(seed)
     files = []
-    for name, n in (("a", na), ("b", nb)):
+    for name, k in (("a", tool_kinds), ("b", work_kinds)):
         f = tmp_path / f"{name}{seed}.urdf"
-        f.write_text(_random_chain_urdf(rng, n, name))
+        f.write_text(_random_chain_urdf(rng, k, name))
         files.append(f)
     tool = Arm.from_urdf(files[0], "tcp", [5.0] * na, base_rpy=rng.uniform(-1, 1, 3))
     work = Arm.from_urdf(files[1], "tcp", [5.0] * nb, base_xyz=rng.uniform(-1, 1, 3))

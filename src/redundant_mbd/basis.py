@@ -152,3 +152,19 @@ def make_basis(kind: str, degree: int) -> Basis:
     except KeyError:
         raise InputError(f"unknown basis {kind!r}; choose one of {sorted(BASES)}") from None
     return cls(degree)
+
+
+#: Rows per product in :func:`matmul_rows`: with M x N x K at most 2048 x 10 x 10, OpenBLAS keeps
+#: a product on the calling thread (it goes parallel above 262144), so that its worker threads do
+#: not spin against the kernels' threads between the solver's steps.
+MATMUL_CHUNK = 2048
+
+
+def matmul_rows(x: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """``x @ matrix`` for a stack ``x`` (..., d) of coefficient rows, as 2-D products of at most
+    :data:`MATMUL_CHUNK` rows (about twice as fast as a stacked matmul with a small last axis)."""
+    flat = x.reshape(-1, x.shape[-1])
+    out = np.empty((flat.shape[0], matrix.shape[1]), dtype=np.result_type(x, matrix))
+    for a in range(0, flat.shape[0], MATMUL_CHUNK):
+        np.matmul(flat[a : a + MATMUL_CHUNK], matrix, out=out[a : a + MATMUL_CHUNK])
+    return out.reshape(*x.shape[:-1], matrix.shape[1])

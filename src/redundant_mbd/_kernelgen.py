@@ -1,0 +1,492 @@
+"""Source generation of the fused kernel for one chain structure (see :mod:`redundant_mbd.fast`).
+
+A kernel that walks a chain joint by joint over arrays of path points loads and stores its
+rotation and position arrays at every joint. For one chain *structure* (joint kinds, which
+constant rotation and translation entries are 0 or +-1, the task dimension, whether there is an
+orientation task) the whole per-point computation can instead be written out as straight-line
+code: basis products, both chains, the error, the limits and, for the projection, the tool
+Jacobian and the damped min-norm solve. LLVM keeps that computation in vector registers (one path
+point per SIMD lane) and drops every multiplication by a structural 0 or 1 -- a planar chain
+skips two thirds of the rotation arithmetic of a spatial one.
+
+The generator works on symbolic values: a value is ``(sign, atom)`` where ``atom`` is ``"0"``,
+``"1"`` or the name of a variable of the generated code, so the emitted code never contains a
+literal that could change the floating-point type of an expression (``ONE`` and ``ZERO`` are
+globals of the kernel's dtype). Values that are not constant across points (anything depending on
+``q``) are bound to fresh local names; constants of the chain are loaded into local scalars once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Entries of constant rotations and translations this close to 0 or +-1 are taken as exact.
+STRUCTURAL_TOLERANCE = 1e-12
+
+Value = tuple[int, str]  # (sign, atom): atom "0", "1" or a variable name
+ZERO: Value = (1, "0")
+ONE: Value = (1, "1")
+
+
+def _horner(prefix: str, z: str, float32: bool) -> str:
+    """``(P1 + z (P2 + z (... Pk)))`` with the kernel's coefficient names."""
+    k = 3 if float32 else 6
+    text = f"{prefix}{k}"
+    for j in range(k - 1, 0, -1):
+        text = f"({prefix}{j} + {z} * {text})"
+    return text
+
+
+def _pattern(x: float) -> int:
+    """0, 1 or -1 for an entry that is that constant (within ``STRUCTURAL_TOLERANCE``), else 2."""
+    for value in (0, 1, -1):
+        if abs(x - value) <= STRUCTURAL_TOLERANCE:
+            return value
+    return 2
+
+
+@dataclass(frozen=True)
+class Structure:
+    """What the generated code depends on; equal structures share one compiled kernel.
+
+    Attributes:
+        workpiece, tool: Per chain: ``(prismatic flags, rotation patterns, translation
+            patterns)``; a pattern entry is 0, 1, -1 or 2 (a general value loaded from the
+            chain's arrays).
+        m: Task dimension (2 or 3).
+        axis: Pattern of the tool axis, or None without an orientation task.
+        n_coeffs: Coefficients per joint.
+        dtype: ``"float32"`` or ``"float64"``.
+    """
+
+    workpiece: tuple
+    tool: tuple
+    m: int
+    axis: tuple[int, ...] | None
+    n_coeffs: int
+    dtype: str
+
+
+def vector_pattern(values: np.ndarray) -> tuple[int, ...]:
+    """The pattern of a vector: per entry 0, 1, -1 or 2 (general)."""
+    return tuple(_pattern(float(x)) for x in np.asarray(values, dtype=np.float64))
+
+
+def chain_structure(rotations: np.ndarray, translations: np.ndarray, prismatic: np.ndarray):
+    """The pattern tuple of one chain (see :class:`Structure`)."""
+    return (
+        tuple(bool(p) for p in prismatic),
+        tuple(tuple(vector_pattern(row) for row in r) for r in np.asarray(rotations)),
+        tuple(vector_pattern(t) for t in np.asarray(translations)),
+    )
+
+
+class _Emitter:
+    """Collects lines of code and binds expressions to fresh names."""
+
+    def __init__(self, float32: bool) -> None:
+        self.float32 = float32
+        self.lines: list[str] = []
+        self.indent = 0
+        self.count = 0
+
+    def line(self, text: str) -> None:
+        self.lines.append("    " * self.indent + text)
+
+    def bind(self, expr: str, prefix: str = "v") -> Value:
+        name = f"{prefix}{self.count}"
+        self.count += 1
+        self.line(f"{name} = {expr}")
+        return (1, name)
+
+    # -- symbolic arithmetic -------------------------------------------------------------
+    @staticmethod
+    def code(v: Value) -> str:
+        sign, atom = v
+        text = {"0": "ZERO", "1": "ONE"}.get(atom, atom)
+        return text if sign > 0 else f"(-{text})"
+
+    @staticmethod
+    def mul(a: Value, b: Value) -> tuple[int, str]:
+        """A product term ``(sign, expr)`` (expr ``"0"``, ``"1"``, a name or ``"x * y"``)."""
+        if a[1] == "0" or b[1] == "0":
+            return ZERO
+        sign = a[0] * b[0]
+        if a[1] == "1":
+            return (sign, b[1])
+        if b[1] == "1":
+            return (sign, a[1])
+        return (sign, f"{a[1]} * {b[1]}")
+
+    def add(self, *terms: tuple[int, str], prefix: str = "v") -> Value:
+        """The sum of product terms, bound to a name unless it is a single atom."""
+        live = [t for t in terms if t[1] != "0"]
+        if not live:
+            return ZERO
+        if len(live) == 1 and " " not in live[0][1]:
+            return live[0]
+        live.sort(key=lambda t: -t[0])  # a positive term first where there is one
+        parts = []
+        for i, (sign, expr) in enumerate(live):
+            text = "ONE" if expr == "1" else expr
+            if i == 0:
+                parts.append(text if sign > 0 else f"-{text}")
+            else:
+                parts.append(f" + {text}" if sign > 0 else f" - {text}")
+        return self.bind("".join(parts), prefix)
+
+    def sincos(self, x: Value) -> tuple[Value, Value]:
+        """Emit (sin x, cos x): Cody-Waite reduction by pi/2, the minimax kernels on
+        [-pi/4, pi/4] (fdlibm / Cephes, see :mod:`.fast`) and the quadrant chosen by exact
+        arithmetic (no branches, so that the loop vectorises)."""
+        i = self.count
+        self.count += 1
+        x_ = self.code(x)
+        for text in (
+            f"n{i} = np.floor({x_} * INV_PIO2 + HALF)",
+            f"r{i} = (({x_} - n{i} * PIO2_1) - n{i} * PIO2_2) - n{i} * PIO2_3",
+            f"z{i} = r{i} * r{i}",
+            f"sr{i} = r{i} + r{i} * z{i} * {_horner('S', f'z{i}', self.float32)}",
+            f"cr{i} = ONE - HALF * z{i} + z{i} * z{i} * {_horner('C', f'z{i}', self.float32)}",
+            f"n{i} = n{i} - FOUR * np.floor(n{i} * QUARTER)",  # quadrant 0..3
+            f"h{i} = np.floor(n{i} * HALF)",  # 1 in quadrants 2, 3: sin changes sign
+            f"o{i} = n{i} - TWO * h{i}",  # 1 in quadrants 1, 3: sin and cos swap
+            f"u{i} = o{i} - h{i}",  # +-1 in quadrants 1, 2: cos changes sign
+            f"s{i} = (sr{i} * (ONE - o{i}) + cr{i} * o{i}) * (ONE - TWO * h{i})",
+            f"c{i} = (cr{i} * (ONE - o{i}) + sr{i} * o{i}) * (ONE - TWO * u{i} * u{i})",
+        ):
+            self.line(text)
+        return (1, f"s{i}"), (1, f"c{i}")
+
+    def neg(self, v: Value) -> Value:
+        return (-v[0], v[1])
+
+    def sub(self, a: Value, b: Value) -> Value:
+        return self.add(self.mul(a, ONE), self.mul(self.neg(b), ONE))
+
+
+def _chain_constants(em: _Emitter, label: str, structure: tuple) -> tuple[list, list]:
+    """Emit loads of a chain's general constants; return the rotation and translation values."""
+    _, rot_pat, trans_pat = structure
+    rots, trans = [], []
+    for k, r in enumerate(rot_pat):
+        rk = []
+        for a in range(3):
+            row = []
+            for b in range(3):
+                p = r[a][b]
+                if p == 2:
+                    name = f"{label}r{k}_{a}{b}"
+                    em.line(f"{name} = r{label}[{k}, {a}, {b}]")
+                    row.append((1, name))
+                else:
+                    row.append(ZERO if p == 0 else (p, "1"))
+            rk.append(row)
+        rots.append(rk)
+    for k, t in enumerate(trans_pat):
+        tk = []
+        for a in range(3):
+            p = t[a]
+            if p == 2:
+                name = f"{label}t{k}_{a}"
+                em.line(f"{name} = t{label}[{k}, {a}]")
+                tk.append((1, name))
+            else:
+                tk.append(ZERO if p == 0 else (p, "1"))
+        trans.append(tk)
+    return rots, trans
+
+
+def _is_identity(r: list) -> bool:
+    return all(r[a][b] == (ONE if a == b else ZERO) for a in range(3) for b in range(3))
+
+
+def _forward(em: _Emitter, prismatic, rots, trans, q: list[Value], want_axes: bool):
+    """Emit a chain's forward kinematics at one point: (rotation, position, per-joint axes)."""
+    rot = [row[:] for row in rots[0]]
+    pos = trans[0][:]
+    axes = []
+    for k, is_prismatic in enumerate(prismatic):
+        if want_axes:
+            axes.append(([rot[a][2] for a in range(3)], pos[:]))
+        if is_prismatic:
+            pos = [em.add(em.mul(pos[a], ONE), em.mul(rot[a][2], q[k])) for a in range(3)]
+        elif q[k] != ZERO:
+            s, c = em.sincos(q[k])
+            for a in range(3):
+                x, y = rot[a][0], rot[a][1]
+                rot[a][0] = em.add(em.mul(x, c), em.mul(y, s))
+                rot[a][1] = em.add(em.mul(y, c), em.mul(em.neg(x), s))
+        t = trans[k + 1]
+        pos = [
+            em.add(em.mul(pos[a], ONE), *(em.mul(rot[a][b], t[b]) for b in range(3)))
+            for a in range(3)
+        ]
+        f = rots[k + 1]
+        if not _is_identity(f):
+            rot = [
+                [em.add(*(em.mul(rot[a][j], f[j][b]) for j in range(3))) for b in range(3)]
+                for a in range(3)
+            ]
+    return rot, pos, axes
+
+
+def _joint_values(em: _Emitter, joints: range, rows: list[Value], coeffs: str) -> list[Value]:
+    """q_j = sum_c coeffs_j_c * rows_c for the given joints."""
+    return [
+        em.add(*(em.mul((1, f"{coeffs}{j}_{c}"), rows[c]) for c in range(len(rows))))
+        for j in joints
+    ]
+
+
+def _relative(em: _Emitter, rot_b, pos_b, pos_a, m: int) -> list[Value]:
+    """R_B^T (p_A - p_B), rows a < m."""
+    diff = [em.sub(pos_a[r], pos_b[r]) for r in range(3)]
+    return [em.add(*(em.mul(rot_b[r][a], diff[r]) for r in range(3))) for a in range(m)]
+
+
+def _load_rows(em: _Emitter, array: str, n: int, prefix: str, index: str = "i") -> list[Value]:
+    out = []
+    for c in range(n):
+        name = f"{prefix}{c}"
+        em.line(f"{name} = {array}[{c}, {index}]")
+        out.append((1, name))
+    return out
+
+
+def _load_coeffs(em: _Emitter, joints: range, d: int) -> None:
+    for j in joints:
+        em.line(
+            ", ".join(f"k{j}_{c}" for c in range(d))
+            + " = "
+            + ", ".join(f"coef[{j}, {c}]" for c in range(d))
+        )
+
+
+def _constants(float32: bool) -> list[tuple[str, float]]:
+    """Named constants of the generated code: 0, 1, ... and the sin/cos kernels' coefficients."""
+    from . import fast
+
+    out = [("ZERO", 0.0), ("ONE", 1.0), ("TWO", 2.0), ("FOUR", 4.0), ("HALF", 0.5)]
+    out.append(("QUARTER", 0.25))
+    if float32:
+        out += [("INV_PIO2", float(fast._INV_PIO2_F))]
+        out += [(f"PIO2_{j}", float(getattr(fast, f"_DP{j}_F"))) for j in (1, 2, 3)]
+        out += [(f"S{j}", float(getattr(fast, f"_SF{j}"))) for j in (1, 2, 3)]
+        out += [(f"C{j}", float(getattr(fast, f"_CF{j}"))) for j in (1, 2, 3)]
+    else:
+        out += [("INV_PIO2", fast._INV_PIO2)]
+        out += [(f"PIO2_{j}", getattr(fast, f"_PIO2_{j}")) for j in (1, 2, 3)]
+        out += [(f"S{j}", getattr(fast, f"_S{j}")) for j in range(1, 7)]
+        out += [(f"C{j}", getattr(fast, f"_C{j}")) for j in range(1, 7)]
+    return out
+
+
+def generate(structure: Structure) -> str:
+    """Python source of ``project_evaluate_block`` for one structure (see :mod:`.fast`)."""
+    prism_b, prism_a = structure.workpiece[0], structure.tool[0]
+    nb, na = len(prism_b), len(prism_a)
+    n = nb + na
+    d, m = structure.n_coeffs, structure.m
+    em = _Emitter(structure.dtype == "float32")
+    em.line('@njit(cache=True, nogil=True, fastmath=FASTMATH, error_model="numpy")')
+    em.line(
+        "def project_evaluate_block(ctrl, first, last, bt0, bt1, bt2, bt0s, fit, desired_s, "
+        "desired_t, normals_t, axis, lim, iterations, damping, rB, tB, rA, tA, out):"
+    )
+    em.indent = 1
+    em.line("n_points = desired_t.shape[1]")
+    em.line("n_sub = desired_s.shape[1]")
+    em.line("dt = ctrl.dtype")
+    em.line("fit = fit.copy()  # thread-local: views of shared arrays contend on refcounts")
+    em.line("local = ctrl[first:last].copy()")
+    em.line("values = np.empty((4, last - first))")
+    em.line("buf = np.empty((4, n_points), dt)")
+    rots_b, trans_b = _chain_constants(em, "B", structure.workpiece)
+    rots_a, trans_a = _chain_constants(em, "A", structure.tool)
+    axis_v: list[Value] = []
+    if structure.axis is not None:
+        for a, p in enumerate(structure.axis):
+            if p == 2:
+                em.line(f"ax{a} = axis[{a}]")
+                axis_v.append((1, f"ax{a}"))
+            else:
+                axis_v.append(ZERO if p == 0 else (p, "1"))
+    for j in range(n):
+        em.line(
+            f"lo{j}, hi{j}, iu{j}, il{j}, au{j}, al{j} = "
+            + ", ".join(f"lim[{r}, {j}]" for r in range(6))
+        )
+
+    # The workpiece frame at the projection points, computed once per sample: which of its
+    # entries vary from point to point (those are stored; constants stay constants).
+    probe = _Emitter(em.float32)
+    probe_q = [(1, f"q{j}") for j in range(nb)]
+    rot_probe, pos_probe, _ = _forward(probe, prism_b, rots_b, trans_b, probe_q, False)
+    frame_b = [rot_probe[a][b] for a in range(3) for b in range(3)] + pos_probe
+    stored = [  # everything but the constants 0, +-1 and the chain's loaded constants
+        k for k, v in enumerate(frame_b) if v[1] not in ("0", "1") and not v[1].startswith("B")
+    ]
+    project = na > 0
+    if project:
+        em.line(f"wp = np.empty(({max(1, len(stored))}, n_sub), dt)")
+        em.line(f"dq = np.empty(({na}, n_sub), dt)")
+    em.line("for s in range(last - first):")
+    em.indent = 2
+    em.line("coef = local[s]")
+    if project:  # Gauss-Newton on the tool arm, at the projection points
+        em.line("if iterations > 0:")
+        em.indent = 3
+        _load_coeffs(em, range(nb), d)
+        em.line("for i in range(n_sub):")
+        em.indent = 4
+        rows = _load_rows(em, "bt0s", d, "b")
+        q_b = _joint_values(em, range(nb), rows, "k")
+        rot_b, pos_b, _ = _forward(em, prism_b, rots_b, trans_b, q_b, False)
+        flat = [rot_b[a][b] for a in range(3) for b in range(3)] + pos_b
+        for r, k in enumerate(stored):
+            em.line(f"wp[{r}, i] = {em.code(flat[k])}")
+        em.indent = 3
+        em.line("for _ in range(iterations):")
+        em.indent = 4
+        _load_coeffs(em, range(nb, n), d)
+        em.line("for i in range(n_sub):")
+        em.indent = 5
+        rows = _load_rows(em, "bt0s", d, "b")
+        q_a = _joint_values(em, range(nb, n), rows, "k")
+        flat_b = list(frame_b)
+        for r, k in enumerate(stored):
+            flat_b[k] = (1, f"w{r}")
+            em.line(f"w{r} = wp[{r}, i]")
+        rot_b = [flat_b[3 * a : 3 * a + 3] for a in range(3)]
+        pos_b = flat_b[9:]
+        rot_a, pos_a, axes = _forward(em, prism_a, rots_a, trans_a, q_a, True)
+        rel = _relative(em, rot_b, pos_b, pos_a, m)
+        desired = _load_rows(em, "desired_s", m, "ds")
+        err = [em.sub(desired[a], rel[a]) for a in range(m)]
+        jac = []  # jac[k][a]
+        for k, (z, o) in enumerate(axes):
+            if prism_a[k]:
+                w = z
+            else:
+                r_ = [em.sub(pos_a[c], o[c]) for c in range(3)]
+                w = [
+                    em.add(em.mul(z[1], r_[2]), em.mul(em.neg(z[2]), r_[1])),
+                    em.add(em.mul(z[2], r_[0]), em.mul(em.neg(z[0]), r_[2])),
+                    em.add(em.mul(z[0], r_[1]), em.mul(em.neg(z[1]), r_[0])),
+                ]
+            jac.append([em.add(*(em.mul(rot_b[c][a], w[c]) for c in range(3))) for a in range(m)])
+        damp = (1, "damping")
+        gram = {}
+        for a in range(m):
+            for b in range(a, m):
+                terms = [em.mul(jac[k][a], jac[k][b]) for k in range(na)]
+                if a == b:
+                    terms.append(em.mul(damp, ONE))
+                gram[a, b] = gram[b, a] = em.add(*terms)
+        g = gram
+        if m == 2:
+            det = em.add(em.mul(g[0, 0], g[1, 1]), em.mul(em.neg(g[0, 1]), g[0, 1]))
+            cof = {
+                (0, 0): g[1, 1],
+                (1, 1): g[0, 0],
+                (0, 1): em.neg(g[0, 1]),
+            }
+        else:
+
+            def minor(a, b, c, e):
+                return em.add(em.mul(g[a], g[b]), em.mul(em.neg(g[c]), g[e]))
+
+            cof = {
+                (0, 0): minor((1, 1), (2, 2), (1, 2), (1, 2)),
+                (0, 1): minor((0, 2), (1, 2), (0, 1), (2, 2)),
+                (0, 2): minor((0, 1), (1, 2), (0, 2), (1, 1)),
+                (1, 1): minor((0, 0), (2, 2), (0, 2), (0, 2)),
+                (1, 2): minor((0, 1), (0, 2), (0, 0), (1, 2)),
+                (2, 2): minor((0, 0), (1, 1), (0, 1), (0, 1)),
+            }
+            det = em.add(*(em.mul(g[0, c], cof[0, c]) for c in range(3)))
+        for a in range(m):
+            for b in range(a):
+                cof[a, b] = cof[b, a]
+        inv = em.bind(f"ONE / {em.code(det)}")
+        x = [
+            em.add(em.mul(em.add(*(em.mul(cof[a, b], err[b]) for b in range(m))), inv))
+            for a in range(m)
+        ]
+        for k in range(na):
+            dq = em.add(*(em.mul(jac[k][a], x[a]) for a in range(m)))
+            em.line(f"dq[{k}, i] = {em.code(dq)}")
+        em.indent = 4
+        em.line(f"for k in range({na}):")
+        em.line(f"    for c in range({d}):")
+        em.line(f"        coef[{nb} + k, c] += _dot(fit[c], dq[k])")
+        em.indent = 2
+
+    # -- evaluation at every path point --
+    _load_coeffs(em, range(n), d)
+    em.line("for i in range(n_points):")
+    em.indent = 3
+    rows0 = _load_rows(em, "bt0", d, "b")
+    rows1 = _load_rows(em, "bt1", d, "e")
+    rows2 = _load_rows(em, "bt2", d, "f")
+    q = _joint_values(em, range(n), rows0, "k")
+    qd = _joint_values(em, range(n), rows1, "k")
+    qdd = _joint_values(em, range(n), rows2, "k")
+    em.line("vm = ZERO")
+    em.line("pm = ZERO")
+    for j in range(n):
+        qj, vj, aj = em.code(q[j]), em.code(qd[j]), em.code(qdd[j])
+        em.line(f"a = lo{j} - {qj}")
+        em.line(f"b = {qj} - hi{j}")
+        em.line("a = a if a > b else b")
+        em.line("pm = a if a > pm else pm")
+        em.line(f"a = {vj} * iu{j}")
+        em.line(f"b = {vj} * il{j}")
+        em.line("a = a if a > b else b")
+        em.line("a = a * a")
+        em.line("vm = a if a > vm else vm")
+        em.line(f"a = {aj} * au{j}")
+        em.line(f"b = {aj} * al{j}")
+        em.line("a = a if a > b else b")
+        em.line("vm = a if a > vm else vm")
+    em.line("buf[0, i] = vm")
+    em.line("buf[1, i] = pm")
+    rot_b, pos_b, _ = _forward(em, prism_b, rots_b, trans_b, q[:nb], False)
+    rot_a, pos_a, _ = _forward(em, prism_a, rots_a, trans_a, q[nb:], False)
+    rel = _relative(em, rot_b, pos_b, pos_a, m)
+    desired = _load_rows(em, "desired_t", m, "dt")
+    err = [em.sub(desired[a], rel[a]) for a in range(m)]
+    dd = em.add(*(em.mul(err[a], err[a]) for a in range(m)))
+    em.line(f"buf[2, i] = {em.code(dd)}")
+    if structure.axis is not None:
+        w = [em.add(*(em.mul(rot_a[a][b], axis_v[b]) for b in range(3))) for a in range(3)]
+        u = [em.add(*(em.mul(rot_b[r][a], w[r]) for r in range(3))) for a in range(3)]
+        normal = _load_rows(em, "normals_t", 3, "nt")
+        cos = em.add(*(em.mul(u[a], normal[a]) for a in range(3)))
+        em.line(f"buf[3, i] = -{em.code(cos)}")
+    em.indent = 2
+    em.line("values[0, s] = _max_inplace(buf[0])")
+    em.line("values[2, s] = _max_inplace(buf[1])")
+    em.line("values[1, s] = np.sqrt(_max_inplace(buf[2]))")
+    if structure.axis is not None:
+        em.line("worst = -_max_inplace(buf[3])")
+        em.line("values[3, s] = np.arccos(min(1.0, max(-1.0, worst)))")
+    else:
+        em.line("values[3, s] = 0.0")
+    em.indent = 1
+    em.line("ctrl[first:last] = local")
+    em.line("out[:, first:last] = values")
+    header = [
+        '"""Generated by redundant_mbd._kernelgen; do not edit."""',
+        "import numpy as np",
+        "from numba import njit",
+        "from redundant_mbd.fast import _max_inplace, _dot",
+        *(f"{name} = np.{structure.dtype}({value!r})" for name, value in _constants(em.float32)),
+        'FASTMATH = {"contract"}',
+        f"# {structure!r}",
+        "",
+    ]
+    return "\n".join(header + em.lines) + "\n"

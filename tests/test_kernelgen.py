@@ -1,0 +1,177 @@
+"""The generated kernels: structural patterns, chains with odd structures against the NumPy
+reference, one kernel per structure, and the on-disk cache across processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from conftest import FANBLADE
+from redundant_mbd import (
+    Arm,
+    BernsteinBasis,
+    CartesianPath,
+    DualArm,
+    MinTimeProblem,
+    MonomialBasis,
+    fast,
+)
+from redundant_mbd._kernelgen import chain_structure, vector_pattern
+
+pytestmark = pytest.mark.skipif(not fast.AVAILABLE, reason="numba not installed")
+
+#: A one-joint workpiece arm whose axis is -x behind a quarter turn (fixed rotations with entries
+#: of exactly +-1 and of about 6e-17).
+WORKPIECE_URDF = """<?xml version="1.0"?>
+<robot name="odd_workpiece">
+  <link name="w0"/><link name="w1"/><link name="wt"/>
+  <joint name="w_j1" type="revolute"><parent link="w0"/><child link="w1"/>
+    <origin xyz="0 0 0.2" rpy="1.5707963267948966 0 0"/><axis xyz="-1 0 0"/>
+    <limit lower="-3" upper="3" velocity="2.0" effort="1"/></joint>
+  <joint name="w_tcp" type="fixed"><parent link="w1"/><child link="wt"/>
+    <origin xyz="0 0.15 0.05" rpy="0 0 0"/></joint>
+</robot>
+"""
+
+#: A tool arm that starts with a prismatic joint and has a joint about -z behind a half turn.
+TOOL_URDF = """<?xml version="1.0"?>
+<robot name="odd_tool">
+  <link name="a0"/><link name="a1"/><link name="a2"/><link name="a3"/><link name="at"/>
+  <joint name="a_j1" type="prismatic"><parent link="a0"/><child link="a1"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-0.3" upper="0.6" velocity="0.5" effort="1"/></joint>
+  <joint name="a_j2" type="revolute"><parent link="a1"/><child link="a2"/>
+    <origin xyz="0.3 0 0.1" rpy="0 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" velocity="1.5" effort="1"/></joint>
+  <joint name="a_j3" type="revolute"><parent link="a2"/><child link="a3"/>
+    <origin xyz="0.25 0 0" rpy="0 0 3.141592653589793"/><axis xyz="0 0 -1"/>
+    <limit lower="-3" upper="3" velocity="2.5" effort="1"/></joint>
+  <joint name="a_tcp" type="fixed"><parent link="a3"/><child link="at"/>
+    <origin xyz="0.1 0.02 0" rpy="0 0 0"/></joint>
+</robot>
+"""
+
+
+@pytest.fixture(scope="module")
+def odd_dual(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("odd")
+    (folder / "work.urdf").write_text(WORKPIECE_URDF)
+    (folder / "tool.urdf").write_text(TOOL_URDF)
+    tool = Arm.from_urdf(folder / "tool.urdf", "at", [4.0] * 3, name="tool")
+    work = Arm.from_urdf(
+        folder / "work.urdf",
+        "wt",
+        [4.0],
+        base_xyz=(0.45, 0.1, 0.3),
+        base_rpy=(0, 0, 3.0),
+        name="workpiece",
+    )
+    return DualArm(tool, work)
+
+
+def _odd_problem(dual, backend, dim, normals):
+    change = BernsteinBasis(9).change_to(MonomialBasis(9))
+    rng = np.random.default_rng(7)
+    mid = 0.5 * (dual.lower + dual.upper)
+    theta = (mid[:, None] + np.cumsum(rng.normal(scale=0.05, size=(4, 10)), 1)) @ change.T
+    q = (theta @ MonomialBasis(9).evaluate(np.linspace(0, 1, 50)).T).T
+    pts = dual.chain.relative_position(q)[:, :dim]
+    if normals:
+        dirs = np.array([dual.relative_placement(qi).rotation[:, 2] for qi in q])
+        path = CartesianPath(pts, normals=dirs)
+        return MinTimeProblem(
+            dual, path, 0.01, tool_axis="z", angle_tolerance=0.2, backend=backend
+        ), theta
+    return MinTimeProblem(dual, CartesianPath(pts), 0.01, backend=backend), theta
+
+
+def test_patterns_take_near_constants_as_exact():
+    assert vector_pattern([0.0, 1.0, -1.0, 0.3, 6e-17, 1 - 1e-15, -0.999]) == (0, 1, -1, 2, 0, 1, 2)
+    rot = np.array([[[1.0, 0.0, 0.0], [0.0, 6.1e-17, -1.0], [0.0, 1.0, 6.1e-17]]])
+    prismatic, rots, trans = chain_structure(rot, np.array([[0.0, 0.2, 0.0]]), np.array([]))
+    assert prismatic == () and rots == (((1, 0, 0), (0, 0, -1), (0, 1, 0)),)
+    assert trans == ((0, 2, 0),)
+
+
+@pytest.mark.parametrize(("dim", "normals"), [(3, False), (2, False), (3, True)])
+def test_odd_structures_match_reference(odd_dual, rng, dim, normals):
+    fast_p, theta_true = _odd_problem(odd_dual, "numba", dim, normals)
+    ref_p, _ = _odd_problem(odd_dual, "numpy", dim, normals)
+    structure = fast_p._fast(None).structure
+    # The structure has what the test is about: exact +-1 entries, a prismatic joint.
+    assert structure.tool[0] == (True, False, False) and len(structure.workpiece[0]) == 1
+    assert any(-1 in row for r in structure.workpiece[1] for row in r)
+    change = BernsteinBasis(9).change_to(MonomialBasis(9))
+    theta = theta_true + rng.normal(scale=0.02, size=(12, 4, 10)) @ change.T
+    ev_f, ev_r = fast_p.evaluate(theta), ref_p.evaluate(theta)
+    assert np.all(ev_r.max_error > 1e-4)
+    np.testing.assert_allclose(ev_f.max_error, ev_r.max_error, atol=1e-11)
+    np.testing.assert_allclose(ev_f.speed_bound, ev_r.speed_bound, rtol=1e-9)
+    np.testing.assert_allclose(ev_f.position_violation, ev_r.position_violation, atol=1e-12)
+    if normals:
+        assert np.all(ev_r.max_angle_error > 1e-4)
+        np.testing.assert_allclose(ev_f.max_angle_error, ev_r.max_angle_error, atol=1e-9)
+    q0 = ref_p.joint_positions(theta)
+    for stride in (1, 3):
+        dq_f = ref_p.joint_positions(fast_p.project(theta, 2, stride=stride)) - q0
+        dq_r = ref_p.joint_positions(ref_p.project(theta, 2, stride=stride)) - q0
+        np.testing.assert_allclose(dq_f, dq_r, atol=1e-7 * np.abs(dq_r).max())
+
+
+def test_one_kernel_per_structure(scene):
+    """A chain with other link lengths (same structure) reuses the compiled kernel; another
+    precision or task dimension is another kernel."""
+    problem = scene.problem
+    k64 = problem._fast("float64")
+    again = MinTimeProblem(problem.dual_arm, problem.path, problem.tolerance)._fast("float64")
+    assert again._kernel is k64._kernel
+    assert problem._fast("float32")._kernel is not k64._kernel
+    assert problem._fast("float32").structure.dtype == "float32"
+    assert k64.structure.m == 2 and k64.structure.axis is None
+
+
+COLD = textwrap.dedent(
+    """
+    import json, sys, time
+    import numpy as np
+    from redundant_mbd import Scene
+    scene = Scene.load(sys.argv[1])
+    theta = scene.initial_guess(scene.tool_angles[0]).theta0[None].repeat(3, 0)
+    t0 = time.perf_counter()
+    ev = scene.problem.evaluate(theta, "float32")
+    kernel = scene.problem._fast("float32")._kernel
+    print(json.dumps({"e": ev.max_error.tolist(), "s": time.perf_counter() - t0,
+                      "cached": bool(kernel.stats.cache_hits)}))
+    """
+)
+
+
+def test_kernel_cache_is_reused_by_a_new_process(tmp_path):
+    """The generated module and numba's cache of it are written once; a second process loads the
+    machine code (a cache hit) and gets the same numbers."""
+    env = dict(
+        os.environ,
+        REDUNDANT_MBD_KERNEL_DIR=str(tmp_path / "kernels"),
+        NUMBA_CACHE_DIR=str(tmp_path / "numba"),
+    )
+    runs, files = [], []
+    for _ in range(2):
+        out = subprocess.run(
+            [sys.executable, "-c", COLD, str(FANBLADE)],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+        runs.append(json.loads(out.strip().splitlines()[-1]))
+        files.append(sorted((tmp_path / "kernels").glob("kernel_*.py")))
+    assert len(files[0]) == 1 and files[1] == files[0]  # generated once, for what was used
+    assert not runs[0]["cached"] and runs[1]["cached"]
+    assert runs[0]["e"] == runs[1]["e"]
+    assert runs[1]["s"] < runs[0]["s"]
