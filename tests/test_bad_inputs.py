@@ -229,14 +229,14 @@ def test_start_infeasible_throughout_reports_best_error_and_exit_1(tmp_path, cap
 
 
 def test_nan_samples_are_excluded_and_counted(problem, guesses, monkeypatch):
-    original = problem.project_evaluate
+    original = problem.project_evaluate_async
 
-    def poisoned(theta, iterations, damping=1e-8, precision=None, stride=1):
+    def poisoned(theta, iterations, damping=1e-8, precision=None, stride=1, overlap=True):
         theta = np.array(theta)
         theta[::4, 0, 0] = np.nan  # a quarter of the samples break
-        return original(theta, iterations, damping, precision, stride)
+        return original(theta, iterations, damping, precision, stride, overlap)
 
-    monkeypatch.setattr(problem, "project_evaluate", poisoned)
+    monkeypatch.setattr(problem, "project_evaluate_async", poisoned)
     result = solve_mbd(problem, guesses[0].theta0, MBDSettings(steps=3, samples=16), rng=0)
     assert result.n_invalid == 3 * 4
     assert np.all(np.isfinite(result.theta)) and result.feasible

@@ -23,7 +23,7 @@ from typing import Literal
 
 import numpy as np
 
-from .basis import BernsteinBasis, MonomialBasis
+from .basis import BernsteinBasis, MonomialBasis, matmul_rows
 from .constants import COST_STD_FLOOR, POSITION_LIMIT_SLACK
 from .exceptions import InputError
 from .problem import Evaluation, MinTimeProblem, Verification
@@ -360,13 +360,15 @@ def solve_mbd_batch(
     tol = problem.tolerance
     precision = settings.precision
 
-    def to_theta(y: np.ndarray) -> np.ndarray:  # y (K, ..., n, d)
-        extra = (slice(None),) + (None,) * (y.ndim - 3)
-        return theta0[extra] + (sigma[extra] * y) @ change.T
+    every = slice(0, n_starts)
 
-    def to_y(theta: np.ndarray) -> np.ndarray:  # theta (K, S, n, d)
-        dev = ((theta - theta0[:, None]) @ change_inv.T) / safe_sigma[:, None]
-        return np.where(sigma[:, None] > 0, dev, 0.0)
+    def to_theta(y: np.ndarray, g: slice = every) -> np.ndarray:  # y (K, ..., n, d)
+        extra = (slice(None),) + (None,) * (y.ndim - 3)
+        return theta0[g][extra] + matmul_rows(sigma[g][extra] * y, change.T)
+
+    def to_y(theta: np.ndarray, g: slice) -> np.ndarray:  # theta (K, S, n, d)
+        dev = matmul_rows(theta - theta0[g, None], change_inv.T) / safe_sigma[g, None]
+        return np.where(sigma[g, None] > 0, dev, 0.0)
 
     margin = FLOAT32_MARGIN if precision == "float32" else 0.0
 
@@ -405,52 +407,67 @@ def solve_mbd_batch(
     if angle_tol is not None:
         keys += ("max_angle_error", "angle_weight")
     hist: list[dict[str, list[float]]] = [{k: [] for k in keys} for _ in range(n_starts)]
-    for step, t in enumerate(range(settings.steps, 0, -1)):
+    # Starts are split into groups whose steps are pipelined: while the kernels score one
+    # group's samples (on every core, without the GIL), this thread does the bookkeeping of the
+    # other. Each start's arithmetic and random stream are those of a solve on its own.
+    groups = _groups(n_starts, problem.can_overlap(precision))
+    entries: list[dict[str, float]] = [{} for _ in range(n_starts)]
+
+    def launch(g: slice, t: int) -> tuple[np.ndarray, np.ndarray, Callable[[], tuple]]:
+        """Draw group ``g``'s samples of step ``t`` and start scoring them."""
         if settings.noise == "paper":
             std = np.sqrt(1.0 / abar[t - 1] - 1.0)
         else:
             std = np.sqrt(1.0 - abar[t])
-        center = y / np.sqrt(abar[t - 1])
-        noise = np.stack([r.standard_normal((n_samples, *shape)) for r in rngs])
-        ys = center[:, None] + std * noise
+        center = y[g] / np.sqrt(abar[t - 1])
+        ys = np.empty((g.stop - g.start, n_samples, *shape))
+        for j, k in enumerate(_range(g)):
+            rngs[k].standard_normal(out=ys[j])
+        ys *= std
+        ys += center[:, None]
         if settings.clip:
             np.clip(ys, -1.0, 1.0, out=ys)
-        flat = to_theta(ys).reshape(-1, *shape)
+        flat = to_theta(ys, g).reshape(-1, *shape)
+        iterations = settings.projection_iterations if settings.projection else 0
+        pending = problem.project_evaluate_async(
+            flat,
+            iterations,
+            precision=precision,
+            stride=settings.projection_stride,
+            overlap=len(groups) > 1,
+        )
+        return center, ys, pending
+
+    def finish(g: slice, t: int, center: np.ndarray, ys: np.ndarray, pending) -> None:
+        """Collect group ``g``'s scores of step ``t`` and take its step."""
+        flat, ev = pending()
+        n_group = g.stop - g.start
+        thetas = flat.reshape(n_group, n_samples, *shape)
         if settings.projection:
-            flat, ev = problem.project_evaluate(
-                flat,
-                settings.projection_iterations,
-                precision=precision,
-                stride=settings.projection_stride,
-            )
-            thetas = flat.reshape(n_starts, n_samples, *shape)
-            ys = to_y(thetas)
-        else:
-            ev = problem.evaluate(flat, precision)
-            thetas = flat.reshape(n_starts, n_samples, *shape)
-        v_s = ev.speed_bound.reshape(n_starts, n_samples)
-        e_s = ev.max_error.reshape(n_starts, n_samples)
-        p_s = ev.position_violation.reshape(n_starts, n_samples)
-        a_s = np.broadcast_to(ev.max_angle_error, (n_starts * n_samples,)).reshape(
-            n_starts, n_samples
+            ys = to_y(thetas, g)
+        v_s = ev.speed_bound.reshape(n_group, n_samples)
+        e_s = ev.max_error.reshape(n_group, n_samples)
+        p_s = ev.position_violation.reshape(n_group, n_samples)
+        a_s = np.broadcast_to(ev.max_angle_error, (n_group * n_samples,)).reshape(
+            n_group, n_samples
         )
         finite = np.isfinite(v_s) & np.isfinite(e_s) & np.isfinite(a_s)
-        n_invalid += (~finite).sum(axis=1)
+        n_invalid[g] += (~finite).sum(axis=1)
         valid = finite & (p_s <= POSITION_LIMIT_SLACK)
         feas = valid & (e_s <= tol - margin)
         if angle_tol is not None:
             feas &= a_s <= angle_tol - angle_margin
 
         y_bar = center.copy()  # a start with nothing usable keeps its (rescaled) state
-        for k in range(n_starts):
-            if settings.elitism and feas[k].any():
-                i = int(np.argmin(np.where(feas[k], v_s[k], np.inf)))
-                if v_s[k, i] < best_v[k]:
-                    best_theta[k], best_v[k] = thetas[k, i], v_s[k, i]
-            if valid[k].any():
-                cost = v_s[k, valid[k]] / v_scale[k] + lam[k] * (e_s[k, valid[k]] / tol - 1.0)
+        for j, k in enumerate(_range(g)):
+            if settings.elitism and feas[j].any():
+                i = int(np.argmin(np.where(feas[j], v_s[j], np.inf)))
+                if v_s[j, i] < best_v[k]:
+                    best_theta[k], best_v[k] = thetas[j, i], v_s[j, i]
+            if valid[j].any():
+                cost = v_s[j, valid[j]] / v_scale[k] + lam[k] * (e_s[j, valid[j]] / tol - 1.0)
                 if angle_tol is not None:
-                    cost = cost + mu[k] * (a_s[k, valid[k]] / angle_tol - 1.0)
+                    cost = cost + mu[k] * (a_s[j, valid[j]] / angle_tol - 1.0)
                 c = -cost
                 spread_c = c.std()
                 if spread_c > COST_STD_FLOOR:
@@ -458,44 +475,50 @@ def solve_mbd_batch(
                     w = np.exp(z - z.max())
                 else:
                     w = np.ones_like(c)
-                y_bar[k] = np.tensordot(w / w.sum(), ys[k, valid[k]], axes=1)
-        score = (-y + np.sqrt(abar[t]) * y_bar) / (1.0 - abar[t])
-        y = (y + (1.0 - abar[t]) * score) / np.sqrt(alphas[t])
+                y_bar[j] = np.tensordot(w / w.sum(), ys[j, valid[j]], axes=1)
+        score = (-y[g] + np.sqrt(abar[t]) * y_bar) / (1.0 - abar[t])
+        y[g] = (y[g] + (1.0 - abar[t]) * score) / np.sqrt(alphas[t])
 
-        iterate = to_theta(y)
+        iterate = to_theta(y[g], g)
         it = problem.evaluate(iterate, precision)
         e_it = it.max_error
         if settings.dual_update == "ascent":
-            lam = np.maximum(0.0, lam + settings.dual_step * (e_it / tol - 1.0))
+            lam[g] = np.maximum(0.0, lam[g] + settings.dual_step * (e_it / tol - 1.0))
         else:
-            lam = np.maximum(0.0, lam - settings.dual_step * (e_it - tol))
+            lam[g] = np.maximum(0.0, lam[g] - settings.dual_step * (e_it - tol))
         if angle_tol is not None:  # dual ascent on the angle constraint (both update rules)
             a_it = np.asarray(it.max_angle_error)
-            mu = np.maximum(0.0, mu + settings.dual_step * (a_it / angle_tol - 1.0))
+            mu[g] = np.maximum(0.0, mu[g] + settings.dual_step * (a_it / angle_tol - 1.0))
         better = (
             settings.elitism
             & problem.feasible(it, margin, angle_margin)
-            & (it.speed_bound < best_v)
+            & (it.speed_bound < best_v[g])
         )
-        best_theta[better] = iterate[better]
-        best_v = np.where(better, it.speed_bound, best_v)
-        entries = []
-        for k in range(n_starts):
+        best_theta[g][better] = iterate[better]
+        best_v[g] = np.where(better, it.speed_bound, best_v[g])
+        for j, k in enumerate(_range(g)):
             entry = {
-                "duration": float(np.sqrt(it.speed_bound[k])),
-                "max_error": float(e_it[k]),
+                "duration": float(np.sqrt(it.speed_bound[j])),
+                "max_error": float(e_it[j]),
                 "penalty_weight": float(lam[k]),
                 "best_duration": float(np.sqrt(best_v[k])),
-                "n_feasible": float(feas[k].sum()),
+                "n_feasible": float(feas[j].sum()),
             }
             if angle_tol is not None:
-                entry["max_angle_error"] = float(np.asarray(it.max_angle_error)[k])
+                entry["max_angle_error"] = float(np.asarray(it.max_angle_error)[j])
                 entry["angle_weight"] = float(mu[k])
             for key, value in entry.items():
                 hist[k][key].append(value)
-            entries.append(entry)
+            entries[k] = entry
+
+    pending = [launch(g, settings.steps) for g in groups]
+    for step, t in enumerate(range(settings.steps, 0, -1)):
+        for gi, g in enumerate(groups):
+            finish(g, t, *pending[gi])
+            if t > 1:
+                pending[gi] = launch(g, t - 1)
         if callback is not None:
-            callback(step, entries)
+            callback(step, list(entries))
 
     final = to_theta(y)
     runtime = (time.perf_counter() - start) / n_starts
@@ -533,6 +556,19 @@ def solve_mbd_batch(
             )
         )
     return results
+
+
+def _groups(n_starts: int, overlap: bool) -> list[slice]:
+    """Two pipelined halves of the starts where the kernels can run in the background, else
+    one group."""
+    if not overlap or n_starts < 2:
+        return [slice(0, n_starts)]
+    half = (n_starts + 1) // 2
+    return [slice(0, half), slice(half, n_starts)]
+
+
+def _range(g: slice) -> range:
+    return range(g.start, g.stop)
 
 
 def _select(

@@ -16,7 +16,7 @@ Everything is evaluated batched, at the path points ``s_i``.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -443,17 +443,42 @@ class MinTimeProblem:
     ) -> tuple[np.ndarray, Evaluation]:
         """:meth:`project` a batch ``theta`` (S, n, d) (on every ``stride``-th point), then
         :meth:`evaluate` it on every point (one fused kernel with the numba backend)."""
+        return self.project_evaluate_async(theta, iterations, damping, precision, stride, False)()
+
+    def can_overlap(self, precision: str | None = None) -> bool:
+        """Whether :meth:`project_evaluate_async` runs in the background (compiled kernels)."""
+        return self._fast(precision) is not None
+
+    def project_evaluate_async(
+        self,
+        theta: np.ndarray,
+        iterations: int,
+        damping: float = PROJECTION_DAMPING,
+        precision: str | None = None,
+        stride: int = 1,
+        overlap: bool = True,
+    ) -> Callable[[], tuple[np.ndarray, Evaluation]]:
+        """:meth:`project_evaluate` of a batch (S, n, d), started now; the returned function
+        waits for it and returns its result. With the compiled kernels and ``overlap``, the
+        work runs on the kernel threads only, so the caller can do other work meanwhile; the
+        NumPy reference computes it at once."""
         theta = self._check_theta(theta)
         kernels = self._fast(precision)
         if kernels is None or theta.ndim != 3:
             projected = (
                 self.project(theta, iterations, damping, stride=stride) if iterations else theta
             )
-            return projected, self.evaluate(projected)
-        projected, (v, e, viol, ang) = kernels.project_evaluate(theta, iterations, damping, stride)
-        return projected, Evaluation(
-            speed_bound=v, max_error=e, position_violation=viol, max_angle_error=ang
-        )
+            result = (projected, self.evaluate(projected))
+            return lambda: result
+        wait = kernels.submit(theta, iterations, damping, stride, use_caller=not overlap)
+
+        def finish() -> tuple[np.ndarray, Evaluation]:
+            projected, (v, e, viol, ang) = wait()
+            return projected, Evaluation(
+                speed_bound=v, max_error=e, position_violation=viol, max_angle_error=ang
+            )
+
+        return finish
 
     def fit(self, q: np.ndarray) -> np.ndarray:
         """Least-squares coefficients of joint samples at the path points.
