@@ -331,8 +331,12 @@ def generate(structure: Structure) -> str:
     ]
     project = na > 0
     if project:
-        em.line(f"wp = np.empty(({max(1, len(stored))}, n_sub), dt)")
-        em.line(f"dq = np.empty(({na}, n_sub), dt)")
+        # Point-major buffers: the loops that write them then store to one array stream (LLVM
+        # gives up vectorising a loop that writes too many separate rows, for the runtime alias
+        # checks they need), and dq is transposed once for the refit's dot products.
+        em.line(f"wp = np.empty((n_sub, {max(1, len(stored))}), dt)")
+        em.line(f"dq = np.empty((n_sub, {na}), dt)")
+        em.line(f"dqt = np.empty(({na}, n_sub), dt)")
     em.line("for s in range(last - first):")
     em.indent = 2
     em.line("coef = local[s]")
@@ -347,7 +351,7 @@ def generate(structure: Structure) -> str:
         rot_b, pos_b, _ = _forward(em, prism_b, rots_b, trans_b, q_b, False)
         flat = [rot_b[a][b] for a in range(3) for b in range(3)] + pos_b
         for r, k in enumerate(stored):
-            em.line(f"wp[{r}, i] = {em.code(flat[k])}")
+            em.line(f"wp[i, {r}] = {em.code(flat[k])}")
         em.indent = 3
         em.line("for _ in range(iterations):")
         em.indent = 4
@@ -359,7 +363,7 @@ def generate(structure: Structure) -> str:
         flat_b = list(frame_b)
         for r, k in enumerate(stored):
             flat_b[k] = (1, f"w{r}")
-            em.line(f"w{r} = wp[{r}, i]")
+            em.line(f"w{r} = wp[i, {r}]")
         rot_b = [flat_b[3 * a : 3 * a + 3] for a in range(3)]
         pos_b = flat_b[9:]
         rot_a, pos_a, axes = _forward(em, prism_a, rots_a, trans_a, q_a, True)
@@ -418,11 +422,13 @@ def generate(structure: Structure) -> str:
         ]
         for k in range(na):
             dq = em.add(*(em.mul(jac[k][a], x[a]) for a in range(m)))
-            em.line(f"dq[{k}, i] = {em.code(dq)}")
+            em.line(f"dq[i, {k}] = {em.code(dq)}")
         em.indent = 4
         em.line(f"for k in range({na}):")
+        em.line("    for i in range(n_sub):")
+        em.line("        dqt[k, i] = dq[i, k]")
         em.line(f"    for c in range({d}):")
-        em.line(f"        coef[{nb} + k, c] += _dot(fit[c], dq[k])")
+        em.line(f"        coef[{nb} + k, c] += _dot(fit[c], dqt[k])")
         em.indent = 2
 
     # -- evaluation at every path point --
