@@ -25,6 +25,12 @@ import numpy as np
 #: Entries of constant rotations and translations this close to 0 or +-1 are taken as exact.
 STRUCTURAL_TOLERANCE = 1e-12
 
+#: Scratch buffers of the projection with more rows than this are stored point-major (see
+#: :func:`generate`): the workpiece frame ``wp`` (6 rows for a planar arm, 12 for a spatial one)
+#: and the joint corrections ``dq`` (one row per tool joint). Measured: row-major is 17 % faster
+#: on the fan-blade chain (3 + 3 joints), point-major 2x faster on two 7-DoF arms.
+POINT_MAJOR_ROWS = {"wp": 8, "dq": 4}
+
 Value = tuple[int, str]  # (sign, atom): atom "0", "1" or a variable name
 ZERO: Value = (1, "0")
 ONE: Value = (1, "1")
@@ -331,12 +337,25 @@ def generate(structure: Structure) -> str:
     ]
     project = na > 0
     if project:
-        # Point-major buffers: the loops that write them then store to one array stream (LLVM
-        # gives up vectorising a loop that writes too many separate rows, for the runtime alias
-        # checks they need), and dq is transposed once for the refit's dot products.
-        em.line(f"wp = np.empty((n_sub, {max(1, len(stored))}), dt)")
-        em.line(f"dq = np.empty((n_sub, {na}), dt)")
-        em.line(f"dqt = np.empty(({na}, n_sub), dt)")
+        # Scratch with many rows is point-major: a loop storing to many separate rows is not
+        # vectorised (LLVM's runtime alias checks between them and the rows it reads exceed its
+        # budget), one interleaved stream is. Few rows stay row-major, which is faster when it
+        # vectorises (POINT_MAJOR_ROWS). dq is then transposed once for the refit.
+        n_wp = max(1, len(stored))
+        wp_pm = n_wp > POINT_MAJOR_ROWS["wp"]
+        dq_pm = na > POINT_MAJOR_ROWS["dq"]
+        wp_at = (lambda r: f"wp[i, {r}]") if wp_pm else (lambda r: f"wp[{r}, i]")
+        dq_at = (lambda r: f"dq[i, {r}]") if dq_pm else (lambda r: f"dq[{r}, i]")
+        em.line(
+            f"wp = np.empty((n_sub, {n_wp}), dt)"
+            if wp_pm
+            else f"wp = np.empty(({n_wp}, n_sub), dt)"
+        )
+        em.line(
+            f"dq = np.empty((n_sub, {na}), dt)" if dq_pm else f"dq = np.empty(({na}, n_sub), dt)"
+        )
+        if dq_pm:
+            em.line(f"dqt = np.empty(({na}, n_sub), dt)")
     em.line("for s in range(last - first):")
     em.indent = 2
     em.line("coef = local[s]")
@@ -351,7 +370,7 @@ def generate(structure: Structure) -> str:
         rot_b, pos_b, _ = _forward(em, prism_b, rots_b, trans_b, q_b, False)
         flat = [rot_b[a][b] for a in range(3) for b in range(3)] + pos_b
         for r, k in enumerate(stored):
-            em.line(f"wp[i, {r}] = {em.code(flat[k])}")
+            em.line(f"{wp_at(r)} = {em.code(flat[k])}")
         em.indent = 3
         em.line("for _ in range(iterations):")
         em.indent = 4
@@ -363,7 +382,7 @@ def generate(structure: Structure) -> str:
         flat_b = list(frame_b)
         for r, k in enumerate(stored):
             flat_b[k] = (1, f"w{r}")
-            em.line(f"w{r} = wp[i, {r}]")
+            em.line(f"w{r} = {wp_at(r)}")
         rot_b = [flat_b[3 * a : 3 * a + 3] for a in range(3)]
         pos_b = flat_b[9:]
         rot_a, pos_a, axes = _forward(em, prism_a, rots_a, trans_a, q_a, True)
@@ -422,13 +441,14 @@ def generate(structure: Structure) -> str:
         ]
         for k in range(na):
             dq = em.add(*(em.mul(jac[k][a], x[a]) for a in range(m)))
-            em.line(f"dq[i, {k}] = {em.code(dq)}")
+            em.line(f"{dq_at(k)} = {em.code(dq)}")
         em.indent = 4
         em.line(f"for k in range({na}):")
-        em.line("    for i in range(n_sub):")
-        em.line("        dqt[k, i] = dq[i, k]")
+        if dq_pm:
+            em.line("    for i in range(n_sub):")
+            em.line("        dqt[k, i] = dq[i, k]")
         em.line(f"    for c in range({d}):")
-        em.line(f"        coef[{nb} + k, c] += _dot(fit[c], dqt[k])")
+        em.line(f"        coef[{nb} + k, c] += _dot(fit[c], {'dqt' if dq_pm else 'dq'}[k])")
         em.indent = 2
 
     # -- evaluation at every path point --
