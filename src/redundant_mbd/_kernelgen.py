@@ -173,35 +173,31 @@ class _Emitter:
         return self.add(self.mul(a, ONE), self.mul(self.neg(b), ONE))
 
 
+def _constant(em: _Emitter, pattern: int, name: str, source: str) -> Value:
+    """A chain constant: 0 or +-1 from its pattern, else loaded once from ``source``."""
+    if pattern != 2:
+        return ZERO if pattern == 0 else (pattern, "1")
+    em.line(f"{name} = {source}")
+    return (1, name)
+
+
 def _chain_constants(em: _Emitter, label: str, structure: tuple) -> tuple[list, list]:
     """Emit loads of a chain's general constants; return the rotation and translation values."""
     _, rot_pat, trans_pat = structure
-    rots, trans = [], []
-    for k, r in enumerate(rot_pat):
-        rk = []
-        for a in range(3):
-            row = []
-            for b in range(3):
-                p = r[a][b]
-                if p == 2:
-                    name = f"{label}r{k}_{a}{b}"
-                    em.line(f"{name} = r{label}[{k}, {a}, {b}]")
-                    row.append((1, name))
-                else:
-                    row.append(ZERO if p == 0 else (p, "1"))
-            rk.append(row)
-        rots.append(rk)
-    for k, t in enumerate(trans_pat):
-        tk = []
-        for a in range(3):
-            p = t[a]
-            if p == 2:
-                name = f"{label}t{k}_{a}"
-                em.line(f"{name} = t{label}[{k}, {a}]")
-                tk.append((1, name))
-            else:
-                tk.append(ZERO if p == 0 else (p, "1"))
-        trans.append(tk)
+    rots = [
+        [
+            [
+                _constant(em, r[a][b], f"{label}r{k}_{a}{b}", f"r{label}[{k}, {a}, {b}]")
+                for b in range(3)
+            ]
+            for a in range(3)
+        ]
+        for k, r in enumerate(rot_pat)
+    ]
+    trans = [
+        [_constant(em, t[a], f"{label}t{k}_{a}", f"t{label}[{k}, {a}]") for a in range(3)]
+        for k, t in enumerate(trans_pat)
+    ]
     return rots, trans
 
 
@@ -312,14 +308,7 @@ def generate(structure: Structure) -> str:
     em.line("buf = np.empty((4, n_points), dt)")
     rots_b, trans_b = _chain_constants(em, "B", structure.workpiece)
     rots_a, trans_a = _chain_constants(em, "A", structure.tool)
-    axis_v: list[Value] = []
-    if structure.axis is not None:
-        for a, p in enumerate(structure.axis):
-            if p == 2:
-                em.line(f"ax{a} = axis[{a}]")
-                axis_v.append((1, f"ax{a}"))
-            else:
-                axis_v.append(ZERO if p == 0 else (p, "1"))
+    axis_v = [_constant(em, p, f"ax{a}", f"axis[{a}]") for a, p in enumerate(structure.axis or ())]
     for j in range(n):
         em.line(
             f"lo{j}, hi{j}, iu{j}, il{j}, au{j}, al{j} = "
