@@ -175,3 +175,16 @@ def test_kernel_cache_is_reused_by_a_new_process(tmp_path):
     assert not runs[0]["cached"] and runs[1]["cached"]
     assert runs[0]["e"] == runs[1]["e"]
     assert runs[1]["s"] < runs[0]["s"]
+
+
+def test_unwritable_kernel_directory_falls_back_to_a_temporary_one(tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    monkeypatch.setenv("REDUNDANT_MBD_KERNEL_DIR", str(blocker / "kernels"))  # under a file
+    monkeypatch.setattr(fast, "_KERNEL_DIR", None)
+    folder = fast.kernel_directory()
+    assert folder.is_dir() and not folder.is_relative_to(tmp_path)
+    (folder / "x").write_text("ok")  # writable
+    monkeypatch.setenv("REDUNDANT_MBD_KERNEL_DIR", str(tmp_path / "mine"))
+    monkeypatch.setattr(fast, "_KERNEL_DIR", None)
+    assert fast.kernel_directory() == tmp_path / "mine" and (tmp_path / "mine").is_dir()

@@ -130,18 +130,18 @@ def kernel_directory() -> Path:
     not writable (the kernels are then compiled again in every process)."""
     global _KERNEL_DIR
     if _KERNEL_DIR is None:
-        env = os.environ.get("REDUNDANT_MBD_KERNEL_DIR")
-        if env:
-            folder = Path(env)
-        else:
-            base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-            folder = Path(base) / "redundant_mbd" / "kernels"
         try:
+            env = os.environ.get("REDUNDANT_MBD_KERNEL_DIR")
+            if env:
+                folder = Path(env)
+            else:
+                base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+                folder = Path(base) / "redundant_mbd" / "kernels"
             folder.mkdir(parents=True, exist_ok=True)
             probe = folder / f".probe-{os.getpid()}"
             probe.write_text("")
             probe.unlink()
-        except OSError:
+        except (OSError, RuntimeError):  # RuntimeError: no home directory
             folder = Path(tempfile.mkdtemp(prefix="redundant_mbd_kernels_"))
         _KERNEL_DIR = folder
     return _KERNEL_DIR
