@@ -287,7 +287,19 @@ def _constants(float32: bool) -> list[tuple[str, float]]:
 
 
 def generate(structure: Structure) -> str:
-    """Python source of ``project_evaluate_block`` for one structure (see :mod:`.fast`)."""
+    """Python source of ``project_evaluate_block`` for one structure (see :mod:`.fast`).
+
+    The generated function projects (``iterations`` Gauss-Newton steps on the tool arm) and
+    evaluates candidates ``first`` to ``last - 1`` in place, without the GIL (threads take
+    disjoint ranges). Its arguments: ``ctrl`` Bernstein control points (S, n, d), projected in
+    place; ``bt0, bt1, bt2`` Bernstein rows and derivatives at the path points (d, N); ``bt0s``,
+    ``fit``, ``desired_s`` the rows, their least-squares fit and the path at the projection points
+    (d, Ns), (d, Ns), (m, Ns); ``desired_t`` (m, N), ``normals_t`` (3, N), ``axis`` (3,); ``lim``
+    rows lower, upper and the inverse velocity and acceleration limits (6, n); ``damping`` of the
+    min-norm solve; ``rB, tB, rA, tA`` the chains' constant rotations and translations
+    (:func:`~redundant_mbd.fast.chain_arrays`); ``out`` (4, S) receives V, E, the position-limit
+    violation and the largest tool-axis angle (0 without orientation task).
+    """
     prism_b, prism_a = structure.workpiece[0], structure.tool[0]
     nb, na = len(prism_b), len(prism_a)
     n = nb + na
