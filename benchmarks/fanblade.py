@@ -76,7 +76,8 @@ def _thin(values: np.ndarray, n: int = 200) -> list[float]:
     return values[idx].tolist()
 
 
-def run(quick: bool) -> dict:
+def run(quick: bool, only: list[str] | None = None) -> dict:
+    """Run every method of the plan (or the ``only`` ones) on the starts; the raw report."""
     scene = Scene.load(SCENE)
     problem = scene.problem
     angles = scene.tool_angles[:3] if quick else scene.tool_angles
@@ -90,6 +91,8 @@ def run(quick: bool) -> dict:
         "methods": {},
     }
     for name, (method, settings, own) in plan(quick).items():
+        if only is not None and name not in only:
+            continue
         t0 = time.perf_counter()
         results = solve(method, problem, theta0, settings, rng=0, method_settings=own)
         wall = time.perf_counter() - t0
@@ -191,6 +194,12 @@ def markdown(report: dict) -> str:
         "",
         f"Machine: {report['machine']}.",
         "",
+        *(
+            f"Rows {', '.join(r['methods'])} were run again on {r['date']} "
+            f"({r['reason']}); the other rows are from the first run."
+            for r in report.get("reruns", [])
+        ),
+        "",
         f"{n} starts, every method from the same θ0 per start (mean t_f(θ0) = {init:.3f} s); "
         "t_f and the error are re-verified in float64 by the same code for every method. "
         "`runtime` is per start (batched MBD: its share of one batched call); `evals` counts "
@@ -285,12 +294,35 @@ def main() -> None:
     parser.add_argument(
         "--from-json", type=Path, help="re-render the report and plot from a raw-numbers file"
     )
+    parser.add_argument(
+        "--rerun",
+        help="comma-separated methods to run again into the --from-json report (the other rows "
+        "are kept, and the report says which rows were rerun and why)",
+    )
+    parser.add_argument("--reason", default="", help="why the --rerun rows were run again")
     args = parser.parse_args()
     report = json.loads(args.from_json.read_text()) if args.from_json else run(args.quick)
     args.quick = report["quick"]
+    if args.rerun:
+        if not args.from_json:
+            parser.error("--rerun needs --from-json (the report to update)")
+        names = args.rerun.split(",")
+        unknown = sorted(set(names) - set(plan(args.quick)))
+        if unknown:
+            parser.error(f"--rerun: unknown methods {unknown}; known: {sorted(plan(args.quick))}")
+        fresh = run(args.quick, only=names)
+        report["methods"].update(fresh["methods"])
+        report.setdefault("reruns", []).append(
+            {
+                "methods": names,
+                "date": time.strftime("%Y-%m-%d"),
+                "reason": args.reason,
+                "machine": fresh["machine"],
+            }
+        )
     args.out.mkdir(parents=True, exist_ok=True)
     stem = "fanblade_quick" if args.quick else "fanblade"
-    if not args.from_json:
+    if not args.from_json or args.rerun:
         (args.out / f"{stem}.json").write_text(json.dumps(report, indent=1) + "\n")
     text = markdown(report)
     (args.out / f"{stem}.md").write_text(text)

@@ -87,6 +87,31 @@ def test_quick_benchmark_writes_its_report(tmp_path):
     assert len(report["methods"]["ipopt"]["runs"]) == 3
     png = (tmp_path / "fanblade_quick.png").read_bytes()
     assert png.startswith(b"\x89PNG") and len(png) > 10_000
+    # Rerunning one row into the report keeps the others and says so.
+    again = tmp_path / "again"
+    rerun = [
+        sys.executable,
+        str(ROOT / "benchmarks" / "fanblade.py"),
+        "--from-json",
+        str(tmp_path / "fanblade_quick.json"),
+        "--out",
+        str(again),
+    ]
+    proc = subprocess.run(
+        [*rerun, "--rerun", "mbd-fast", "--reason", "a test"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    updated = json.loads((again / "fanblade_quick.json").read_text())
+    assert updated["methods"]["ipopt"] == report["methods"]["ipopt"]
+    assert list(updated["methods"]) == list(report["methods"])
+    assert updated["reruns"][0]["methods"] == ["mbd-fast"]
+    assert "Rows mbd-fast were run again on" in (again / "fanblade_quick.md").read_text()
+    bad = subprocess.run([*rerun, "--rerun", "nope"], capture_output=True, text=True, check=False)
+    assert bad.returncode == 2 and "unknown methods ['nope']" in bad.stderr
 
 
 def test_cli_selects_the_bilevel_method(tmp_path, capsys):
