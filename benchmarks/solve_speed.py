@@ -76,21 +76,34 @@ def single(scene: Scene) -> None:
 
 
 def cold() -> None:
-    print("\nfirst solve in a fresh process (one start, 200 x 256)")
-    print(f"{'kernels':<10} {'numba cache':<12} {'import+setup (s)':>16} {'solve (s)':>10}")
+    print("\nfirst solve in a fresh process (one start, 200 x 256); empty: new kernel folder and")
+    print("numba cache (a fresh machine), warm: the same folders again (numba import is in solve)")
+    print(
+        f"{'kernels':<10} {'compile helper':<15} {'cache':<6} {'import+setup (s)':>16} "
+        f"{'solve (s)':>10} {'total (s)':>10}"
+    )
     for prec in ("float32", "float64"):
-        with tempfile.TemporaryDirectory() as cache:
-            env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-            for label in ("empty", "warm"):
-                out = subprocess.run(
-                    [sys.executable, "-c", COLD, str(SCENE), prec],
-                    env=env,
-                    capture_output=True,
-                    text=True,
-                    check=True,
-                ).stdout
-                doc = json.loads(out.strip().splitlines()[-1])
-                print(f"{prec:<10} {label:<12} {doc['setup']:16.2f} {doc['solve']:10.2f}")
+        for helper in ("on", "off"):
+            with tempfile.TemporaryDirectory() as folder:
+                env = dict(
+                    os.environ,
+                    NUMBA_CACHE_DIR=os.path.join(folder, "numba"),
+                    REDUNDANT_MBD_KERNEL_DIR=os.path.join(folder, "kernels"),
+                    REDUNDANT_MBD_COMPILE_HELPER="1" if helper == "on" else "0",
+                )
+                for label in ("empty", "warm"):
+                    out = subprocess.run(
+                        [sys.executable, "-c", COLD, str(SCENE), prec],
+                        env=env,
+                        capture_output=True,
+                        text=True,
+                        check=True,
+                    ).stdout
+                    doc = json.loads(out.strip().splitlines()[-1])
+                    print(
+                        f"{prec:<10} {helper:<15} {label:<6} {doc['setup']:16.2f} "
+                        f"{doc['solve']:10.2f} {doc['setup'] + doc['solve']:10.2f}"
+                    )
 
 
 def batch(scene: Scene) -> None:

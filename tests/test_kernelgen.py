@@ -145,20 +145,24 @@ COLD = textwrap.dedent(
     theta = scene.initial_guess(scene.tool_angles[0]).theta0[None].repeat(3, 0)
     t0 = time.perf_counter()
     ev = scene.problem.evaluate(theta, "float32")
-    kernel = scene.problem._fast("float32")._kernel
-    print(json.dumps({"e": ev.max_error.tolist(), "s": time.perf_counter() - t0,
-                      "cached": bool(kernel.stats.cache_hits)}))
+    kernels = scene.problem._fast("float32")._kernel
+    hits = [bool(f.stats.cache_hits) for f in (kernels.project, kernels.evaluate)]
+    print(json.dumps({"e": ev.max_error.tolist(), "s": time.perf_counter() - t0, "hits": hits}))
     """
 )
 
 
-def test_kernel_cache_is_reused_by_a_new_process(tmp_path):
+@pytest.mark.parametrize("helper", ["1", "0"])
+def test_kernel_cache_is_reused_by_a_new_process(tmp_path, helper):
     """The generated module and numba's cache of it are written once; a second process loads the
-    machine code (a cache hit) and gets the same numbers."""
+    machine code (cache hits) and gets the same numbers. With the compile helper on, the first
+    process compiles ``project_block`` and loads ``evaluate_block`` from the cache its helper
+    process wrote; with it off, the first process compiles both."""
     env = dict(
         os.environ,
         REDUNDANT_MBD_KERNEL_DIR=str(tmp_path / "kernels"),
         NUMBA_CACHE_DIR=str(tmp_path / "numba"),
+        REDUNDANT_MBD_COMPILE_HELPER=helper,
     )
     runs, files = [], []
     for _ in range(2):
@@ -172,7 +176,8 @@ def test_kernel_cache_is_reused_by_a_new_process(tmp_path):
         runs.append(json.loads(out.strip().splitlines()[-1]))
         files.append(sorted((tmp_path / "kernels").glob("kernel_*.py")))
     assert len(files[0]) == 1 and files[1] == files[0]  # generated once, for what was used
-    assert not runs[0]["cached"] and runs[1]["cached"]
+    assert runs[0]["hits"] == [False, helper == "1"]
+    assert runs[1]["hits"] == [True, True]
     assert runs[0]["e"] == runs[1]["e"]
     assert runs[1]["s"] < runs[0]["s"]
 

@@ -1,21 +1,23 @@
 """Compiled (numba) kernels for the solver's hot loop: fused, batched evaluation and projection.
 
-One kernel is generated per chain *structure* (:mod:`redundant_mbd._kernelgen`: joint kinds,
-which constant rotation/translation entries are 0 or +-1, task dimension, orientation task) and
-compiled once; its machine code is cached on disk (:func:`kernel_directory`). Per candidate
-trajectory (one thread per block of candidates) it runs three loops over path points, each one
-straight-line code that LLVM vectorises with one point per SIMD lane: the workpiece frame at the
-projection points, the Gauss-Newton iterations of the tool arm there, and the evaluation at every
-point (``q``, ``q'``, ``q''`` from the Bernstein coefficients, both chains, the error, the limits
-and the orientation, reduced by halving trees). ``sin``/``cos`` are branch-free Cody-Waite +
-minimax polynomials (fdlibm's float64 kernels, Cephes' float32 ones) because libm calls do not
-vectorise. No ``(samples x points x joints)`` temporaries are made: memory is per thread,
-``O(points)``.
+Two functions are generated per chain *structure* (:mod:`redundant_mbd._kernelgen`: joint
+kinds, which constant rotation/translation entries are 0 or +-1, task dimension, orientation
+task) and compiled once; their machine code is cached on disk (:func:`kernel_directory`). Per
+candidate trajectory (one thread per block of candidates) they run three loops over path points,
+each one straight-line code that LLVM vectorises with one point per SIMD lane: ``project_block``
+computes the workpiece frame at the projection points and runs the Gauss-Newton iterations of
+the tool arm there; ``evaluate_block`` evaluates every point (``q``, ``q'``, ``q''`` from the
+Bernstein coefficients, both chains, the error, the limits and the orientation, reduced by
+halving trees). ``sin``/``cos`` are branch-free Cody-Waite + minimax polynomials (fdlibm's
+float64 kernels, Cephes' float32 ones) because libm calls do not vectorise. No ``(samples x
+points x joints)`` temporaries are made: memory is per thread, ``O(points)``. A kernel module
+written for the first time is compiled by two processes at once (:meth:`Kernels.compile`).
 
 The chain data are the arrays of :class:`~redundant_mbd.kinematics.SerialChain`, so every serial
 revolute/prismatic chain is supported. :mod:`redundant_mbd.kinematics` and
 :class:`~redundant_mbd.problem.MinTimeProblem`'s NumPy code are the reference these kernels are
-tested against. numba is optional at import time: :data:`AVAILABLE` tells whether it is installed.
+tested against. numba is optional: :data:`AVAILABLE` tells whether it is installed (it is
+imported at the first use of a kernel).
 """
 
 from __future__ import annotations
@@ -24,11 +26,15 @@ import hashlib
 import importlib.util
 import itertools
 import os
+import pickle
+import subprocess
 import sys
 import tempfile
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -37,12 +43,7 @@ from ._kernelgen import Structure, chain_structure, vector_pattern
 from .basis import matmul_rows
 from .kinematics import DualChain, SerialChain
 
-try:
-    from numba import njit
-
-    AVAILABLE = True
-except ImportError:  # pragma: no cover - exercised only without numba
-    AVAILABLE = False
+AVAILABLE = importlib.util.find_spec("numba") is not None
 
 #: Threads that evaluate candidates (disjoint ranges, the kernels release the GIL).
 THREADS = max(1, int(os.environ.get("REDUNDANT_MBD_THREADS", os.cpu_count() or 1)))
@@ -98,31 +99,6 @@ _SF1, _SF2, _SF3 = _F(-1.6666654611e-1), _F(8.3321608736e-3), _F(-1.9515295891e-
 _CF1, _CF2, _CF3 = _F(4.166664568298827e-2), _F(-1.388731625493765e-3), _F(2.443315711809948e-5)
 
 
-if AVAILABLE:
-
-    @njit(cache=True)
-    def _max_inplace(x):
-        """Largest element of x (x is overwritten): a halving tree of elementwise maxima, which
-        vectorises where a running maximum does not."""
-        n = x.shape[0]
-        while n > 1:
-            h = (n + 1) // 2
-            for i in range(n - h):
-                a = x[i]
-                b = x[i + h]
-                x[i] = a if a > b else b
-            n = h
-        return x[0]
-
-    @njit(cache=True, fastmath={"nsz", "contract", "reassoc", "nnan", "ninf"})
-    def _dot(a, b):
-        """sum_i a[i] b[i] (reassociated, so that it vectorises)."""
-        acc = a[0] * b[0]
-        for i in range(1, a.shape[0]):
-            acc += a[i] * b[i]
-        return acc
-
-
 def kernel_directory() -> Path:
     """Where generated kernel modules are written (numba caches their machine code next to them,
     unless ``NUMBA_CACHE_DIR`` says otherwise): ``REDUNDANT_MBD_KERNEL_DIR``, else
@@ -148,7 +124,91 @@ def kernel_directory() -> Path:
 
 
 _KERNEL_DIR: Path | None = None
-_KERNELS: dict[Structure, Callable[..., None]] = {}
+
+
+@dataclass
+class Kernels:
+    """The two compiled functions of one chain structure (numba dispatchers; see
+    :func:`redundant_mbd._kernelgen.generate`)."""
+
+    project: Any
+    evaluate: Any
+    #: The generated module's file.
+    path: Path
+    #: The file was written by this process: nothing of it can be in numba's cache yet.
+    new: bool
+    #: Argument types compiled for (:meth:`compile`).
+    compiled: set = field(default_factory=set)
+
+    def compile(self, project_args: tuple, evaluate_args: tuple) -> None:
+        """Compile (or load from the cache) both functions for the types of these arguments.
+
+        A module this process has just written is compiled by two processes at once: a helper
+        process compiles ``evaluate_block`` into numba's cache while this one compiles
+        ``project_block``, then this one loads ``evaluate_block`` from the cache (or, if the
+        helper failed, compiles it too). Two cores halve the wait of a first solve.
+        """
+        from numba import typeof
+
+        sig_p = tuple(typeof(a) for a in project_args)
+        sig_e = tuple(typeof(a) for a in evaluate_args)
+        if (sig_p, sig_e) in self.compiled:
+            return
+        helper = None
+        if self.new and sig_e not in self.evaluate.signatures:
+            helper = _compile_helper(self.path, "evaluate_block", sig_e)
+        self.project.compile(sig_p)
+        if helper is not None:
+            try:
+                helper.wait(timeout=HELPER_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                helper.kill()
+                helper.wait()
+        self.evaluate.compile(sig_e)
+        self.compiled.add((sig_p, sig_e))
+
+
+#: Seconds to wait for a helper process compiling a kernel (then this process compiles it).
+HELPER_TIMEOUT = 120.0
+
+_HELPER = """
+import importlib.util, pickle, sys
+path, module_name, function = sys.argv[1:4]
+signature = pickle.loads(sys.stdin.buffer.read())
+spec = importlib.util.spec_from_file_location(module_name, path)
+module = importlib.util.module_from_spec(spec)
+sys.modules[module_name] = module
+spec.loader.exec_module(module)
+getattr(module, function).compile(signature)
+"""
+
+
+def _compile_helper(path: Path, function: str, signature: tuple) -> subprocess.Popen | None:
+    """Start a process that compiles ``function`` of the kernel module at ``path`` for
+    ``signature`` into numba's cache; None where that is not possible (then this process
+    compiles it). ``REDUNDANT_MBD_COMPILE_HELPER=0`` turns helpers off."""
+    if os.environ.get("REDUNDANT_MBD_COMPILE_HELPER", "1") == "0" or not sys.executable:
+        return None
+    try:
+        helper = subprocess.Popen(
+            [sys.executable, "-c", _HELPER, str(path), _module_name(path), function],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        assert helper.stdin is not None
+        helper.stdin.write(pickle.dumps(signature))
+        helper.stdin.close()
+    except (OSError, pickle.PicklingError):
+        return None
+    return helper
+
+
+_KERNELS: dict[Structure, Kernels] = {}
+
+
+def _module_name(path: Path) -> str:
+    return f"redundant_mbd_{path.stem}"
 
 
 def _library_stamp() -> str:
@@ -162,24 +222,25 @@ def _library_stamp() -> str:
     return digest.hexdigest()
 
 
-def kernel(structure: Structure) -> Callable[..., None]:
-    """The compiled ``project_evaluate_block`` for one chain structure (generated on first use;
-    numba compiles it at its first call, or loads it from its cache)."""
+def kernel(structure: Structure) -> Kernels:
+    """The kernels of one chain structure (the module is generated on first use; numba compiles
+    its functions at :meth:`Kernels.compile`, or loads them from its cache)."""
     if structure not in _KERNELS:
         source = _kernelgen.generate(structure)
         key = hashlib.sha256((_library_stamp() + source).encode()).hexdigest()[:24]
         path = kernel_directory() / f"kernel_{key}.py"
-        if not path.exists():
+        new = not path.exists()
+        if new:
             tmp = path.with_suffix(f".{os.getpid()}.tmp")
             tmp.write_text(source)
             os.replace(tmp, path)  # atomic: concurrent processes never see half a file
-        name = f"redundant_mbd_kernel_{key}"
+        name = _module_name(path)
         spec = importlib.util.spec_from_file_location(name, path)
         assert spec is not None and spec.loader is not None
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module  # numba's cache finds the module's globals by its name
         spec.loader.exec_module(module)
-        _KERNELS[structure] = module.project_evaluate_block
+        _KERNELS[structure] = Kernels(module.project_block, module.evaluate_block, path, new)
     return _KERNELS[structure]
 
 
@@ -271,11 +332,12 @@ class FastChain:
             n_coeffs=degree + 1,
             dtype=precision,
         )
-        self._compiled: Callable[..., None] | None = None
+        self._compiled: Kernels | None = None
+        self._ready = False
 
     @property
-    def _kernel(self) -> Callable[..., None]:
-        """The structure's kernel (generated at first use)."""
+    def _kernel(self) -> Kernels:
+        """The structure's kernels (generated at first use)."""
         if self._compiled is None:
             self._compiled = kernel(self.structure)
         return self._compiled
@@ -343,33 +405,36 @@ class FastChain:
         ctrl_out = ctrl.copy()
         n = ctrl.shape[0]
         values = np.empty((4, n))
-        b0, b1, b2 = self.bt
         b0s, fit, desired_s = self.subset(stride)
-        args = (
-            b0,
-            b1,
-            b2,
-            b0s,
-            fit,
-            desired_s,
+        kernels = self._kernel
+        project_args = (b0s, fit, desired_s, iterations, self.dtype(damping), *self.args)
+        evaluate_args = (
+            *self.bt,
             self.desired_t,
             self.normals_t,
             self.axis,
             self.limits,
-            iterations,
-            self.dtype(damping),
             *self.args,
             values,
         )
+        if not self._ready:
+            kernels.compile((ctrl_out, 0, n, *project_args), (ctrl_out, 0, n, *evaluate_args))
+            self._ready = True
+
+        def block(first: int, last: int) -> None:
+            if iterations > 0:
+                kernels.project(ctrl_out, first, last, *project_args)
+            kernels.evaluate(ctrl_out, first, last, *evaluate_args)
+
         # Blocks of at least MIN_BLOCK candidates: a handful (an iterate) is not worth a thread.
         blocks = max(1, min(THREADS, n // MIN_BLOCK))
         bounds = [n * i // blocks for i in range(blocks + 1)]
         pairs = list(itertools.pairwise(bounds))
         if use_caller or blocks == 1:
-            jobs = [_pool().submit(self._kernel, ctrl_out, a, b, *args) for a, b in pairs[1:]]
-            self._kernel(ctrl_out, *pairs[0], *args)
+            jobs = [_pool().submit(block, a, b) for a, b in pairs[1:]]
+            block(*pairs[0])
         else:
-            jobs = [_pool().submit(self._kernel, ctrl_out, a, b, *args) for a, b in pairs]
+            jobs = [_pool().submit(block, a, b) for a, b in pairs]
 
         def wait() -> tuple[np.ndarray, np.ndarray]:
             for job in jobs:
