@@ -124,6 +124,34 @@ def test_odd_structures_match_reference(odd_dual, rng, dim, normals):
         np.testing.assert_allclose(dq_f, dq_r, atol=1e-7 * np.abs(dq_r).max())
 
 
+def test_asymmetric_limits_and_a_low_degree_match_reference(scene, rng):
+    """The kernel's general path for one-sided velocity/acceleration limits (every problem built
+    from arms has symmetric ones), and q', q'' from the control points' differences at degree 3
+    (first and second differences of 4 control points)."""
+
+    def make(backend: str) -> MinTimeProblem:
+        p = MinTimeProblem(scene.dual_arm, scene.path, 0.005, MonomialBasis(3), backend=backend)
+        p.velocity_lower = -0.4 * p.velocity_upper
+        p.acceleration_lower = -2.5 * p.acceleration_upper
+        return p
+
+    fast_p, ref_p = make("numba"), make("numpy")
+    q = scene.problem.joint_positions(scene.initial_guess(scene.tool_angles[0]).theta0)
+    theta = fast_p.fit(q) + rng.normal(scale=0.05, size=(16, 6, 4))
+    ev_f, ev_r = fast_p.evaluate(theta), ref_p.evaluate(theta)
+    structure = fast_p._fast(None).structure
+    assert not structure.symmetric and structure.n_coeffs == 4
+    # q' has both signs, and V differs from that with symmetric limits (last line): the lower
+    # limits decide V, so the test sees the one-sided code.
+    qd = theta @ fast_p.p1.T
+    assert (qd.max(axis=(1, 2)) > 0).all() and (qd.min(axis=(1, 2)) < 0).all()
+    np.testing.assert_allclose(ev_f.speed_bound, ev_r.speed_bound, rtol=1e-9)
+    np.testing.assert_allclose(ev_f.max_error, ev_r.max_error, atol=1e-11)
+    np.testing.assert_allclose(ev_f.position_violation, ev_r.position_violation, atol=1e-12)
+    symmetric = MinTimeProblem(scene.dual_arm, scene.path, 0.005, MonomialBasis(3), "numpy")
+    assert not np.allclose(symmetric.speed_bound(theta), ev_r.speed_bound)
+
+
 def test_one_kernel_per_structure(scene):
     """A chain with other link lengths (same structure) reuses the compiled kernel; another
     precision or task dimension is another kernel."""

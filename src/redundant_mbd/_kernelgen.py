@@ -65,6 +65,8 @@ class Structure:
         axis: Pattern of the tool axis, or None without an orientation task.
         n_coeffs: Coefficients per joint.
         dtype: ``"float32"`` or ``"float64"``.
+        symmetric: Every joint's velocity and acceleration limits are symmetric (lower =
+            -upper): ``|q'| / limit`` needs one product where two one-sided ones need two.
     """
 
     workpiece: tuple
@@ -73,6 +75,7 @@ class Structure:
     axis: tuple[int, ...] | None
     n_coeffs: int
     dtype: str
+    symmetric: bool = True
 
 
 def vector_pattern(values: np.ndarray) -> tuple[int, ...]:
@@ -206,8 +209,17 @@ def _is_identity(r: list) -> bool:
 
 
 def _forward(em: _Emitter, prismatic, rots, trans, q: list[Value], want_axes: bool):
-    """Emit a chain's forward kinematics at one point: (rotation, position, per-joint axes)."""
-    rot = [row[:] for row in rots[0]]
+    """Emit a chain's forward kinematics at one point: (rotation, position, per-joint axes).
+
+    Revolute joints with no fixed rotation between them (prismatic joints between them
+    allowed) turn about the same axis: the rotation is ``base Rz(q_i + q_j + ...)``, with
+    ``base`` the rotation where that run of joints began. The angles are summed and one sin/cos
+    of the sum gives the rotation directly from ``base``; with an identity ``base`` (a planar
+    arm) that takes no products at all, where composing the rotations joint by joint would.
+    """
+    base = [row[:] for row in rots[0]]
+    rot = [row[:] for row in base]
+    angle: Value | None = None  # the angle turned since base
     pos = trans[0][:]
     axes = []
     for k, is_prismatic in enumerate(prismatic):
@@ -216,11 +228,16 @@ def _forward(em: _Emitter, prismatic, rots, trans, q: list[Value], want_axes: bo
         if is_prismatic:
             pos = [em.add(em.mul(pos[a], ONE), em.mul(rot[a][2], q[k])) for a in range(3)]
         elif q[k] != ZERO:
-            s, c = em.sincos(q[k])
-            for a in range(3):
-                x, y = rot[a][0], rot[a][1]
-                rot[a][0] = em.add(em.mul(x, c), em.mul(y, s))
-                rot[a][1] = em.add(em.mul(y, c), em.mul(em.neg(x), s))
+            angle = q[k] if angle is None else em.add(em.mul(angle, ONE), em.mul(q[k], ONE))
+            s, c = em.sincos(angle)
+            rot = [
+                [
+                    em.add(em.mul(base[a][0], c), em.mul(base[a][1], s)),
+                    em.add(em.mul(base[a][1], c), em.mul(em.neg(base[a][0]), s)),
+                    base[a][2],
+                ]
+                for a in range(3)
+            ]
         t = trans[k + 1]
         pos = [
             em.add(em.mul(pos[a], ONE), *(em.mul(rot[a][b], t[b]) for b in range(3)))
@@ -232,6 +249,7 @@ def _forward(em: _Emitter, prismatic, rots, trans, q: list[Value], want_axes: bo
                 [em.add(*(em.mul(rot[a][j], f[j][b]) for j in range(3))) for b in range(3)]
                 for a in range(3)
             ]
+            base, angle = rot, None
     return rot, pos, axes
 
 
@@ -533,14 +551,21 @@ def _evaluate_source(structure: Structure) -> list[str]:
     em.indent = 2
     em.line("coef = local[s]")
     _load_coeffs(em, range(n), d)
+    # q' and q'' from the first and second differences of the control points, on the Bernstein
+    # bases of one and two degrees less: 9 and 8 products per joint instead of 10 and 10.
+    for j in range(n):
+        for c in range(d - 1):
+            em.line(f"e{j}_{c} = k{j}_{c + 1} - k{j}_{c}")
+        for c in range(d - 2):
+            em.line(f"g{j}_{c} = e{j}_{c + 1} - e{j}_{c}")
     em.line("for i in range(n_points):")
     em.indent = 3
     rows0 = _load_rows(em, "bt0", d, "b")
-    rows1 = _load_rows(em, "bt1", d, "e")
-    rows2 = _load_rows(em, "bt2", d, "f")
+    rows1 = _load_rows(em, "bt1", d - 1, "e")
+    rows2 = _load_rows(em, "bt2", max(0, d - 2), "f")
     q = _joint_values(em, range(n), rows0, "k")
-    qd = _joint_values(em, range(n), rows1, "k")
-    qdd = _joint_values(em, range(n), rows2, "k")
+    qd = _joint_values(em, range(n), rows1, "e")
+    qdd = _joint_values(em, range(n), rows2, "g")
     em.line("vm = ZERO")
     em.line("pm = ZERO")
     for j in range(n):
@@ -549,6 +574,13 @@ def _evaluate_source(structure: Structure) -> list[str]:
         em.line(f"b = {qj} - hi{j}")
         em.line("a = a if a > b else b")
         em.line("pm = a if a > pm else pm")
+        if structure.symmetric:  # |q'| / limit, squared, and |q''| / limit
+            em.line(f"a = {vj} * iu{j}")
+            em.line("a = a * a")
+            em.line("vm = a if a > vm else vm")
+            em.line(f"a = abs({aj}) * au{j}")
+            em.line("vm = a if a > vm else vm")
+            continue
         em.line(f"a = {vj} * iu{j}")
         em.line(f"b = {vj} * il{j}")
         em.line("a = a if a > b else b")

@@ -40,7 +40,7 @@ import numpy as np
 
 from . import _kernelgen
 from ._kernelgen import Structure, chain_structure, vector_pattern
-from .basis import matmul_rows
+from .basis import _bernstein, matmul_rows
 from .kinematics import DualChain, SerialChain
 
 AVAILABLE = importlib.util.find_spec("numba") is not None
@@ -297,18 +297,21 @@ class FastChain:
     ) -> None:
         if not AVAILABLE:
             raise ImportError("numba is not installed: use backend='numpy'")
-        from .basis import BernsteinBasis
-
         self.dtype = {"float64": np.float64, "float32": np.float32}[precision]
         self.nb = chain.n_workpiece
         offset = 0.5 * (chain.workpiece.translations[0] + chain.tool.translations[0])
         rb, tb, structure_b = chain_arrays(chain.workpiece, self.dtype, offset)
         ra, ta, structure_a = chain_arrays(chain.tool, self.dtype, offset)
         self.args = (rb, tb, ra, ta)
-        basis = BernsteinBasis(degree)
         self.to_control = np.asarray(to_control, dtype=np.float64)
         self.from_control = np.linalg.inv(self.to_control)
-        rows = [basis.evaluate(s, k) for k in range(3)]
+        # q' and q'' from the differences of the control points (the kernel forms them):
+        # q' = n sum_c (P[c+1] - P[c]) b_{c,n-1}, q'' = n (n-1) sum_c (second difference) b_{c,n-2}.
+        rows = [
+            _bernstein(degree, s, 0),
+            degree * _bernstein(degree - 1, s, 0),
+            degree * (degree - 1) * _bernstein(degree - 2, s, 0),
+        ]
         self.bt = [np.ascontiguousarray(r.T, dtype=self.dtype) for r in rows]
         self._rows0 = rows[0]
         self._desired = np.asarray(desired, dtype=np.float64)
@@ -331,6 +334,7 @@ class FastChain:
             axis=None if normals is None or tool_axis is None else vector_pattern(tool_axis),
             n_coeffs=degree + 1,
             dtype=precision,
+            symmetric=bool(np.array_equal(lim[3], -lim[2]) and np.array_equal(lim[5], -lim[4])),
         )
         self._compiled: Kernels | None = None
         self._ready = False

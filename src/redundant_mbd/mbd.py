@@ -15,6 +15,7 @@ the README ("Deviations from the paper"); :meth:`MBDSettings.paper` gives the pr
 
 from __future__ import annotations
 
+import itertools
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -407,9 +408,9 @@ def solve_mbd_batch(
     if angle_tol is not None:
         keys += ("max_angle_error", "angle_weight")
     hist: list[dict[str, list[float]]] = [{k: [] for k in keys} for _ in range(n_starts)]
-    # Starts are split into groups whose steps are pipelined: while the kernels score one
-    # group's samples (on every core, without the GIL), this thread does the bookkeeping of the
-    # other. Each start's arithmetic and random stream are those of a solve on its own.
+    # Starts are split into groups whose steps are pipelined: while the kernels score the other
+    # groups' samples (on every core, without the GIL), this thread does the bookkeeping of one.
+    # Each start's arithmetic and random stream are those of a solve on its own.
     groups = _groups(n_starts, problem.can_overlap(precision))
     entries: list[dict[str, float]] = [{} for _ in range(n_starts)]
 
@@ -558,13 +559,19 @@ def solve_mbd_batch(
     return results
 
 
+#: Groups of starts whose steps a batched solve pipelines (fewer with fewer starts). Measured on
+#: the fan-blade scene, eight starts, 2 cores: 2 groups 2.47 s, 4 groups 2.23 s, 8 groups 2.46 s
+#: (medians of four): with four, the kernel threads always have another group's samples queued
+#: while this thread does one group's bookkeeping; with eight, per-call overhead takes over.
+PIPELINE_GROUPS = 4
+
+
 def _groups(n_starts: int, overlap: bool) -> list[slice]:
-    """Two pipelined halves of the starts where the kernels can run in the background, else
-    one group."""
-    if not overlap or n_starts < 2:
-        return [slice(0, n_starts)]
-    half = (n_starts + 1) // 2
-    return [slice(0, half), slice(half, n_starts)]
+    """Up to :data:`PIPELINE_GROUPS` pipelined groups of the starts (as equal as can be) where
+    the kernels run in the background, else one group."""
+    k = min(n_starts, PIPELINE_GROUPS) if overlap else 1
+    bounds = [n_starts * i // k for i in range(k + 1)]
+    return [slice(a, b) for a, b in itertools.pairwise(bounds)]
 
 
 def _range(g: slice) -> range:
