@@ -308,23 +308,27 @@ def generate(structure: Structure) -> str:
     """Python source of the kernel module of one structure (see :mod:`.fast`).
 
     The module defines two functions, both working on candidates ``first`` to ``last - 1`` of
-    ``ctrl`` (Bernstein control points, (S, n, d)) without the GIL (threads take disjoint ranges);
-    they are compiled separately, so that two processes can compile them at once
-    (:func:`redundant_mbd.fast.kernel`):
+    ``theta`` (monomial coefficients, float64, (S, n, d)) without the GIL (threads take disjoint
+    ranges); they are compiled separately, so that two processes can compile them at once
+    (:func:`redundant_mbd.fast.kernel`). Per candidate, both change the coefficients to Bernstein
+    control points in float64 (``to_ctrl`` (d, d): ``ctrl = to_ctrl @ theta_j``) and compute in the
+    kernel's dtype from there (control points are well scaled, so float32 is safe).
 
-    ``project_block(ctrl, first, last, bt0s, fit, desired_s, iterations, damping, rB, tB, rA,
-    tA)`` runs ``iterations`` Gauss-Newton steps on the tool arm at the projection points and
-    changes ``ctrl`` in place: ``bt0s``, ``fit``, ``desired_s`` are the Bernstein rows, their
-    least-squares fit and the path there, (d, Ns), (d, Ns), (m, Ns); ``damping`` that of the
-    min-norm solve; ``rB, tB, rA, tA`` the chains' constant rotations and translations
-    (:func:`~redundant_mbd.fast.chain_arrays`).
+    ``project_block(theta, theta_out, first, last, to_ctrl, from_ctrl, bt0s, fit, desired_s,
+    iterations, damping, rB, tB, rA, tA)`` runs ``iterations`` Gauss-Newton steps on the tool arm
+    at the projection points and writes the result to ``theta_out``: the workpiece arm's rows
+    unchanged, the tool arm's plus the change of its control points mapped back in float64
+    (``from_ctrl`` = ``to_ctrl^-1``). ``bt0s``, ``fit``, ``desired_s`` are the Bernstein rows,
+    their least-squares fit and the path at the projection points, (d, Ns), (d, Ns), (m, Ns);
+    ``damping`` that of the min-norm solve; ``rB, tB, rA, tA`` the chains' constant rotations and
+    translations (:func:`~redundant_mbd.fast.chain_arrays`).
 
-    ``evaluate_block(ctrl, first, last, bt0, bt1, bt2, desired_t, normals_t, axis, lim, rB, tB,
-    rA, tA, out)`` evaluates at every path point: ``bt0, bt1, bt2`` the Bernstein rows and their
-    derivatives (d, N), ``desired_t`` (m, N), ``normals_t`` (3, N), ``axis`` (3,), ``lim`` rows
-    lower, upper and the inverse velocity and acceleration limits (6, n); ``out`` (4, S) receives
-    V, E, the position-limit violation and the largest tool-axis angle (0 without orientation
-    task).
+    ``evaluate_block(theta, first, last, to_ctrl, bt0, bt1, bt2, desired_t, normals_t, axis, lim,
+    rB, tB, rA, tA, out)`` evaluates at every path point: ``bt0, bt1, bt2`` the Bernstein rows of
+    degrees n, n - 1 and n - 2 (scaled for the derivatives, see :class:`~.fast.FastChain`),
+    ``desired_t`` (m, N), ``normals_t`` (3, N), ``axis`` (3,), ``lim`` rows lower, upper and the
+    inverse velocity and acceleration limits (6, n); ``out`` (4, S) receives V, E, the
+    position-limit violation and the largest tool-axis angle (0 without orientation task).
     """
     float32 = structure.dtype == "float32"
     header = [
@@ -386,7 +390,8 @@ def _project_source(structure: Structure, float32: bool) -> list[str]:
     em = _Emitter(float32)
     em.lines = _header(
         "project_block",
-        "ctrl, first, last, bt0s, fit, desired_s, iterations, damping, rB, tB, rA, tA",
+        "theta, theta_out, first, last, to_ctrl, from_ctrl, bt0s, fit, desired_s, iterations, "
+        "damping, rB, tB, rA, tA",
     )
     em.indent = 1
     if na == 0:  # no tool joints: nothing to project
@@ -395,9 +400,10 @@ def _project_source(structure: Structure, float32: bool) -> list[str]:
     em.line("if iterations <= 0:")
     em.line("    return")
     em.line("n_sub = desired_s.shape[1]")
-    em.line("dt = ctrl.dtype")
+    em.line("dt = tB.dtype")
     em.line("fit = fit.copy()  # thread-local: views of shared arrays contend on refcounts")
-    em.line("local = ctrl[first:last].copy()")
+    em.line(f"coef = np.empty(({n}, {d}), dt)")
+    em.line(f"start = np.empty(({na}, {d}), dt)")
     rots_b, trans_b = _chain_constants(em, "B", structure.workpiece)
     rots_a, trans_a = _chain_constants(em, "A", structure.tool)
 
@@ -425,9 +431,12 @@ def _project_source(structure: Structure, float32: bool) -> list[str]:
     em.line(f"dq = np.empty((n_sub, {na}), dt)" if dq_pm else f"dq = np.empty(({na}, n_sub), dt)")
     if dq_pm:
         em.line(f"dqt = np.empty(({na}, n_sub), dt)")
-    em.line("for s in range(last - first):")
+    em.line("for s in range(first, last):")
     em.indent = 2
-    em.line("coef = local[s]")
+    _to_control(em, n, d)
+    em.line(f"for j in range({na}):")
+    em.line(f"    for c in range({d}):")
+    em.line(f"        start[j, c] = coef[{nb} + j, c]")
     _load_coeffs(em, range(nb), d)
     em.line("for i in range(n_sub):")
     em.indent = 3
@@ -478,13 +487,31 @@ def _project_source(structure: Structure, float32: bool) -> list[str]:
         em.line("        dqt[k, i] = dq[i, k]")
     em.line(f"    for c in range({d}):")
     em.line(f"        coef[{nb} + k, c] += _dot(fit[c], {'dqt' if dq_pm else 'dq'}[k])")
-    em.indent = 1
-    # Loops, not a slice assignment: numba takes seconds to compile array slice assignment.
-    em.line("for s in range(last - first):")
-    em.line(f"    for j in range({nb}, {n}):")
-    em.line(f"        for c in range({d}):")
-    em.line("            ctrl[first + s, j, c] = local[s, j, c]")
+    em.indent = 2
+    # Loops, not slice assignments: numba takes seconds to compile array slice assignment.
+    em.line(f"for j in range({n}):")
+    em.line(f"    for c in range({d}):")
+    em.line("        theta_out[s, j, c] = theta[s, j, c]")
+    em.line(f"for j in range({na}):")
+    em.line(f"    for c in range({d}):")
+    em.line("        acc = 0.0")
+    em.line(f"        for k in range({d}):")
+    em.line(
+        f"            acc += (np.float64(coef[{nb} + j, k]) - np.float64(start[j, k])) "
+        "* from_ctrl[c, k]"
+    )
+    em.line(f"        theta_out[s, {nb} + j, c] += acc")
     return em.lines
+
+
+def _to_control(em: _Emitter, n: int, d: int) -> None:
+    """Emit ``coef`` (n, d) = the control points of candidate ``s``, summed in float64."""
+    em.line(f"for j in range({n}):")
+    em.line(f"    for c in range({d}):")
+    em.line("        acc = 0.0")
+    em.line(f"        for k in range({d}):")
+    em.line("            acc += theta[s, j, k] * to_ctrl[c, k]")
+    em.line("        coef[j, c] = acc")
 
 
 def _damped_solve(em: _Emitter, jac: list, err: list, m: int) -> list[Value]:
@@ -533,12 +560,14 @@ def _evaluate_source(structure: Structure) -> list[str]:
     em = _Emitter(structure.dtype == "float32")
     em.lines = _header(
         "evaluate_block",
-        "ctrl, first, last, bt0, bt1, bt2, desired_t, normals_t, axis, lim, rB, tB, rA, tA, out",
+        "theta, first, last, to_ctrl, bt0, bt1, bt2, desired_t, normals_t, axis, lim, rB, tB, "
+        "rA, tA, out",
     )
     em.indent = 1
     em.line("n_points = desired_t.shape[1]")
-    em.line("local = ctrl[first:last].copy()")
-    em.line("buf = np.empty((4, n_points), ctrl.dtype)")
+    em.line("dt = tB.dtype")
+    em.line(f"coef = np.empty(({n}, {d}), dt)")
+    em.line("buf = np.empty((4, n_points), dt)")
     rots_b, trans_b = _chain_constants(em, "B", structure.workpiece)
     rots_a, trans_a = _chain_constants(em, "A", structure.tool)
     axis_v = [_constant(em, p, f"ax{a}", f"axis[{a}]") for a, p in enumerate(structure.axis or ())]
@@ -547,9 +576,9 @@ def _evaluate_source(structure: Structure) -> list[str]:
             f"lo{j}, hi{j}, iu{j}, il{j}, au{j}, al{j} = "
             + ", ".join(f"lim[{r}, {j}]" for r in range(6))
         )
-    em.line("for s in range(last - first):")
+    em.line("for s in range(first, last):")
     em.indent = 2
-    em.line("coef = local[s]")
+    _to_control(em, n, d)
     _load_coeffs(em, range(n), d)
     # q' and q'' from the first and second differences of the control points, on the Bernstein
     # bases of one and two degrees less: 9 and 8 products per joint instead of 10 and 10.
@@ -606,12 +635,12 @@ def _evaluate_source(structure: Structure) -> list[str]:
         cos = em.add(*(em.mul(u[a], normal[a]) for a in range(3)))
         em.line(f"buf[3, i] = -{em.code(cos)}")
     em.indent = 2
-    em.line("out[0, first + s] = _max_inplace(buf[0])")
-    em.line("out[2, first + s] = _max_inplace(buf[1])")
-    em.line("out[1, first + s] = np.sqrt(_max_inplace(buf[2]))")
+    em.line("out[0, s] = _max_inplace(buf[0])")
+    em.line("out[2, s] = _max_inplace(buf[1])")
+    em.line("out[1, s] = np.sqrt(_max_inplace(buf[2]))")
     if structure.axis is not None:
         em.line("worst = -_max_inplace(buf[3])")
-        em.line("out[3, first + s] = np.arccos(min(1.0, max(-1.0, worst)))")
+        em.line("out[3, s] = np.arccos(min(1.0, max(-1.0, worst)))")
     else:
-        em.line("out[3, first + s] = 0.0")
+        em.line("out[3, s] = 0.0")
     return em.lines

@@ -40,7 +40,7 @@ import numpy as np
 
 from . import _kernelgen
 from ._kernelgen import Structure, chain_structure, vector_pattern
-from .basis import _bernstein, matmul_rows
+from .basis import _bernstein
 from .kinematics import DualChain, SerialChain
 
 AVAILABLE = importlib.util.find_spec("numba") is not None
@@ -266,8 +266,9 @@ def projection_points(n_points: int, stride: int, n_coeffs: int = 1) -> np.ndarr
 class FastChain:
     """The kernels bound to one relative chain, one path and one set of limits.
 
-    The kernels take Bernstein control points (well scaled, so float32 is safe) instead of
-    monomial coefficients: :meth:`evaluate` and :meth:`corrections` convert in float64 first.
+    The kernels take monomial coefficients (float64) and change them to Bernstein control points
+    in float64 before they compute in their dtype (control points are well scaled, so float32 is
+    safe); a projection's change of the tool arm's control points is mapped back in float64.
 
     Args:
         chain: The relative chain.
@@ -303,8 +304,8 @@ class FastChain:
         rb, tb, structure_b = chain_arrays(chain.workpiece, self.dtype, offset)
         ra, ta, structure_a = chain_arrays(chain.tool, self.dtype, offset)
         self.args = (rb, tb, ra, ta)
-        self.to_control = np.asarray(to_control, dtype=np.float64)
-        self.from_control = np.linalg.inv(self.to_control)
+        self.to_ctrl = np.ascontiguousarray(to_control, dtype=np.float64)
+        self.from_ctrl = np.ascontiguousarray(np.linalg.inv(self.to_ctrl))
         # q' and q'' from the differences of the control points (the kernel forms them):
         # q' = n sum_c (P[c+1] - P[c]) b_{c,n-1}, q'' = n (n-1) sum_c (second difference) b_{c,n-2}.
         rows = [
@@ -405,14 +406,26 @@ class FastChain:
                     return theta_out, values
 
                 return masked
-        ctrl = matmul_rows(theta, self.to_control.T).astype(self.dtype)
-        ctrl_out = ctrl.copy()
-        n = ctrl.shape[0]
+        theta = np.ascontiguousarray(theta)
+        n = theta.shape[0]
+        project = iterations > 0 and self.nb < theta.shape[1]  # only the tool arm moves
+        theta_out = np.empty_like(theta) if project else theta.copy()
+        source = theta_out if project else theta  # what is evaluated
         values = np.empty((4, n))
         b0s, fit, desired_s = self.subset(stride)
         kernels = self._kernel
-        project_args = (b0s, fit, desired_s, iterations, self.dtype(damping), *self.args)
+        project_args = (
+            self.to_ctrl,
+            self.from_ctrl,
+            b0s,
+            fit,
+            desired_s,
+            iterations,
+            self.dtype(damping),
+            *self.args,
+        )
         evaluate_args = (
+            self.to_ctrl,
             *self.bt,
             self.desired_t,
             self.normals_t,
@@ -422,13 +435,13 @@ class FastChain:
             values,
         )
         if not self._ready:
-            kernels.compile((ctrl_out, 0, n, *project_args), (ctrl_out, 0, n, *evaluate_args))
+            kernels.compile((theta, theta_out, 0, n, *project_args), (theta, 0, n, *evaluate_args))
             self._ready = True
 
         def block(first: int, last: int) -> None:
-            if iterations > 0:
-                kernels.project(ctrl_out, first, last, *project_args)
-            kernels.evaluate(ctrl_out, first, last, *evaluate_args)
+            if project:
+                kernels.project(theta, theta_out, first, last, *project_args)
+            kernels.evaluate(source, first, last, *evaluate_args)
 
         # Blocks of at least MIN_BLOCK candidates: a handful (an iterate) is not worth a thread.
         blocks = max(1, min(THREADS, n // MIN_BLOCK))
@@ -443,11 +456,6 @@ class FastChain:
         def wait() -> tuple[np.ndarray, np.ndarray]:
             for job in jobs:
                 job.result()
-            theta_out = theta.copy()
-            if iterations > 0:  # only the tool arm moved: add its change, keep the rest exact
-                tool = slice(self.nb, theta.shape[1])
-                delta = ctrl_out[:, tool].astype(np.float64) - ctrl[:, tool]
-                theta_out[:, tool] += matmul_rows(delta, self.from_control.T)
             return theta_out, values
 
         return wait
