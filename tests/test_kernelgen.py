@@ -184,7 +184,7 @@ COLD = textwrap.dedent(
 def test_kernel_cache_is_reused_by_a_new_process(tmp_path, helper):
     """The generated module and numba's cache of it are written once; a second process loads the
     machine code (cache hits) and gets the same numbers. With the compile helper on, the first
-    process compiles ``project_block`` and loads ``evaluate_block`` from the cache its helper
+    process compiles ``evaluate_block`` and loads ``project_block`` from the cache its helper
     process wrote; with it off, the first process compiles both."""
     env = dict(
         os.environ,
@@ -204,7 +204,7 @@ def test_kernel_cache_is_reused_by_a_new_process(tmp_path, helper):
         runs.append(json.loads(out.strip().splitlines()[-1]))
         files.append(sorted((tmp_path / "kernels").glob("kernel_*.py")))
     assert len(files[0]) == 1 and files[1] == files[0]  # generated once, for what was used
-    assert runs[0]["hits"] == [False, helper == "1"]
+    assert runs[0]["hits"] == [helper == "1", False]
     assert runs[1]["hits"] == [True, True]
     assert runs[0]["e"] == runs[1]["e"]
     assert runs[1]["s"] < runs[0]["s"]

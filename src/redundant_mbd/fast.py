@@ -144,9 +144,10 @@ class Kernels:
         """Compile (or load from the cache) both functions for the types of these arguments.
 
         A module this process has just written is compiled by two processes at once: a helper
-        process compiles ``evaluate_block`` into numba's cache while this one compiles
-        ``project_block``, then this one loads ``evaluate_block`` from the cache (or, if the
-        helper failed, compiles it too). Two cores halve the wait of a first solve.
+        process compiles ``project_block`` into numba's cache while this one compiles
+        ``evaluate_block`` (the larger: the helper's start-up goes with the smaller), then this
+        one loads ``project_block`` from the cache (or, if the helper failed, compiles it too).
+        Two cores nearly halve the wait of a first solve.
         """
         from numba import typeof
 
@@ -155,16 +156,16 @@ class Kernels:
         if (sig_p, sig_e) in self.compiled:
             return
         helper = None
-        if self.new and sig_e not in self.evaluate.signatures:
-            helper = _compile_helper(self.path, "evaluate_block", sig_e)
-        self.project.compile(sig_p)
+        if self.new and sig_p not in self.project.signatures:
+            helper = _compile_helper(self.path, "project_block", sig_p)
+        self.evaluate.compile(sig_e)
         if helper is not None:
             try:
                 helper.wait(timeout=HELPER_TIMEOUT)
             except subprocess.TimeoutExpired:
                 helper.kill()
                 helper.wait()
-        self.evaluate.compile(sig_e)
+        self.project.compile(sig_p)
         self.compiled.add((sig_p, sig_e))
 
 
