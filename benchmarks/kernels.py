@@ -78,6 +78,11 @@ def pinocchio_loop_rate(problem: MinTimeProblem, theta: np.ndarray) -> float:
     return q.shape[1] / median_time(run, repeat=5)
 
 
+#: Repeats of a kernel call (a few milliseconds each): enough that a burst of load on the shared
+#: machine moves the median little.
+NUMBA_REPEAT = 31
+
+
 def table(label: str, problem: MinTimeProblem, theta: np.ndarray) -> None:
     points = theta.shape[0] * problem.n_points
     numpy_p = MinTimeProblem(problem.dual_arm, problem.path, problem.tolerance, backend="numpy")
@@ -86,7 +91,7 @@ def table(label: str, problem: MinTimeProblem, theta: np.ndarray) -> None:
         ("NumPy float64 reference", points / median_time(lambda: numpy_p.evaluate(theta), repeat=5))
     )
     for prec in ("float64", "float32"):
-        rate = points / median_time(lambda p=prec: problem.evaluate(theta, p))
+        rate = points / median_time(lambda p=prec: problem.evaluate(theta, p), repeat=NUMBA_REPEAT)
         rows.append((f"numba {prec}", rate))
     proj = [
         (
@@ -99,7 +104,10 @@ def table(label: str, problem: MinTimeProblem, theta: np.ndarray) -> None:
             (
                 f"numba {prec}",
                 points
-                / median_time(lambda p=prec: problem.project_evaluate(theta, 2, precision=p)),
+                / median_time(
+                    lambda p=prec: problem.project_evaluate(theta, 2, precision=p),
+                    repeat=NUMBA_REPEAT,
+                ),
             )
         )
     ref = rows[1][1]
