@@ -1,7 +1,7 @@
-"""``mbd-polish``: MBD, then a short local refinement warm-started from its answer, stopped as soon
-as it stops improving: IPOPT on the full NLP (default; the ``baselines`` extra) or the bi-level
-primal-dual steps (no extra dependency). The refinement's answer replaces MBD's only when it is
-feasible and faster in the float64 re-verification."""
+"""``mbd-polish``: MBD, then a local refinement warm-started from its answer, stopped once it stops
+improving: IPOPT on the full NLP with an L-BFGS Hessian (default; the ``baselines`` extra) or the
+bi-level primal-dual steps (no extra dependency). The refinement's answer replaces MBD's only when
+it is feasible and faster in the float64 re-verification."""
 
 from __future__ import annotations
 
@@ -15,9 +15,19 @@ from ..problem import MinTimeProblem
 from .bilevel import BilevelSettings, solve_bilevel
 from .ipopt import IpoptNLP, IpoptSettings, solve_ipopt
 
-#: IPOPT from MBD's answer, stopped 100 iterations after the best feasible iterate last improved
-#: t_f by 0.1 % (or at 500 iterations).
-POLISH = IpoptSettings(max_iterations=500, patience=100, min_improvement=1e-3)
+#: IPOPT from MBD's answer with a limited-memory (L-BFGS) Hessian, stopped 300 iterations after the
+#: best feasible iterate last improved t_f by 0.1 % (or at 500 iterations). Measured on the
+#: fan-blade scene from the default MBD answers: the exact Hessian (patience 100) converged on five
+#: starts and stalled on three in repeated inertia corrections (mean t_f 0.361 s, 174 s per
+#: start, one start 464 s); L-BFGS with patience 100 stopped early on one start (0.511 s) and
+#: converged on seven; L-BFGS with patience 300 converged on all eight (0.138-0.174 s, mean
+#: 0.149 s, 49-72 s per start).
+POLISH = IpoptSettings(
+    max_iterations=500,
+    patience=300,
+    min_improvement=1e-3,
+    options={"hessian_approximation": "limited-memory"},
+)
 #: Bi-level steps from MBD's answer: smaller first steps (it starts feasible), the best feasible
 #: iterate kept, stopped after 500 iterations without improvement.
 POLISH_BILEVEL = BilevelSettings(iterations=5000, step=1e-3, keep_best=True, patience=500)
