@@ -62,6 +62,14 @@ print(json.dumps({"base_mb": base / 1024, "peak_mb": peak / 1024, "step_s": r.ru
 """
 
 
+def run_script(code: str, args: list[str], env: dict[str, str] | None = None) -> dict:
+    """Run ``code`` in a fresh Python process; the JSON document on its last line of output."""
+    out = subprocess.run(
+        [sys.executable, "-c", code, *args], env=env, capture_output=True, text=True, check=True
+    ).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
 def single(scene: Scene) -> None:
     guess = scene.initial_guess(scene.tool_angles[0])
     print("\none start (phi = 5.12), 200 steps x 256 samples, N = 500, projection on")
@@ -92,14 +100,7 @@ def cold() -> None:
                     REDUNDANT_MBD_COMPILE_HELPER="1" if helper == "on" else "0",
                 )
                 for label in ("empty", "warm"):
-                    out = subprocess.run(
-                        [sys.executable, "-c", COLD, str(SCENE), prec],
-                        env=env,
-                        capture_output=True,
-                        text=True,
-                        check=True,
-                    ).stdout
-                    doc = json.loads(out.strip().splitlines()[-1])
+                    doc = run_script(COLD, [str(SCENE), prec], env)
                     print(
                         f"{prec:<10} {helper:<15} {label:<6} {doc['setup']:16.2f} "
                         f"{doc['solve']:10.2f} {doc['setup'] + doc['solve']:10.2f}"
@@ -221,21 +222,7 @@ def memory(configs: list[tuple[int, int]]) -> None:
         f"{'above baseline (MB)':>20} {'s per step':>10} {'ns per sample-point':>20}"
     )
     for samples, points in configs:
-        out = subprocess.run(
-            [
-                sys.executable,
-                "-c",
-                MEMORY,
-                str(SCENE),
-                str(samples),
-                str(points),
-                str(ROOT / "paths"),
-            ],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout
-        doc = json.loads(out.strip().splitlines()[-1])
+        doc = run_script(MEMORY, [str(SCENE), str(samples), str(points), str(ROOT / "paths")])
         print(
             f"{samples:7d} {points:6d} {samples * points:16d} {doc['peak_mb']:10.0f} "
             f"{doc['peak_mb'] - doc['base_mb']:20.0f} {doc['step_s']:10.4f} "
