@@ -210,6 +210,33 @@ def test_kernel_cache_is_reused_by_a_new_process(tmp_path, helper):
     assert runs[1]["s"] < runs[0]["s"]
 
 
+def test_a_failing_compile_helper_leaves_the_compile_to_this_process(scene, tmp_path, monkeypatch):
+    """A helper that exits with an error (here: at once) costs nothing but its start: this
+    process compiles both functions itself and the numbers are right."""
+    monkeypatch.setattr(fast, "_HELPER", "import sys; sys.exit(3)")
+    monkeypatch.setattr(fast, "_KERNEL_DIR", tmp_path)
+    monkeypatch.setattr(fast, "_KERNELS", {})
+    monkeypatch.setenv("REDUNDANT_MBD_COMPILE_HELPER", "1")
+    started = []
+    real = fast._compile_helper
+
+    def spy(*args):
+        helper = real(*args)
+        started.append(helper)
+        return helper
+
+    monkeypatch.setattr(fast, "_compile_helper", spy)
+    problem = MinTimeProblem(scene.dual_arm, scene.path, scene.tolerance, backend="numba")
+    reference = MinTimeProblem(scene.dual_arm, scene.path, scene.tolerance, backend="numpy")
+    theta = scene.initial_guess(scene.tool_angles[0]).theta0[None].repeat(4, 0)
+    theta = theta + np.linspace(0.0, 1e-3, 4)[:, None, None]
+    projected, ev = problem.project_evaluate(theta, 2)
+    kernels = problem._fast(None)._kernel
+    assert kernels.new and len(started) == 1 and started[0].wait() == 3
+    assert not kernels.project.stats.cache_hits and not kernels.evaluate.stats.cache_hits
+    np.testing.assert_allclose(ev.max_error, reference.evaluate(projected).max_error, atol=1e-11)
+
+
 def test_unwritable_kernel_directory_falls_back_to_a_temporary_one(tmp_path, monkeypatch):
     blocker = tmp_path / "file"
     blocker.write_text("")
