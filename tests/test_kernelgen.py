@@ -237,6 +237,36 @@ def test_a_failing_compile_helper_leaves_the_compile_to_this_process(scene, tmp_
     np.testing.assert_allclose(ev.max_error, reference.evaluate(projected).max_error, atol=1e-11)
 
 
+NO_JIT = textwrap.dedent(
+    """
+    import sys
+    import numpy as np
+    from redundant_mbd import MinTimeProblem, Scene
+    scene = Scene.load(sys.argv[1])
+    fast, ref = (
+        MinTimeProblem(scene.dual_arm, scene.path, scene.tolerance, backend=b)
+        for b in ("numba", "numpy")
+    )
+    theta = scene.initial_guess(scene.tool_angles[0]).theta0[None].repeat(2, 0)
+    print(np.abs(fast.evaluate(theta).max_error - ref.evaluate(theta).max_error).max())
+    """
+)
+
+
+def test_generated_kernels_run_as_python_without_the_jit(tmp_path):
+    """With ``NUMBA_DISABLE_JIT=1`` (numba's debugging mode) the generated functions run as plain
+    Python: nothing to compile, the same numbers."""
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1", REDUNDANT_MBD_KERNEL_DIR=str(tmp_path))
+    out = subprocess.run(
+        [sys.executable, "-c", NO_JIT, str(FANBLADE)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert float(out.strip().splitlines()[-1]) < 1e-10
+
+
 def test_unwritable_kernel_directory_falls_back_to_a_temporary_one(tmp_path, monkeypatch):
     blocker = tmp_path / "file"
     blocker.write_text("")

@@ -149,6 +149,8 @@ class Kernels:
         one loads ``project_block`` from the cache (or, if the helper failed, compiles it too).
         Two cores nearly halve the wait of a first solve.
         """
+        if not hasattr(self.evaluate, "compile"):  # NUMBA_DISABLE_JIT: plain Python functions
+            return
         from numba import typeof
 
         sig_p = tuple(typeof(a) for a in project_args)
