@@ -13,6 +13,27 @@ ROOT = Path(__file__).resolve().parents[1]
 FANBLADE = ROOT / "robots" / "fanblade.toml"
 PLANAR_URDF = ROOT / "robots" / "planar_3r.urdf"
 
+# Tolerances of comparisons between two float64 evaluations of one quantity by different code
+# (NumPy against Pinocchio, CasADi or the compiled kernels). They follow from units and
+# conditioning, never from the digits one CPU, BLAS build or thread count happens to produce
+# (CONTRIBUTING.md, "Tolerances").
+
+#: Forward kinematics at a given configuration: a chain of about 2 m reach composed of a few
+#: rotations agrees to a few ulp of its reach (~1e-15 m); 1 pm leaves three orders of margin.
+FK_ATOL = 1e-12  # m
+#: Anything evaluated from monomial coefficients theta (joint positions, the tracking error, the
+#: joint-limit excess): p(s) @ theta sums terms of alternating sign, and the degree-9 monomial basis
+#: has condition number ~4e6 on the path points, so two evaluations of q may differ by about
+#: kappa * eps ~ 1e-9 rad, 2e-9 m at a 2 m reach. 10 nm (10 nrad) covers that, and is five orders
+#: below the 5 mm tolerance and two below the float32 kernels' 1 um.
+THETA_ATOL = 1e-8  # m or rad
+#: V(theta) and t_f: maxima of (squared) derivative ratios from the same coefficients, relative
+#: error about 2 * kappa * eps ~ 2e-9; a wrong term changes V by far more than 1e-7.
+THETA_RTOL = 1e-7
+#: A result's numbers against a second run of the same float64 verification on the same theta:
+#: equal up to the summation order a BLAS may pick (MKL without conditional reproducibility).
+REVERIFY_RTOL = 1e-12
+
 #: A spatial arm with unaligned revolute axes, a prismatic joint and rotated joint origins.
 SPATIAL_URDF = """<?xml version="1.0"?>
 <robot name="spatial_test">
@@ -97,6 +118,19 @@ def make_orientation_problem(spatial_urdf, axis="z", tol=0.1):
     normals = np.array([dual.relative_placement(qi).rotation[:, 2] for qi in q])
     path = CartesianPath(pts, normals=normals)
     return MinTimeProblem(dual, path, 0.01, tool_axis=axis, angle_tolerance=tol), theta
+
+
+def assert_reverified(result, problem) -> None:
+    """``result`` (an ``MBDResult``) carries the float64 verification of its own ``theta``."""
+    ver = problem.verify(result.theta)
+    assert result.feasible == ver.feasible
+    assert result.duration == pytest.approx(ver.duration, rel=REVERIFY_RTOL)
+    assert result.max_error == pytest.approx(ver.max_error, rel=REVERIFY_RTOL, abs=1e-15)
+
+
+def require(module: str, extra: str):
+    """Import ``module`` or skip the test with the install command of the extra that has it."""
+    return pytest.importorskip(module, reason=f"needs {module}: pip install '.[{extra}]'")
 
 
 @pytest.fixture

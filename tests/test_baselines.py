@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, THETA_RTOL, assert_reverified, require
 from redundant_mbd.baselines import BilevelSettings, solve_bilevel
 from redundant_mbd.baselines.bilevel import BilevelObjective
 
@@ -37,14 +37,12 @@ def test_gradients_match_finite_differences(problem, guesses, rng):
     assert np.count_nonzero(np.abs(grad_v).sum(axis=1)) == 1  # one active joint
     # And V agrees with the problem's closed form.
     v, _ = objective.speed_bound(control)
-    assert v == pytest.approx(float(problem.speed_bound(objective.theta(control))), rel=1e-9)
+    assert v == pytest.approx(float(problem.speed_bound(objective.theta(control))), rel=THETA_RTOL)
 
 
 def test_reduced_bilevel_solve_is_reverified(problem, guesses):
     result = solve_bilevel(problem, guesses[0].theta0, BilevelSettings(iterations=300))
-    ver = problem.verify(result.theta)
-    assert result.duration == ver.duration and result.max_error == ver.max_error
-    assert result.feasible == ver.feasible
+    assert_reverified(result, problem)
     assert result.duration < guesses[0].duration
     q = problem.joint_positions(result.theta)
     assert np.all(q >= problem.lower[:, None] - 1e-9) and np.all(q <= problem.upper[:, None] + 1e-9)
@@ -52,6 +50,9 @@ def test_reduced_bilevel_solve_is_reverified(problem, guesses):
 
 
 def test_quick_benchmark_writes_its_report(tmp_path):
+    require("casadi", "baselines")  # the benchmark runs every method, ipopt and cmaes too
+    require("cma", "baselines")
+    require("matplotlib", "plots")  # its plot
     proc = subprocess.run(
         [
             sys.executable,
@@ -66,8 +67,6 @@ def test_quick_benchmark_writes_its_report(tmp_path):
         check=False,
     )
     assert proc.returncode == 0, proc.stderr
-    if "casadi" in proc.stderr and "baselines" in proc.stderr:
-        pytest.skip("the baselines extra is not installed")
     text = (tmp_path / "fanblade_quick.md").read_text()
     for method in (
         "mbd",
@@ -120,10 +119,12 @@ def test_cli_selects_the_bilevel_method(tmp_path, capsys):
 
     out = tmp_path / "bl.json"
     code = main(["solve", str(FANBLADE), "--method", "bilevel", "--output", str(out)])
-    assert code in (0, 1)
     import json
 
     doc = json.loads(out.read_text())
+    assert code == (
+        0 if doc["feasible"] else 1
+    )  # the exit status says whether it met the tolerance
     assert doc["method"] == "bilevel" and doc["settings"]["iterations"] == 5000
     assert main(["verify", str(out)]) == (0 if doc["feasible"] else 1)
 
@@ -141,4 +142,4 @@ def test_mbd_polish_never_worse_than_mbd(problem, guesses):
     for a, b in zip(plain, polished, strict=True):
         assert b.feasible and b.duration <= a.duration + 1e-12
         assert b.initial_duration == a.initial_duration
-        assert problem.verify(b.theta).duration == b.duration
+        assert_reverified(b, problem)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import make_spatial_dual
+from conftest import THETA_ATOL, THETA_RTOL, make_spatial_dual
 from redundant_mbd import (
     BernsteinBasis,
     CartesianPath,
@@ -43,10 +43,10 @@ def test_spatial_kernels_match_reference(spatial_urdf, rng, dim):
     fast_p, theta_true = _spatial_problem(spatial_urdf, "numba", dim)
     ref_p, _ = _spatial_problem(spatial_urdf, "numpy", dim)
     assert fast_p.backend == "numba" and ref_p.backend == "numpy"
-    assert ref_p.max_error(theta_true) < 1e-12
+    assert ref_p.max_error(theta_true) < THETA_ATOL
     theta = _perturbed(theta_true, rng)
     assert np.all(ref_p.max_error(theta) > 1e-3)
-    np.testing.assert_allclose(fast_p.max_error(theta), ref_p.max_error(theta), atol=1e-11)
+    np.testing.assert_allclose(fast_p.max_error(theta), ref_p.max_error(theta), atol=THETA_ATOL)
     # Compared in joint space: monomial coefficients reach 1e3 and amplify rounding. Near-singular
     # points of this random chain amplify it too, so the check is relative to the correction.
     q0 = ref_p.joint_positions(theta)
@@ -66,14 +66,16 @@ def test_planar_kernels_match_reference(scene, guesses, rng):
     fast_p = MinTimeProblem(scene.dual_arm, scene.path, scene.tolerance, backend="numba")
     change = BernsteinBasis(9).change_to(ref_p.basis)
     theta = guesses[0].theta0 + rng.normal(scale=0.05, size=(32, 6, 10)) @ change.T
-    np.testing.assert_allclose(fast_p.max_error(theta), ref_p.max_error(theta), atol=1e-11)
+    np.testing.assert_allclose(fast_p.max_error(theta), ref_p.max_error(theta), atol=THETA_ATOL)
     ev_fast, ev_ref = fast_p.evaluate(theta), ref_p.evaluate(theta)
-    np.testing.assert_allclose(ev_fast.speed_bound, ev_ref.speed_bound, rtol=1e-9)
-    np.testing.assert_allclose(ev_fast.position_violation, ev_ref.position_violation, atol=1e-12)
+    np.testing.assert_allclose(ev_fast.speed_bound, ev_ref.speed_bound, rtol=THETA_RTOL)
+    np.testing.assert_allclose(
+        ev_fast.position_violation, ev_ref.position_violation, atol=THETA_ATOL
+    )
     np.testing.assert_allclose(
         ref_p.joint_positions(fast_p.project(theta, 2)),
         ref_p.joint_positions(ref_p.project(theta, 2)),
-        atol=1e-9,
+        atol=THETA_ATOL,
     )
 
 
@@ -120,9 +122,9 @@ def test_subsampled_projection_matches_reference(scene, guesses, spatial_urdf, r
     proj_fast, ev = fast_p.project_evaluate(theta, 2, stride=stride)
     proj_ref = ref_p.project(theta, 2, stride=stride)
     np.testing.assert_allclose(
-        ref_p.joint_positions(proj_fast), ref_p.joint_positions(proj_ref), atol=1e-9
+        ref_p.joint_positions(proj_fast), ref_p.joint_positions(proj_ref), atol=THETA_ATOL
     )
-    np.testing.assert_allclose(ev.max_error, ref_p.max_error(proj_ref), atol=1e-11)
+    np.testing.assert_allclose(ev.max_error, ref_p.max_error(proj_ref), atol=THETA_ATOL)
     # A different stride is a different projection (it is not ignored), and it still projects.
     assert np.abs(proj_ref - ref_p.project(theta, 2)).max() > 1e-9
     assert np.all(ref_p.max_error(proj_ref) < 0.1 * ref_p.max_error(theta))

@@ -12,7 +12,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from conftest import FANBLADE
+from conftest import FANBLADE, THETA_ATOL, THETA_RTOL
 from redundant_mbd import (
     Arm,
     BernsteinBasis,
@@ -111,12 +111,12 @@ def test_odd_structures_match_reference(odd_dual, rng, dim, normals):
     theta = theta_true + rng.normal(scale=0.02, size=(12, 4, 10)) @ change.T
     ev_f, ev_r = fast_p.evaluate(theta), ref_p.evaluate(theta)
     assert np.all(ev_r.max_error > 1e-4)
-    np.testing.assert_allclose(ev_f.max_error, ev_r.max_error, atol=1e-11)
-    np.testing.assert_allclose(ev_f.speed_bound, ev_r.speed_bound, rtol=1e-9)
-    np.testing.assert_allclose(ev_f.position_violation, ev_r.position_violation, atol=1e-12)
+    np.testing.assert_allclose(ev_f.max_error, ev_r.max_error, atol=THETA_ATOL)
+    np.testing.assert_allclose(ev_f.speed_bound, ev_r.speed_bound, rtol=THETA_RTOL)
+    np.testing.assert_allclose(ev_f.position_violation, ev_r.position_violation, atol=THETA_ATOL)
     if normals:
         assert np.all(ev_r.max_angle_error > 1e-4)
-        np.testing.assert_allclose(ev_f.max_angle_error, ev_r.max_angle_error, atol=1e-9)
+        np.testing.assert_allclose(ev_f.max_angle_error, ev_r.max_angle_error, atol=THETA_ATOL)
     q0 = ref_p.joint_positions(theta)
     for stride in (1, 3):
         dq_f = ref_p.joint_positions(fast_p.project(theta, 2, stride=stride)) - q0
@@ -145,9 +145,9 @@ def test_asymmetric_limits_and_a_low_degree_match_reference(scene, rng):
     # limits decide V, so the test sees the one-sided code.
     qd = theta @ fast_p.p1.T
     assert (qd.max(axis=(1, 2)) > 0).all() and (qd.min(axis=(1, 2)) < 0).all()
-    np.testing.assert_allclose(ev_f.speed_bound, ev_r.speed_bound, rtol=1e-9)
-    np.testing.assert_allclose(ev_f.max_error, ev_r.max_error, atol=1e-11)
-    np.testing.assert_allclose(ev_f.position_violation, ev_r.position_violation, atol=1e-12)
+    np.testing.assert_allclose(ev_f.speed_bound, ev_r.speed_bound, rtol=THETA_RTOL)
+    np.testing.assert_allclose(ev_f.max_error, ev_r.max_error, atol=THETA_ATOL)
+    np.testing.assert_allclose(ev_f.position_violation, ev_r.position_violation, atol=THETA_ATOL)
     symmetric = MinTimeProblem(scene.dual_arm, scene.path, 0.005, MonomialBasis(3), "numpy")
     assert not np.allclose(symmetric.speed_bound(theta), ev_r.speed_bound)
 
@@ -234,7 +234,9 @@ def test_a_failing_compile_helper_leaves_the_compile_to_this_process(scene, tmp_
     kernels = problem._fast(None)._kernel
     assert kernels.new and len(started) == 1 and started[0].wait() == 3
     assert not kernels.project.stats.cache_hits and not kernels.evaluate.stats.cache_hits
-    np.testing.assert_allclose(ev.max_error, reference.evaluate(projected).max_error, atol=1e-11)
+    np.testing.assert_allclose(
+        ev.max_error, reference.evaluate(projected).max_error, atol=THETA_ATOL
+    )
 
 
 NO_JIT = textwrap.dedent(
@@ -264,7 +266,7 @@ def test_generated_kernels_run_as_python_without_the_jit(tmp_path):
         text=True,
         check=True,
     ).stdout
-    assert float(out.strip().splitlines()[-1]) < 1e-10
+    assert float(out.strip().splitlines()[-1]) < THETA_ATOL  # metres
 
 
 def test_unwritable_kernel_directory_falls_back_to_a_temporary_one(tmp_path, monkeypatch):

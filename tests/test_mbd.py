@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from conftest import assert_reverified
 from redundant_mbd import (
     Arm,
     DualArm,
@@ -26,9 +27,7 @@ def test_reduced_budget_solve_meets_tolerance_and_lowers_tf(problem, guesses):
     assert result.feasible
     assert result.max_error <= problem.tolerance
     assert result.duration < 0.9 * guess.duration  # measured: about 25 % lower at this budget
-    # Independent re-check of the returned numbers.
-    assert result.duration == pytest.approx(float(problem.duration(result.theta)), rel=1e-12)
-    assert result.max_error == pytest.approx(float(problem.max_error(result.theta)), rel=1e-12)
+    assert_reverified(result, problem)
     assert result.initial_duration == pytest.approx(guess.duration)
     assert len(result.history["duration"]) == SMALL.steps
     assert result.n_evaluations == 1 + SMALL.steps * (SMALL.samples + 1)
@@ -96,7 +95,7 @@ def test_paper_settings(problem, guesses):
     result = solve_mbd(problem, guesses[0].theta0, settings, rng=0)
     assert np.all(np.isfinite(result.theta))
     assert result.source == "iterate"
-    assert result.feasible == problem.verify(result.theta).feasible
+    assert_reverified(result, problem)
 
 
 def test_all_equal_costs_do_not_break_the_weights(problem, guesses):
@@ -179,6 +178,7 @@ def test_precisions_agree_and_verify_in_float64(problem, guesses, precision):
     result = solve_mbd(
         problem, guesses[0].theta0, MBDSettings(steps=8, samples=32, precision=precision), rng=0
     )
-    ver = problem.verify(result.theta)  # NumPy float64 reference
-    assert result.feasible == ver.feasible and result.duration == ver.duration
+    assert_reverified(
+        result, problem
+    )  # the NumPy float64 reference, whatever the kernels' precision
     assert result.feasible and result.duration < guesses[0].duration

@@ -6,11 +6,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import make_orientation_problem
+from conftest import (
+    THETA_ATOL,
+    THETA_RTOL,
+    assert_reverified,
+    make_orientation_problem,
+)
 from redundant_mbd import CartesianPath, MinTimeProblem
 
-pytest.importorskip("casadi")
-pytest.importorskip("cma")
+pytest.importorskip("casadi", reason="needs casadi: pip install '.[baselines]'")
+pytest.importorskip("cma", reason="needs cma: pip install '.[baselines]'")
 
 from redundant_mbd.baselines import (
     METHODS,
@@ -42,25 +47,26 @@ def _check_constraints(nlp: IpoptNLP, problem: MinTimeProblem, x: np.ndarray) ->
     block = {name: g[nlp.block_slice(name)] for name, _ in nlp.g_blocks}
     # Point-major rows, joints fastest.
     q = problem.joint_positions(theta)  # (n, N)
-    np.testing.assert_allclose(block["position"].reshape(-1, n).T, q, rtol=0, atol=1e-12)
-    err2 = problem.tracking_errors(theta) ** 2 / problem.tolerance**2
-    np.testing.assert_allclose(block["error"], err2, rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(block["position"].reshape(-1, n).T, q, rtol=0, atol=THETA_ATOL)
+    # The error rows are e^2 / eps^2: compared as errors, in metres.
+    errors = np.sqrt(block["error"]) * problem.tolerance
+    np.testing.assert_allclose(errors, problem.tracking_errors(theta), rtol=0, atol=THETA_ATOL)
     # V's max terms: the largest velocity / acceleration row + tau is V / V0, the closed form.
     v_rows = np.concatenate(
         [block["velocity"], block["acceleration_upper"], block["acceleration_lower"]]
     )
-    assert v_rows.max() + tau == pytest.approx(float(problem.speed_bound(theta)) / v0, rel=1e-9)
+    assert v_rows.max() + tau == pytest.approx(
+        float(problem.speed_bound(theta)) / v0, rel=THETA_RTOL
+    )
     # And the batched (compiled, float64) evaluator agrees on E and V.
     ev = problem.evaluate(theta[None], precision="float64")
-    assert np.sqrt(block["error"].max()) * problem.tolerance == pytest.approx(
-        float(ev.max_error[0]), rel=1e-9
-    )
-    assert (v_rows.max() + tau) * v0 == pytest.approx(float(ev.speed_bound[0]), rel=1e-9)
+    assert errors.max() == pytest.approx(float(ev.max_error[0]), rel=0, abs=THETA_ATOL)
+    assert (v_rows.max() + tau) * v0 == pytest.approx(float(ev.speed_bound[0]), rel=THETA_RTOL)
     # The patience rule's V from the rows: V / V0 when the iterate is feasible, else inf.
     ver = problem.verify(theta)
     monitored = nlp.iterate_speed_bound(x, g)
     if ver.feasible:
-        assert monitored * v0 == pytest.approx(ver.duration**2, rel=1e-9)
+        assert monitored * v0 == pytest.approx(ver.duration**2, rel=THETA_RTOL)
     else:
         assert monitored == np.inf
     if problem.normals is not None:
@@ -73,7 +79,10 @@ def test_nlp_constraints_match_the_evaluators(reduced, guesses, rng):
     nlp = IpoptNLP(reduced, IpoptSettings())
     theta = guesses[0].theta0 + rng.normal(scale=1e-3, size=guesses[0].theta0.shape)
     x = nlp.pack(theta)
-    np.testing.assert_allclose(nlp.unpack(x), theta, atol=1e-9)
+    # pack/unpack change basis (monomial <-> Bernstein): compared as joint trajectories, in rad.
+    np.testing.assert_allclose(
+        reduced.joint_positions(nlp.unpack(x)), reduced.joint_positions(theta), atol=THETA_ATOL
+    )
     _check_constraints(nlp, reduced, np.concatenate([x[:-1], [1.3]]))
 
 
@@ -90,14 +99,15 @@ def test_reduced_ipopt_solve_is_reverified_and_consistent(reduced, guesses):
     settings = IpoptSettings(max_iterations=40)
     nlp = IpoptNLP(reduced, settings)
     result = solve_ipopt(reduced, theta0, nlp=nlp)
-    ver = reduced.verify(result.theta)
-    assert result.duration == ver.duration and result.max_error == ver.max_error
+    assert_reverified(result, reduced)
     assert result.feasible and result.duration < reduced.verify(theta0).duration
-    assert result.settings is settings and "Maximum_Iterations" in result.source
-    # The recorded iterates are IPOPT's: its constraints at each agree with the evaluators.
+    assert result.settings is settings
+    # The recorded iterates are IPOPT's (how many depends on the CasADi/MUMPS build: at most the
+    # cap and its start): its constraints at the last one agree with the evaluators.
     final = nlp.recorder.iterates[-1]
     _check_constraints(nlp, reduced, final)
-    assert len(result.history["duration"]) == len(nlp.recorder.iterates) == 41
+    assert 2 <= len(nlp.recorder.iterates) <= settings.max_iterations + 1
+    assert len(result.history["duration"]) == len(nlp.recorder.iterates)
 
 
 def test_patience_stops_ipopt_early(reduced, guesses):
@@ -114,8 +124,8 @@ def test_reduced_cmaes_solve_is_reverified(reduced, guesses):
     theta0 = guesses[0].theta0
     a = solve_cmaes(reduced, theta0, CMAESSettings(evaluations=600, seed=3))
     b = solve_cmaes(reduced, theta0, CMAESSettings(evaluations=600, seed=3))
-    ver = reduced.verify(a.theta)
-    assert a.duration == ver.duration and a.feasible == ver.feasible and a.feasible
+    assert_reverified(a, reduced)
+    assert a.feasible
     assert a.duration < reduced.verify(theta0).duration
     np.testing.assert_array_equal(a.theta, b.theta)  # seeded: reproducible
     assert 600 <= a.n_evaluations <= 600 + 2 * len(a.history["duration"]) + 20
@@ -155,12 +165,7 @@ def test_every_method_by_name(method, reduced, guesses):
         MBDSettings.paper(steps=5) if method == "mbd-paper" else MBDSettings(steps=5, samples=16)
     )
     (result,) = solve(method, reduced, theta0, settings, rng=0, method_settings=small)
-    ver = reduced.verify(result.theta)
-    assert (result.duration, result.max_error, result.feasible) == (
-        ver.duration,
-        ver.max_error,
-        ver.feasible,
-    )
+    assert_reverified(result, reduced)
     # Methods that keep their best feasible candidate (theta0 is one, or IPOPT's start iterate)
     # never return worse than the start; the primal-dual bilevel iterate and the printed
     # algorithm carry no such guarantee.
