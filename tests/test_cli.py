@@ -11,10 +11,26 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import FANBLADE, PLANAR_URDF
+from conftest import FANBLADE, PLANAR_URDF, THETA_ATOL, THETA_RTOL
 from redundant_mbd.cli import main
 
 TINY = ["--steps", "4", "--samples", "16"]
+
+
+def _table(printed: str) -> dict[str, dict[str, str]]:
+    """The solve table's rows by result file: {column name: cell}. Column names are the header's
+    fields separated by two or more spaces."""
+    import re
+
+    lines = printed.splitlines()
+    header = next(line for line in lines if "optimized t_f (s)" in line)
+    names = re.split(r"\s{2,}", header.strip())
+    rows = {}
+    for line in lines:
+        cells = re.split(r"\s{2,}", line.strip())
+        if len(cells) == len(names) and cells[-1].endswith(".json"):
+            rows[cells[-1]] = dict(zip(names, cells, strict=True))
+    return rows
 
 
 def _independent_check(doc: dict) -> tuple[float, float]:
@@ -55,8 +71,14 @@ def test_solve_end_to_end_and_independent_reverification(tmp_path, capsys):
     code = main(["solve", str(FANBLADE), "--start", "1", "--output", str(out), *TINY])
     printed = capsys.readouterr().out
     assert code == 0
-    assert "optimized t_f" in printed and "0.00" in printed
     doc = json.loads(out.read_text())
+    row = _table(printed)[str(out)]
+    assert row["phi (rad)"] == "0.00"
+    assert row["optimized t_f (s)"] == f"{doc['t_f']:.3f}"
+    assert row["initial t_f (s)"] == f"{doc['initial']['t_f']:.3f}"
+    assert row["initial error (mm)"] == f"{1e3 * doc['initial']['max_error']:.2f}"
+    assert row["max error (mm)"] == f"{1e3 * doc['max_error']:.2f}"
+    assert (row["initial ok"], row["feasible"]) == ("yes", "yes")
     for key in (
         "schema",
         "scene",
@@ -79,8 +101,8 @@ def test_solve_end_to_end_and_independent_reverification(tmp_path, capsys):
     assert doc["tool_angle"] == 0.0 and doc["feasible"] is True
     assert doc["basis"] == {"kind": "monomial", "degree": 9, "powers": list(range(9, -1, -1))}
     t_f, err = _independent_check(doc)
-    assert t_f == pytest.approx(doc["t_f"], rel=1e-9)
-    assert err == pytest.approx(doc["max_error"], rel=1e-7, abs=1e-12)
+    assert t_f == pytest.approx(doc["t_f"], rel=THETA_RTOL)
+    assert err == pytest.approx(doc["max_error"], rel=0, abs=THETA_ATOL)
     assert err <= doc["tolerance"]
     assert doc["t_f"] < doc["initial"]["t_f"]
     # verify agrees with what was written
@@ -110,7 +132,68 @@ def test_all_starts_writes_one_file_per_start(tmp_path, capsys):
         "scene_start0.json",
         "scene_start1.json",
     ]
-    assert "Avg" in printed and "mean t_f reduction" in printed
+    table = _table(printed)
+    assert len(table) == 2
+    docs = [json.loads((tmp_path / "res" / f"scene_start{k}.json").read_text()) for k in (0, 1)]
+    reduction = 100 * (
+        1 - np.mean([d["t_f"] for d in docs]) / np.mean([d["initial"]["t_f"] for d in docs])
+    )
+    assert f"mean t_f reduction: {reduction:.1f} % over every start (tolerance 5 mm)" in printed
+    avg = next(line for line in printed.splitlines() if line.strip().startswith("Avg"))
+    assert f"{np.mean([d['t_f'] for d in docs]):.3f}" in avg and avg.count("2/2") == 2
+
+
+def _two_start_scene(tmp_path: Path, tolerance: float) -> Path:
+    """The fan-blade scene with two starts (theta0 errors 1.51 and 1.92 mm) and another tolerance."""
+    scene = tmp_path / "two.toml"
+    text = (
+        FANBLADE.read_text()
+        .replace('"planar_3r.urdf"', f'"{PLANAR_URDF}"')
+        .replace(
+            '"../paths/fanblade_leading_edge.csv"',
+            f'"{FANBLADE.parents[1] / "paths" / "fanblade_leading_edge.csv"}"',
+        )
+        .replace(
+            "tool_angles = [5.12, 0.00, 1.04, 0.56, 4.76, 1.22, 4.98, 6.01]",
+            "tool_angles = [0.56, 1.22]",
+        )
+        .replace("tolerance = 0.005", f"tolerance = {tolerance}")
+    )
+    assert f"tolerance = {tolerance}" in text
+    scene.write_text(text)
+    return scene
+
+
+def test_solve_table_says_which_theta0_were_infeasible(tmp_path, capsys):
+    """The reduction is reported over the starts whose theta0 met the tolerance only."""
+    from redundant_mbd import Scene
+
+    scene_file = _two_start_scene(tmp_path, 0.0017)
+    scene = Scene.load(scene_file)
+    e0 = [scene.problem.verify(scene.initial_guess(phi).theta0).max_error for phi in (0.56, 1.22)]
+    assert e0[0] < 0.0017 < e0[1]  # one feasible theta0, one not
+    res = tmp_path / "res"
+    main(["solve", str(scene_file), "--all-starts", "--output-dir", str(res), *TINY])
+    printed = capsys.readouterr().out
+    rows = _table(printed)
+    ok = {Path(k).name: row["initial ok"] for k, row in rows.items()}
+    assert ok == {"two_start0.json": "yes", "two_start1.json": "NO"}
+    assert rows[str(res / "two_start1.json")]["initial error (mm)"] == f"{1e3 * e0[1]:.2f}"
+    first = json.loads((res / "two_start0.json").read_text())
+    reduction = 100 * (1 - first["t_f"] / first["initial"]["t_f"])
+    assert (
+        f"mean t_f reduction: {reduction:.1f} % over the 1 of 2 starts whose theta0 met the "
+        "tolerances" in printed
+    )
+
+
+def test_solve_table_reports_no_reduction_without_a_feasible_theta0(tmp_path, capsys):
+    scene_file = _two_start_scene(tmp_path, 0.001)
+    main(["solve", str(scene_file), "--all-starts", "--output-dir", str(tmp_path / "r"), *TINY])
+    printed = capsys.readouterr().out
+    assert [row["initial ok"] for row in _table(printed).values()] == ["NO", "NO"]
+    assert "mean t_f reduction: none to report: no start's theta0 met the tolerances" in printed
+    assert "% over" not in printed
 
 
 def test_tampered_result_fails_verification(tmp_path, capsys):

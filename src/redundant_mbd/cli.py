@@ -12,7 +12,7 @@ import logging
 import math
 import sys
 from collections.abc import Sequence
-from dataclasses import fields, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -339,7 +339,7 @@ def _solve(args: argparse.Namespace) -> int:
             doc["tool_rpy"] = [float(v) for v in phi]
         write_json_atomic(doc, out)
         rows.append((_start_label(phi), result, out))
-    print(_table(rows, problem.tolerance))
+    print(_table(rows, problem))
     return EXIT_OK if all(r.feasible for _, r, _ in rows) else EXIT_MISSED
 
 
@@ -350,45 +350,100 @@ def _start_label(start: Any) -> str:
     return "(" + ",".join(f"{float(v):.2f}" for v in start) + ")"
 
 
-def _table(rows: list[tuple[str, MBDResult, Path]], tolerance: float) -> str:
-    width = max(9, *(len(label) for label, _, _ in rows))
-    angles = rows[0][1].verification.angle_tolerance is not None  # an orientation task
-    start = "phi (rad)" if width == 9 else "tool rpy (rad)"
-    header = (
-        f"{start:>{width}}  {'initial t_f (s)':>15}  {'optimized t_f (s)':>17}  "
-        f"{'max error (mm)':>14}  "
-        + (f"{'max angle (deg)':>15}  " if angles else "")
-        + f"{'feasible':>8}  {'runtime (s)':>11}  result"
-    )
+@dataclass(frozen=True)
+class _Column:
+    """One column of the solve table: numbers (mean and std under them) or yes/NO flags (a count)."""
+
+    name: str
+    values: list[Any]
+    digits: int = 3
+
+    def cell(self, value: Any) -> str:
+        if isinstance(value, (bool, np.bool_)):
+            return "yes" if value else "NO"
+        return value if isinstance(value, str) else f"{value:.{self.digits}f}"
+
+    def summary(self, which: str) -> str:
+        if isinstance(self.values[0], str):
+            return which
+        if isinstance(self.values[0], (bool, np.bool_)):
+            return f"{sum(self.values)}/{len(self.values)}" if which == "Avg" else ""
+        stat = np.mean if which == "Avg" else np.std
+        return self.cell(float(stat(np.asarray(self.values, dtype=float))))
+
+
+def _table(rows: list[tuple[str, MBDResult, Path]], problem: Any) -> str:
+    """The solve table: each start's theta0 (its error and whether it met the tolerances) and its
+    answer; with several starts, their mean and spread and the t_f reduction over the starts whose
+    theta0 was feasible (a reduction from an infeasible start is no reduction)."""
+    results = [r for _, r, _ in rows]
+    initial = [problem.verify(r.theta0) for r in results]  # float64, like every answer
+    angles = problem.angle_tolerance is not None  # an orientation task
+    labels = [label for label, _, _ in rows]
+    first = "phi (rad)" if max(map(len, labels)) <= 9 else "tool rpy (rad)"
+    columns = [
+        _Column(first, labels),
+        _Column("initial t_f (s)", [v.duration for v in initial]),
+        _Column("initial error (mm)", [1e3 * v.max_error for v in initial], 2),
+        *(
+            [_Column("initial angle (deg)", [np.degrees(v.max_angle_error) for v in initial], 2)]
+            if angles
+            else []
+        ),
+        _Column("initial ok", [v.feasible for v in initial]),
+        _Column("optimized t_f (s)", [r.duration for r in results]),
+        _Column("max error (mm)", [1e3 * r.max_error for r in results], 2),
+        *(
+            [
+                _Column(
+                    "max angle (deg)",
+                    [np.degrees(r.verification.max_angle_error) for r in results],
+                    2,
+                )
+            ]
+            if angles
+            else []
+        ),
+        _Column("feasible", [r.feasible for r in results]),
+        _Column("runtime (s)", [r.runtime_s for r in results], 2),
+    ]
+    widths = [max(len(c.name), *(len(c.cell(v)) for v in c.values)) for c in columns]
+
+    def line(cells: list[str], last: str = "") -> str:
+        text = "  ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True))
+        return f"{text}  {last}".rstrip()
+
+    header = line([c.name for c in columns], "result")
     lines = [header, "-" * len(header)]
-    for label, r, out in rows:
-        angle = f"{np.degrees(r.verification.max_angle_error):15.2f}  " if angles else ""
-        lines.append(
-            f"{label:>{width}}  {r.initial_duration:15.3f}  {r.duration:17.3f}  "
-            f"{1e3 * r.max_error:14.2f}  {angle}{'yes' if r.feasible else 'NO':>8}  "
-            f"{r.runtime_s:11.2f}  {out}"
-        )
-    if len(rows) > 1:
-        init = np.array([r.initial_duration for _, r, _ in rows])
-        opt = np.array([r.duration for _, r, _ in rows])
-        err = np.array([1e3 * r.max_error for _, r, _ in rows])
-        rt = np.array([r.runtime_s for _, r, _ in rows])
-        lines.append("-" * len(header))
-        lines.append(
-            f"{'Avg':>{width}}  {init.mean():15.3f}  {opt.mean():17.3f}  {err.mean():14.2f}  "
-            + (" " * 17 if angles else "")
-            + f"{sum(r.feasible for _, r, _ in rows):>4}/{len(rows):<3}  {rt.mean():11.2f}"
-        )
-        lines.append(
-            f"{'Std':>{width}}  {init.std():15.3f}  {opt.std():17.3f}  {err.std():14.2f}  "
-            + (" " * 17 if angles else "")
-            + f"{'':>8}  {rt.std():11.2f}"
+    for k, (_, _, out) in enumerate(rows):
+        lines.append(line([c.cell(c.values[k]) for c in columns], str(out)))
+    if len(rows) == 1:
+        return "\n".join(lines)
+    lines.append("-" * len(header))
+    lines += [line([c.summary(which) for c in columns]) for which in ("Avg", "Std")]
+    tolerances = f"tolerance {1e3 * problem.tolerance:g} mm" + (
+        f", {np.degrees(problem.angle_tolerance):.3g} deg" if angles else ""
+    )
+    ok = [k for k, v in enumerate(initial) if v.feasible]
+    if ok:
+        before = np.mean([initial[k].duration for k in ok])
+        after = np.mean([results[k].duration for k in ok])
+        over = (
+            "every start"
+            if len(ok) == len(rows)
+            else f"the {len(ok)} of {len(rows)} starts whose theta0 met the tolerances"
         )
         lines.append(
-            f"mean t_f reduction: {100 * (1 - opt.mean() / init.mean()):.1f} % "
-            f"(tolerance {1e3 * tolerance:g} mm); the starts ran as one batched solve of "
-            f"{rt.sum():.2f} s (runtime column: its share per start)"
+            f"mean t_f reduction: {100 * (1 - after / before):.1f} % over {over} ({tolerances})"
         )
+    else:
+        lines.append(
+            f"mean t_f reduction: none to report: no start's theta0 met the tolerances ({tolerances})"
+        )
+    lines.append(
+        f"the starts ran as one batched solve of {sum(r.runtime_s for r in results):.2f} s "
+        "(runtime column: its share per start)"
+    )
     return "\n".join(lines)
 
 
