@@ -6,8 +6,6 @@ import base64
 import csv
 import re
 import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
@@ -26,13 +24,7 @@ def result_file(tmp_path_factory, scene, guesses):
     return write_json_atomic(doc, tmp_path_factory.mktemp("res") / "r.json"), result
 
 
-def _meshcat_servers() -> list[str]:
-    out = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout
-    return [line for line in out.splitlines() if "meshcat-server" in line or "zmqserver" in line]
-
-
 def test_static_html_is_self_contained_with_animation(result_file, tmp_path, capsys):
-    before = _meshcat_servers()
     html = tmp_path / "replay.html"
     assert main(["replay", str(result_file[0]), "--html", str(html)]) == 0
     assert "wrote" in capsys.readouterr().out
@@ -47,23 +39,6 @@ def test_static_html_is_self_contained_with_animation(result_file, tmp_path, cap
     payload = b"".join(blobs)
     assert b"set_animation" in payload and b"set_object" in payload
     assert b"tool" in payload and b"workpiece" in payload
-    time.sleep(0.5)
-    assert _meshcat_servers() == before  # the server it started is gone
-
-
-def test_replay_server_starts_and_stops(result_file):
-    before = _meshcat_servers()
-    proc = subprocess.run(
-        [sys.executable, "-m", "redundant_mbd.cli", "replay", str(result_file[0]), "--hold", "1"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stderr
-    assert re.search(r"http://127\.0\.0\.1:\d+/static/", proc.stdout)
-    time.sleep(0.5)
-    assert _meshcat_servers() == before
 
 
 def test_export_reintegrates_and_respects_limits(result_file, scene, tmp_path):

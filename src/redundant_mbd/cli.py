@@ -179,6 +179,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SECONDS",
         help="serve for this long, then stop (default: until Ctrl-C)",
     )
+    replay.add_argument(
+        "--host",
+        default=None,
+        metavar="ADDRESS",
+        help="address the live replay listens on (default 127.0.0.1: this machine only); "
+        "another address opens it to a network on purpose, with a warning",
+    )
 
     plot = sub.add_parser("plot", help="write PNG plots of a result (needs matplotlib)")
     plot.add_argument("result", type=Path)
@@ -483,43 +490,44 @@ def _verify(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    import contextlib
-    import io
     import time
 
-    import meshcat
-
     from .trajectory import Trajectory
-    from .viz.meshcat_replay import build_replay, close_viewer, static_html
+    from .viz.meshcat_replay import build_replay, static_html
+    from .viz.server import LOOPBACK, MeshcatServer, is_loopback
 
+    if args.html is not None and args.host is not None:
+        raise RedundantMBDError("--host applies to a live replay, not to --html (no server stays)")
+    host = LOOPBACK if args.host is None else args.host
     doc, scene = _load_result(args)
     trajectory = Trajectory.from_result(doc)
-    with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL itself
-        viewer = meshcat.Visualizer()
-    try:
-        replay = build_replay(scene.problem, trajectory, viewer)
-    except BaseException:
-        close_viewer(viewer)
-        raise
-    try:
+    with MeshcatServer.start(host) as server:
+        replay = build_replay(scene.problem, trajectory, server.visualizer())
         if args.html is not None:
             write_text_atomic(static_html(replay), args.html)
             print(f"wrote {args.html} (t_f {trajectory.duration:.3f} s, open it in a browser)")
             return EXIT_OK
+        if not is_loopback(host):
+            print(
+                f"redundant-mbd: warning: the replay listens on {host}, port {server.port}: "
+                "anyone who can reach this machine there can open it",
+                file=sys.stderr,
+            )
+        if server.port_moved:
+            print(f"port {server.requested_port} is in use: serving on {server.port}")
         print(
-            f"meshcat replay at {replay.viewer.url()} (t_f {trajectory.duration:.3f} s); "
-            "Ctrl-C to stop",
+            f"meshcat replay at {server.web_url} (t_f {trajectory.duration:.3f} s, server pid "
+            f"{server.pid}); Ctrl-C to stop",
             flush=True,
         )
-        if args.hold is not None:
-            time.sleep(args.hold)
-        else:
-            while True:
-                time.sleep(3600)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        close_viewer(replay.viewer)
+        try:
+            if args.hold is not None:
+                time.sleep(args.hold)
+            else:
+                while True:
+                    time.sleep(3600)
+        except KeyboardInterrupt:
+            pass
     return EXIT_OK
 
 

@@ -1,9 +1,18 @@
-"""Visualisation of results: meshcat replays (browser) and static HTML pages.
+"""Visualisation of results: meshcat replays (browser) and static HTML pages, and PNG plots
+(:mod:`.plots`, which needs matplotlib: ``pip install ".[plots]"``).
 
-meshcat is imported lazily inside the functions, so that the rest of the library works on a
-headless install.
+meshcat is a required dependency; it and matplotlib are imported only where they are used, so
+that importing the library stays fast.
 """
 
 from .meshcat_replay import ReplayScene, build_replay, close_viewer, static_html
+from .server import MeshcatServer, is_loopback
 
-__all__ = ["ReplayScene", "build_replay", "close_viewer", "static_html"]
+__all__ = [
+    "MeshcatServer",
+    "ReplayScene",
+    "build_replay",
+    "close_viewer",
+    "is_loopback",
+    "static_html",
+]

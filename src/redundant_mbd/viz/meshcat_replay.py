@@ -18,6 +18,7 @@ from ..exceptions import InputError
 from ..problem import MinTimeProblem
 from ..robot import Arm
 from ..trajectory import Trajectory
+from .server import MeshcatServer
 
 logger = logging.getLogger(__name__)
 
@@ -32,6 +33,12 @@ class ReplayScene:
     viewer: Any  # meshcat.Visualizer
     animation: Any  # meshcat.animation.Animation
     duration: float
+    server: MeshcatServer | None = None  # the server build_replay started, if it started one
+
+    def close(self) -> None:
+        """Stop the server that :func:`build_replay` started (a viewer passed in is left alone)."""
+        if self.server is not None:
+            self.server.close()
 
 
 def _arm_visualizer(arm: Arm, viewer: Any, name: str, color: np.ndarray) -> Any:
@@ -65,15 +72,27 @@ def build_replay(
     Args:
         problem: The scene's problem (arms and desired path).
         trajectory: The result's trajectory.
-        viewer: A ``meshcat.Visualizer`` to draw into; by default a new one (which starts a
-            meshcat server process on 127.0.0.1: stop it with :func:`close_viewer`).
+        viewer: A ``meshcat.Visualizer`` to draw into; by default one connected to a new
+            :class:`.MeshcatServer` on 127.0.0.1 (stop it with :meth:`ReplayScene.close`).
     """
-    import meshcat
+    if viewer is None:
+        server = MeshcatServer.start()
+        try:
+            viewer = server.visualizer()
+            replay = _build(problem, trajectory, viewer)
+        except BaseException:
+            server.close()
+            raise
+        replay.server = server
+        return replay
+    return _build(problem, trajectory, viewer)
+
+
+def _build(problem: MinTimeProblem, trajectory: Trajectory, viewer: Any) -> ReplayScene:
     import meshcat.geometry as g
     from meshcat.animation import Animation
 
     dual = problem.dual_arm
-    viewer = viewer if viewer is not None else meshcat.Visualizer()
     viewer.delete()
     vizs = {
         "workpiece": _arm_visualizer(
@@ -147,8 +166,9 @@ def static_html(replay: ReplayScene) -> str:
 
 
 def close_viewer(viewer: Any) -> None:
-    """Stop the meshcat server process a ``meshcat.Visualizer()`` started (0.3.2's ``close()``
-    raises instead)."""
+    """Stop the meshcat server process a plain ``meshcat.Visualizer()`` started (0.3.2's
+    ``close()`` raises instead). Such a server listens on every interface: prefer
+    :class:`.MeshcatServer`."""
     proc = getattr(getattr(viewer, "window", None), "server_proc", None)
     if proc is not None and proc.poll() is None:
         proc.terminate()
