@@ -27,8 +27,8 @@ STRUCTURAL_TOLERANCE = 1e-12
 
 #: Scratch buffers of the projection with more rows than this are stored point-major (see
 #: :func:`generate`): the workpiece frame ``wp`` (6 rows for a planar arm, 12 for a spatial one)
-#: and the joint corrections ``dq`` (one row per tool joint). Measured: row-major is 17 % faster
-#: on the fan-blade chain (3 + 3 joints), point-major 2x faster on two 7-DoF arms.
+#: and the joint corrections ``dq`` (one row per tool joint). Row-major was faster on the
+#: fan-blade chain (3 + 3 joints), point-major on two 7-DoF arms (docs/benchmarks.md).
 POINT_MAJOR_ROWS = {"wp": 8, "dq": 4}
 
 Value = tuple[int, str]  # (sign, atom): atom "0", "1" or a variable name

@@ -16,8 +16,9 @@ written for the first time is compiled by two processes at once (:meth:`Kernels.
 The chain data are the arrays of :class:`~redundant_mbd.kinematics.SerialChain`, so every serial
 revolute/prismatic chain is supported. :mod:`redundant_mbd.kinematics` and
 :class:`~redundant_mbd.problem.MinTimeProblem`'s NumPy code are the reference these kernels are
-tested against. numba is optional: :data:`AVAILABLE` tells whether it is installed (it is
-imported at the first use of a kernel).
+tested against. numba is a required dependency, imported at the first use of a kernel;
+:data:`AVAILABLE` tells whether it can be found (a problem made with ``backend="numpy"`` never
+needs it).
 """
 
 from __future__ import annotations

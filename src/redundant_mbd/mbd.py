@@ -10,7 +10,7 @@ them onto the path constraint, scores them with the adaptive penalty cost
 the MBD score. ``lambda`` follows dual ascent on ``E - tolerance``.
 
 Deviations from the printed algorithm are options of :class:`MBDSettings`, documented there and in
-the README ("Deviations from the paper"); :meth:`MBDSettings.paper` gives the printed algorithm.
+docs/method.md; :meth:`MBDSettings.paper` gives the printed algorithm.
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ FLOAT32_ANGLE_MARGIN = 1e-4
 
 @dataclass(frozen=True)
 class MBDSettings:
-    """Settings of :func:`solve_mbd` (defaults chosen by measurement; see the README).
+    """Settings of :func:`solve_mbd` (defaults chosen by measurement: docs/benchmarks.md).
 
     Attributes:
         steps: Reverse diffusion steps ``N~`` (> 0).
@@ -76,8 +76,8 @@ class MBDSettings:
         projection_iterations: Gauss-Newton iterations per projection.
         projection_stride: The projection runs on every ``projection_stride``-th path point (and
             the last; at least 4 points per coefficient); samples are always scored on every
-            point. 4 by measurement: on the fan-blade scene a 36 % cheaper step than 1, mean t_f
-            and feasibility held (README, Performance).
+            point. 4 by measurement: a much cheaper step than 1 on the fan-blade scene, mean t_f
+            and feasibility held (docs/benchmarks.md, "Projection stride").
         elitism: Track the best sample meeting the tolerance and the position limits (theta0
             included) and return it when it beats the final iterate.
         clip: Clip samples to [-1, 1] (Algorithm 1, line 6).
@@ -559,10 +559,10 @@ def solve_mbd_batch(
     return results
 
 
-#: Groups of starts whose steps a batched solve pipelines (fewer with fewer starts). Measured on
-#: the fan-blade scene, eight starts, 2 cores: 2 groups 2.47 s, 4 groups 2.23 s, 8 groups 2.46 s
-#: (medians of four): with four, the kernel threads always have another group's samples queued
-#: while this thread does one group's bookkeeping; with eight, per-call overhead takes over.
+#: Groups of starts whose steps a batched solve pipelines (fewer with fewer starts). Four was the
+#: fastest of 2, 3, 4 and 8 on the fan-blade scene (docs/benchmarks.md): the kernel threads always
+#: have another group's samples queued while this thread does one group's bookkeeping; with
+#: eight, per-call overhead takes over.
 PIPELINE_GROUPS = 4
 
 

@@ -2,7 +2,7 @@
 
 A result holds everything needed to re-verify it independently: the joint order, the basis (with
 the powers, so that ``q_j(s) = sum_k theta[j][k] * s**powers[k]``), ``theta`` and the scene it
-belongs to. See the README ("Result file") for the keys.
+belongs to. docs/result-file.md lists the keys.
 """
 
 from __future__ import annotations

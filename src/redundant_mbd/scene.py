@@ -1,6 +1,6 @@
 """Scene files (TOML): two arms, a path, the problem, the initial guess and solver settings.
 
-A scene is a public contract; see the README ("Scene file") for every key. File paths inside a
+A scene is a public contract; docs/scene-file.md documents every key. File paths inside a
 scene are relative to the scene file. Unknown keys, missing required keys and wrong types raise
 :class:`~redundant_mbd.exceptions.SceneError` naming the file and the key.
 """

@@ -50,7 +50,7 @@ class IpoptSettings:
         mu_init: IPOPT's initial barrier parameter. The start is feasible and the epigraph
             variable sits in thousands of inactive constraints whose barrier terms push it away
             from the optimum; IPOPT's default (0.1) spends most of the iteration cap on that, 1e-5
-            reaches a far lower ``t_f`` in the same iterations (measured; see the README).
+            reaches a far lower ``t_f`` in the same iterations (docs/solvers.md, ``ipopt``).
         expand: Expand the NLP to CasADi's scalar graph (slower to build, about as fast to solve).
         patience: Stop IPOPT (``User_Requested_Stop``) once this many iterations have passed
             without the best feasible iterate's ``t_f`` improving by ``min_improvement``

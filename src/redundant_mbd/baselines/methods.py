@@ -6,7 +6,8 @@
 ``bilevel``           the predecessor's primal-dual method (:mod:`.bilevel`)
 ``ipopt``             IPOPT on the full NLP (:mod:`.ipopt`, needs the ``baselines`` extra)
 ``cmaes``             CMA-ES on MBD's objective and budget (:mod:`.cmaes`, ``baselines`` extra)
-``mbd-polish``        MBD, then bi-level steps from its answer (:mod:`.polish`)
+``mbd-polish``        MBD, then IPOPT with an L-BFGS Hessian from its answer (:mod:`.polish`,
+                      ``baselines`` extra; ``polish=POLISH_BILEVEL``: bi-level steps instead)
 ====================  ==========================================================================
 """
 

@@ -16,12 +16,10 @@ from .bilevel import BilevelSettings, solve_bilevel
 from .ipopt import IpoptNLP, IpoptSettings, solve_ipopt
 
 #: IPOPT from MBD's answer with a limited-memory (L-BFGS) Hessian, stopped 300 iterations after the
-#: best feasible iterate last improved t_f by 0.1 % (or at 500 iterations). Measured on the
-#: fan-blade scene from the default MBD answers: the exact Hessian (patience 100) converged on five
-#: starts and stalled on three in repeated inertia corrections (mean t_f 0.361 s, 174 s per
-#: start, one start 464 s); L-BFGS with patience 100 stopped early on one start (0.511 s) and
-#: converged on seven; L-BFGS with patience 300 converged on all eight (0.138-0.174 s, mean
-#: 0.149 s, 49-72 s per start).
+#: best feasible iterate last improved t_f by 0.1 % (or at 500 iterations). From the fan-blade
+#: scene's MBD answers the exact Hessian stalled on some starts in repeated inertia corrections
+#: and a patience of 100 stopped too early on one; this converged on all eight
+#: (docs/solvers.md, ``mbd-polish``).
 POLISH = IpoptSettings(
     max_iterations=500,
     patience=300,
