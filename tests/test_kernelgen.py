@@ -155,9 +155,11 @@ def test_asymmetric_limits_and_a_low_degree_match_reference(scene, rng):
 def test_one_kernel_per_structure(scene):
     """A chain with other link lengths (same structure) reuses the compiled kernel; another
     precision or task dimension is another kernel."""
-    problem = scene.problem
+    problem = MinTimeProblem(scene.dual_arm, scene.path, scene.tolerance, backend="numba")
     k64 = problem._fast("float64")
-    again = MinTimeProblem(problem.dual_arm, problem.path, problem.tolerance)._fast("float64")
+    again = MinTimeProblem(
+        problem.dual_arm, problem.path, problem.tolerance, backend="numba"
+    )._fast("float64")
     assert again._kernel is k64._kernel
     assert problem._fast("float32")._kernel is not k64._kernel
     assert problem._fast("float32").structure.dtype == "float32"
@@ -168,12 +170,13 @@ COLD = textwrap.dedent(
     """
     import json, sys, time
     import numpy as np
-    from redundant_mbd import Scene
+    from redundant_mbd import MinTimeProblem, Scene
     scene = Scene.load(sys.argv[1])
+    problem = MinTimeProblem(scene.dual_arm, scene.path, scene.tolerance, backend="numba")
     theta = scene.initial_guess(scene.tool_angles[0]).theta0[None].repeat(3, 0)
     t0 = time.perf_counter()
-    ev = scene.problem.evaluate(theta, "float32")
-    kernels = scene.problem._fast("float32")._kernel
+    ev = problem.evaluate(theta, "float32")
+    kernels = problem._fast("float32")._kernel
     hits = [bool(f.stats.cache_hits) for f in (kernels.project, kernels.evaluate)]
     print(json.dumps({"e": ev.max_error.tolist(), "s": time.perf_counter() - t0, "hits": hits}))
     """

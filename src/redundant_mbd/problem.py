@@ -15,6 +15,7 @@ Everything is evaluated batched, at the path points ``s_i``.
 
 from __future__ import annotations
 
+import os
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -32,6 +33,10 @@ from .constants import (
 from .dual_arm import DualArm
 from .exceptions import InputError
 from .path import CartesianPath
+
+#: Environment variable that sets the evaluator of problems made with ``backend="auto"``
+#: (``numpy``: the float64 reference everywhere, no compiled kernels).
+BACKEND_VARIABLE = "REDUNDANT_MBD_BACKEND"
 
 
 @dataclass(frozen=True)
@@ -98,7 +103,8 @@ class MinTimeProblem:
         basis: Trajectory basis (default: monomial of degree 9, the paper's).
         backend: Evaluator of ``E`` and of the projection in batches: ``"numba"`` (compiled
             kernels, :mod:`redundant_mbd.fast`), ``"numpy"`` (the reference) or ``"auto"``
-            (numba when installed). :meth:`verify` always uses the NumPy reference.
+            (numba when installed, unless the environment variable ``REDUNDANT_MBD_BACKEND``
+            says ``numpy``). :meth:`verify` always uses the NumPy reference.
         precision: Arithmetic of the compiled kernels, ``"float64"`` or ``"float32"`` (about twice
             as fast; E within about a micrometre of float64). Results are always re-verified in
             float64.
@@ -152,6 +158,12 @@ class MinTimeProblem:
         self.tool_axis = _axis(tool_axis)
         if backend not in ("auto", "numba", "numpy"):
             raise InputError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+        if backend == "auto":
+            backend = os.environ.get(BACKEND_VARIABLE) or "auto"
+            if backend not in ("auto", "numba", "numpy"):
+                raise InputError(
+                    f"{BACKEND_VARIABLE}={backend!r}: must be 'auto', 'numba' or 'numpy'"
+                )
         from . import fast
 
         if backend == "numba" and not fast.AVAILABLE:
