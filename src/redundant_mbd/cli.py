@@ -115,8 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
         default="mbd",
         help="mbd (default), mbd-paper (Algorithm 1 as printed, like --paper), bilevel "
         "(the predecessor's primal-dual method), ipopt (IPOPT on the full NLP), cmaes (CMA-ES on "
-        "mbd's objective and budget; ipopt and cmaes need the 'baselines' extra) or mbd-polish "
-        "(mbd, then bilevel steps from its answer until they stop improving)",
+        "mbd's objective and budget) or mbd-polish (mbd, then IPOPT with an L-BFGS Hessian from "
+        "its answer until it stops improving); ipopt, cmaes and mbd-polish need the 'baselines' "
+        "extra",
     )
     solve.add_argument(
         "--paper",
@@ -141,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--fast",
         action="store_true",
         help=f"the smallest budget measured to stay within 1 %% of the default's mean t_f: "
-        f"{FAST_PRESET['steps']} steps x {FAST_PRESET['samples']} samples (README, Performance)",
+        f"{FAST_PRESET['steps']} steps x {FAST_PRESET['samples']} samples (docs/benchmarks.md)",
     )
     base = solve.add_argument_group("baseline overrides (--method bilevel, ipopt, mbd-polish)")
     base.add_argument(
