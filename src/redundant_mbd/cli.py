@@ -516,12 +516,12 @@ def _replay(args: argparse.Namespace) -> int:
             )
         if server.port_moved:
             print(f"port {server.requested_port} is in use: serving on {server.port}")
-        print(
-            f"meshcat replay at {server.web_url} (t_f {trajectory.duration:.3f} s, server pid "
-            f"{server.pid}); Ctrl-C to stop",
-            flush=True,
-        )
-        try:
+        try:  # from the moment the URL is out, Ctrl-C is the way to stop: exit 0
+            print(
+                f"meshcat replay at {server.web_url} (t_f {trajectory.duration:.3f} s, server "
+                f"pid {server.pid}); Ctrl-C to stop",
+                flush=True,
+            )
             if args.hold is not None:
                 time.sleep(args.hold)
             else:
