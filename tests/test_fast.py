@@ -14,7 +14,9 @@ from redundant_mbd import (
     fast,
 )
 
-pytestmark = pytest.mark.skipif(not fast.AVAILABLE, reason="numba not installed")
+pytestmark = pytest.mark.skipif(
+    not fast.AVAILABLE, reason="needs numba (a required dependency): pip install numba"
+)
 
 
 def _spatial_problem(spatial_urdf, backend, dim=3):

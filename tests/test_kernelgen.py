@@ -24,7 +24,9 @@ from redundant_mbd import (
 )
 from redundant_mbd._kernelgen import chain_structure, vector_pattern
 
-pytestmark = pytest.mark.skipif(not fast.AVAILABLE, reason="numba not installed")
+pytestmark = pytest.mark.skipif(
+    not fast.AVAILABLE, reason="needs numba (a required dependency): pip install numba"
+)
 
 #: A one-joint workpiece arm whose axis is -x behind a quarter turn (fixed rotations with entries
 #: of exactly +-1 and of about 6e-17).

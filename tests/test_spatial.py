@@ -52,7 +52,9 @@ try:
     HAVE_ERD = True
 except URDFError:
     HAVE_ERD = False
-needs_erd = pytest.mark.skipif(not HAVE_ERD, reason="example-robot-data not installed ([robots])")
+needs_erd = pytest.mark.skipif(
+    not HAVE_ERD, reason="needs example-robot-data: pip install '.[robots]'"
+)
 
 
 @needs_erd
