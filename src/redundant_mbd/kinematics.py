@@ -178,6 +178,38 @@ class DualChain:
         world = np.einsum("ijm,j->im", rot_a, axis)
         return np.einsum("jim,jm->im", rot_b, world)
 
+    def relative_axis_jacobian_cm(
+        self, q: np.ndarray, axis: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The tool axis in the workpiece TCP frame and its derivatives, component-major.
+
+        A revolute tool joint turns the tool frame about its axis ``z`` (world), a revolute
+        workpiece joint turns the workpiece frame, i.e. the tool frame seen from it, the other
+        way; prismatic joints do not turn it. In the workpiece TCP frame that is the angular
+        Jacobian column ``w_j = +-R_B^T z_j``, and ``da/dq_j = w_j x a``.
+
+        Args:
+            q: Joint positions, shape (n_joints, M).
+            axis: The tool TCP axis, shape (3,), unit length.
+
+        Returns:
+            ``(a, da)``: unit axes (3, M) and derivatives (3, n_joints, M), workpiece columns
+            first.
+        """
+        nb = self.n_workpiece
+        rot_b, _, axes_b = self.workpiece.forward(q[:nb], with_axes=True)
+        rot_a, _, axes_a = self.tool.forward(q[nb:], with_axes=True)
+        a = np.einsum("jim,jm->im", rot_b, np.einsum("ijm,j->im", rot_a, axis))
+        cols = [
+            np.zeros_like(z) if self.workpiece.prismatic[k] else -z
+            for k, (z, _) in enumerate(axes_b)
+        ]
+        cols += [
+            np.zeros_like(z) if self.tool.prismatic[k] else z for k, (z, _) in enumerate(axes_a)
+        ]
+        omega = np.einsum("jim,jcm->icm", rot_b, np.stack(cols, axis=1))  # (3, n, M)
+        return a, np.cross(omega, a[:, None, :], axis=0)
+
     def relative_position_jacobian_cm(
         self, q: np.ndarray, tool_only: bool = False
     ) -> tuple[np.ndarray, np.ndarray]:
