@@ -26,7 +26,7 @@ from redundant_mbd import (
 from redundant_mbd.cli import main
 
 ROOT = FANBLADE.parents[1]
-TINY = ["--steps", "3", "--samples", "8"]
+TINY = ["--method", "mbd", "--steps", "3", "--samples", "8"]
 
 
 def _scene(
@@ -134,6 +134,36 @@ CASES = {
         None,
         None,
         "solver.steps must be an integer",
+    ),
+    "SCP trust radius not positive": (
+        {"seed = 0": "seed = 0\n[solver.scp]\ntrust_radius = 0.0"},
+        None,
+        None,
+        r"\[solver.scp\] SCP setting trust_radius=0.0: must be a number > 0",
+    ),
+    "SCP unknown key": (
+        {"seed = 0": "seed = 0\n[solver.scp]\ntrust = 0.1"},
+        None,
+        None,
+        r"\[solver.scp\] unknown key 'trust'; valid keys: \['accept_ratio'",
+    ),
+    "SCP wrong type": (
+        {"seed = 0": 'seed = 0\n[solver.scp]\niterations = "many"'},
+        None,
+        None,
+        "solver.scp.iterations must be an integer",
+    ),
+    "SCP margins not decreasing": (
+        {"seed = 0": "seed = 0\n[solver.scp]\nmargins = [0.01, 0.05]"},
+        None,
+        None,
+        "margins=.*must be a non-empty, decreasing list",
+    ),
+    "SCP unknown conic solver": (
+        {"seed = 0": 'seed = 0\n[solver.scp]\nsolver = "gurobi"'},
+        None,
+        None,
+        r"solver='gurobi': must be one of \['clarabel'\]",
     ),
     "tree-shaped model": (
         {},

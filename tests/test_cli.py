@@ -14,7 +14,7 @@ import pytest
 from conftest import FANBLADE, PLANAR_URDF, THETA_ATOL, THETA_RTOL
 from redundant_mbd.cli import main
 
-TINY = ["--steps", "4", "--samples", "16"]
+TINY = ["--method", "mbd", "--steps", "4", "--samples", "16"]  # MBD at a tiny budget
 
 
 def _table(printed: str) -> dict[str, dict[str, str]]:
@@ -108,6 +108,26 @@ def test_solve_end_to_end_and_independent_reverification(tmp_path, capsys):
     # verify agrees with what was written
     assert main(["verify", str(out)]) == 0
     assert "feasible True (recorded True)" in capsys.readouterr().out
+
+
+def test_default_method_is_scp_and_its_result_verifies(tmp_path, capsys):
+    out = tmp_path / "scp.json"
+    code = main(
+        ["solve", str(FANBLADE), "--start", "1", "--iterations", "15", "--output", str(out)]
+    )
+    doc = json.loads(out.read_text())
+    assert code == 0 and doc["method"] == "scp" and doc["feasible"] is True
+    assert doc["settings"]["iterations"] == 15 and doc["settings"]["solver"] == "clarabel"
+    assert len(doc["history"]["trust_radius"]) <= 15
+    t_f, err = _independent_check(doc)  # NumPy and Pinocchio only
+    assert t_f == pytest.approx(doc["t_f"], rel=THETA_RTOL)
+    assert err == pytest.approx(doc["max_error"], rel=0, abs=THETA_ATOL) and err <= 0.005
+    assert doc["t_f"] < 0.75 * doc["initial"]["t_f"]
+    assert main(["verify", str(out)]) == 0
+    # MBD's settings are not SCP's: given with the default method they are an error.
+    assert main(["solve", str(FANBLADE), "--steps", "5", "--output", str(tmp_path / "x.json")]) == 2
+    assert "--steps: MBD settings, unused by --method scp" in capsys.readouterr().err
+    assert not (tmp_path / "x.json").exists()
 
 
 def test_all_starts_writes_one_file_per_start(tmp_path, capsys):

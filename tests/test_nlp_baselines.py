@@ -214,7 +214,10 @@ def test_cli_baseline_overrides_reject_other_methods(tmp_path, capsys):
     from redundant_mbd.cli import main
 
     out = tmp_path / "x.json"
-    assert main(["solve", str(FANBLADE), "--iterations", "5", "--output", str(out)]) == 2
+    assert (
+        main(["solve", str(FANBLADE), "--method", "mbd", "--iterations", "5", "--output", str(out)])
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--iterations/--max-wall-time apply to" in err[0]
     assert not out.exists()

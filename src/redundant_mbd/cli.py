@@ -11,6 +11,7 @@ import argparse
 import logging
 import math
 import sys
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
@@ -19,8 +20,6 @@ from typing import Any, NoReturn
 import numpy as np
 
 from . import __version__
-from .baselines.methods import METHODS
-from .baselines.methods import solve as solve_method
 from .exceptions import RedundantMBDError
 from .mbd import MBDResult, MBDSettings
 from .results import (
@@ -31,6 +30,8 @@ from .results import (
     write_text_atomic,
 )
 from .scene import Scene
+from .solvers.registry import DEFAULT_METHOD, METHODS
+from .solvers.registry import solve as solve_method
 
 EXIT_OK, EXIT_MISSED, EXIT_INPUT = 0, 1, 2
 
@@ -112,8 +113,10 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument(
         "--method",
         choices=list(METHODS),
-        default="mbd",
-        help="mbd (default), mbd-paper (Algorithm 1 as printed, like --paper), bilevel "
+        default=DEFAULT_METHOD,
+        help="scp (default: sequential convex programming from theta0, docs/solvers.md), "
+        "mbd-scp (mbd, then scp from its answers), mbd (model-based diffusion), "
+        "mbd-paper (Algorithm 1 as printed, like --paper), bilevel "
         "(the predecessor's primal-dual method), ipopt (IPOPT on the full NLP), cmaes (CMA-ES on "
         "mbd's objective and budget) or mbd-polish (mbd, then IPOPT with an L-BFGS Hessian from "
         "its answer until it stops improving); ipopt, cmaes and mbd-polish need the 'baselines' "
@@ -144,12 +147,15 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"the smallest budget measured to stay within 1 %% of the default's mean t_f: "
         f"{FAST_PRESET['steps']} steps x {FAST_PRESET['samples']} samples (docs/benchmarks.md)",
     )
-    base = solve.add_argument_group("baseline overrides (--method bilevel, ipopt, mbd-polish)")
+    base = solve.add_argument_group(
+        "overrides of the other methods (--method scp, mbd-scp, bilevel, ipopt, mbd-polish)"
+    )
     base.add_argument(
         "--iterations",
         type=_positive_int,
-        help="bilevel iterations (default 5000) or IPOPT's iteration cap (default 500; "
-        "mbd-polish: of its refinement)",
+        help="SCP's subproblem cap (default 200; the scene's [solver.scp] iterations), bilevel "
+        "iterations (default 5000) or IPOPT's iteration cap (default 500; mbd-polish: of its "
+        "refinement)",
     )
     base.add_argument(
         "--max-wall-time",
@@ -227,6 +233,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _settings(args: argparse.Namespace, scene: Scene) -> MBDSettings:
+    if args.method == "scp" and not args.paper:
+        given = [f.name for f in fields(MBDSettings) if getattr(args, f.name, None) is not None]
+        if given or args.fast:
+            names = ", ".join(["--" + n.replace("_", "-") for n in given] + ["--fast"] * args.fast)
+            raise RedundantMBDError(
+                f"{names}: MBD settings, unused by --method scp (SCP reads [solver.scp]); "
+                "use --method mbd or mbd-scp"
+            )
     paper = args.paper or args.method == "mbd-paper"
     settings = MBDSettings.paper() if paper else scene.solver
     if args.fast:
@@ -239,8 +253,14 @@ def _settings(args: argparse.Namespace, scene: Scene) -> MBDSettings:
     return replace(settings, **overrides)
 
 
-def _method_settings(args: argparse.Namespace, method: str) -> Any:
-    """The baseline's own settings with the CLI's overrides, or None for its defaults."""
+def _method_settings(args: argparse.Namespace, method: str, scene: Scene) -> Any:
+    """The method's own settings with the CLI's overrides, or None for its defaults."""
+    if method in ("scp", "mbd-scp"):
+        if args.max_wall_time is not None:
+            raise RedundantMBDError("--max-wall-time applies to --method ipopt and mbd-polish")
+        if args.iterations is None:
+            return scene.scp
+        return replace(scene.scp, iterations=args.iterations)
     if args.iterations is None and args.max_wall_time is None:
         return None
     if args.max_wall_time is not None and args.max_wall_time <= 0:
@@ -260,7 +280,8 @@ def _method_settings(args: argparse.Namespace, method: str) -> Any:
             changes["max_wall_time"] = args.max_wall_time
         return replace(base, **changes)
     raise RedundantMBDError(
-        f"--iterations/--max-wall-time apply to --method bilevel, ipopt and mbd-polish, not {method}"
+        "--iterations/--max-wall-time apply to --method scp, mbd-scp, bilevel, ipopt and "
+        f"mbd-polish, not {method}"
     )
 
 
@@ -316,13 +337,14 @@ def _solve(args: argparse.Namespace) -> int:
     label = f"{len(starts)} starts" if len(starts) > 1 else _start_label(starts[0][1])
     method = "mbd-paper" if args.paper else args.method
     stacked = np.stack([g.theta0 for _, _, g in guesses])
+    began = time.perf_counter()
     results = solve_method(
         method,
         problem,
         stacked,
         settings,
         rng=seed,
-        method_settings=_method_settings(args, method),
+        method_settings=_method_settings(args, method, scene),
         callback=_Progress(label, settings.steps),
     )
     rows: list[tuple[str, MBDResult, Path]] = []
@@ -347,7 +369,7 @@ def _solve(args: argparse.Namespace) -> int:
             doc["tool_rpy"] = [float(v) for v in phi]
         write_json_atomic(doc, out)
         rows.append((_start_label(phi), result, out))
-    print(_table(rows, problem))
+    print(_table(rows, problem, time.perf_counter() - began))
     return EXIT_OK if all(r.feasible for _, r, _ in rows) else EXIT_MISSED
 
 
@@ -380,7 +402,7 @@ class _Column:
         return self.cell(float(stat(np.asarray(self.values, dtype=float))))
 
 
-def _table(rows: list[tuple[str, MBDResult, Path]], problem: Any) -> str:
+def _table(rows: list[tuple[str, MBDResult, Path]], problem: Any, wall: float) -> str:
     """The solve table: each start's theta0 (its error and whether it met the tolerances) and its
     answer; with several starts, their mean and spread and the t_f reduction over the starts whose
     theta0 was feasible (a reduction from an infeasible start is no reduction)."""
@@ -449,8 +471,8 @@ def _table(rows: list[tuple[str, MBDResult, Path]], problem: Any) -> str:
             f"mean t_f reduction: none to report: no start's theta0 met the tolerances ({tolerances})"
         )
     lines.append(
-        f"the starts ran as one batched solve of {sum(r.runtime_s for r in results):.2f} s "
-        "(runtime column: its share per start)"
+        f"all starts solved in {wall:.2f} s of wall time (runtime column: each start's own "
+        "solve time, or its share of a batched one)"
     )
     return "\n".join(lines)
 

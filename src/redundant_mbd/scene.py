@@ -25,6 +25,7 @@ from .mbd import MBDSettings
 from .path import CartesianPath
 from .problem import MinTimeProblem
 from .robot import Arm, resolve_urdf
+from .solvers.scp import SCPSettings
 
 _ARM_KEYS = {
     "urdf": "str",
@@ -40,6 +41,27 @@ _ARM_KEYS = {
 _ARM_REQUIRED = ("urdf", "tcp_frame", "acceleration_limits")
 _SECTIONS = ("tool_arm", "workpiece_arm", "path", "problem", "initial_guess", "solver")
 _SOLVER_TYPES = {f.name: f.type for f in fields(MBDSettings)}
+#: Keys of the ``[solver.scp]`` table and their TOML types.
+_SCP_TYPES = {
+    "iterations": "int",
+    "trust_radius": "float",
+    "min_trust_radius": "float",
+    "max_trust_radius": "float",
+    "accept_ratio": "float",
+    "shrink": "float",
+    "expand": "float",
+    "penalty": "float",
+    "penalty_growth": "float",
+    "max_penalty_increases": "int",
+    "min_improvement": "float",
+    "margins": "floats",
+    "screen": "float",
+    "stride": "int",
+    "corrections": "int",
+    "generation_rounds": "int",
+    "solver": "str",
+    "solver_options": "table",
+}
 
 
 @dataclass(frozen=True)
@@ -103,7 +125,8 @@ class Scene:
         tool_rpys: Tool TCP orientations of the starts (any arms, numerical IK), roll-pitch-yaw
             in the world frame, radians.
         ik_seed: Seed of the numerical IK's random restarts.
-        solver: Solver settings (every key optional).
+        solver: MBD settings (``[solver]``, every key optional).
+        scp: SCP settings (``[solver.scp]``, every key optional).
         seed: Random seed of the solver.
     """
 
@@ -122,6 +145,7 @@ class Scene:
     tool_rpys: tuple[tuple[float, float, float], ...] = ()
     ik_seed: int = 0
     solver: MBDSettings = field(default_factory=MBDSettings)
+    scp: SCPSettings = field(default_factory=SCPSettings)
     seed: int = 0
 
     @classmethod
@@ -237,8 +261,9 @@ class Scene:
         ik_seed = _typed(guess.get("ik_seed", 0), "int", file, "initial_guess.ik_seed")
 
         solver_table = dict(raw.get("solver", {}))
-        _known(solver_table, (*_SOLVER_TYPES, "seed"), file, "solver")
+        _known(solver_table, (*_SOLVER_TYPES, "seed", "scp"), file, "solver")
         seed = _typed(solver_table.pop("seed", 0), "int", file, "solver.seed")
+        scp = _scp_settings(solver_table.pop("scp", {}), file)
         solver_values = {}
         for key, value in solver_table.items():
             kind = _SOLVER_TYPES[key]
@@ -272,6 +297,7 @@ class Scene:
             tool_rpys=rpys,
             ik_seed=ik_seed,
             solver=settings,
+            scp=scp,
             seed=seed,
         )
 
@@ -319,6 +345,26 @@ class Scene:
         return initial_guess_numerical(
             self.problem, np.asarray(start, dtype=float), xyz, rpy, seed=self.ik_seed
         )
+
+
+def _scp_settings(table: Any, file: Path) -> SCPSettings:
+    """The ``[solver.scp]`` table: every key of :class:`SCPSettings`, typed and validated."""
+    if not isinstance(table, dict):
+        raise SceneError(f"{file}: solver.scp must be a table, got {table!r}")
+    _known(table, tuple(_SCP_TYPES), file, "solver.scp")
+    values: dict[str, Any] = {}
+    for key, value in table.items():
+        kind = _SCP_TYPES[key]
+        if kind == "table":
+            if not isinstance(value, dict):
+                raise SceneError(f"{file}: solver.scp.{key} must be a table, got {value!r}")
+            values[key] = dict(value)
+        else:
+            values[key] = _typed(value, kind, file, f"solver.scp.{key}")
+    try:
+        return SCPSettings(**values)
+    except InputError as exc:
+        raise SceneError(f"{file}: [solver.scp] {exc}") from None
 
 
 def _known(table: dict[str, Any], keys: tuple[str, ...], file: Path, section: str) -> None:

@@ -1,0 +1,859 @@
+"""Sequential convex programming (``scp``): a trust-region sequence of second-order cone programs.
+
+The variables of each subproblem are the Bernstein control points ``c`` (n_joints x n_coeffs, rad
+or m) of the joint trajectories, as a step ``dc`` from the current iterate, and ``t = t_f``:
+
+- velocity ``vl_j t <= B1_i c_j <= vu_j t``: linear and exact;
+- acceleration ``al_j t^2 <= B2_i c_j <= au_j t^2``, with ``t^2`` replaced by its tangent
+  ``2 t_k t - t_k^2`` at the current ``t_k``: linear and conservative (``t^2`` is convex, so the
+  tangent lies below it and every solution of the model meets the true limits);
+- position limits ``lower_j <= B0_i c_j <= upper_j`` at the path points: linear and exact;
+- the Cartesian error at each point, ``||k(q_i) - chi_i + J_i dq_i|| <= (1 - margin) eps +
+  eps s_i``, linearised with the relative Jacobian: one second-order cone per point;
+- with an orientation task, ``n_i . a(q_i) + n_i . (da/dq) dq_i >= cos((1 - margin) tol) - ...``
+  with the exact ``da/dq_j = w_j x a`` of the chain (:meth:`DualChain.relative_axis_jacobian_cm`).
+
+The slacks ``s >= 0`` carry an l1 exact penalty ``mu`` (TrajOpt, Schulman et al. 2014; reference
+code ``joschu/trajopt``, ``sco/optimizers.cpp``): the merit is ``t_f + mu * (sum of the error and
+angle excesses in units of their tolerances)``, a box trust region of half-width ``Delta`` bounds
+``dc``, and the ratio of the true to the model's merit decrease decides: accept and expand by
+``expand`` above ``accept_ratio``, else reject and shrink by ``shrink``. A round ends when the
+model cannot improve the merit by ``min_improvement`` (relative) or the box is below
+``min_trust_radius``; while the iterate still violates a tolerance, ``mu`` grows by
+``penalty_growth`` (at most ``max_penalty_increases`` times) and another round starts.
+
+Every path point is in the problem, but a subproblem holds only the rows that can matter inside
+the trust region (constraint generation): the rows whose slack the box can close are put in, the
+model's solution is checked against every row, the violated ones are added and the subproblem
+solved again until none is. The model is therefore exact on all points, at the cost of a few
+small solves. The returned trajectory is the fastest of theta0, the final iterate and the best
+feasible iterate in the float64 re-verification (:meth:`MinTimeProblem.verify`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..basis import BernsteinBasis
+from ..exceptions import InputError
+from ..mbd import MBDResult, _select
+from ..problem import MinTimeProblem
+
+logger = logging.getLogger(__name__)
+
+#: Conic solvers the subproblems can be given to.
+CONIC_SOLVERS = ("clarabel",)
+
+#: ``history["status"]`` codes of each subproblem: solved, solved to reduced accuracy, failed
+#: (the iterate is kept and the trust region shrinks).
+STATUS_SOLVED, STATUS_INACCURATE, STATUS_FAILED = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class SCPSettings:
+    """Settings of :func:`solve_scp`.
+
+    Attributes:
+        iterations: Subproblems at most, over all penalty rounds (> 0).
+        trust_radius: Initial half-width of the trust box on the control points, rad (or m).
+        min_trust_radius: A round ends when the box is smaller than this.
+        max_trust_radius: The box never grows beyond this.
+        accept_ratio: A step is accepted when the true merit decrease is at least this fraction
+            of the model's, in (0, 1).
+        shrink: Factor of the box after a rejected step, in (0, 1).
+        expand: Factor of the box after an accepted step, >= 1.
+        penalty: Initial weight ``mu`` of the constraint excess, seconds per tolerance (> 0).
+        penalty_growth: Factor of ``mu`` when a round ends with a tolerance violated (> 1).
+        max_penalty_increases: Rounds with a larger ``mu`` at most (>= 0).
+        min_improvement: A round ends when the model improves the merit by less than this
+            fraction, in (0, 1).
+        margins: The model's margins, one stage each, decreasing, in [0, 1): in a stage with
+            margin ``m`` the error cones are at ``(1 - m)`` of the tolerance and the angle rows
+            at ``(1 - m)`` of the angle tolerance, while a step is taken when its true
+            trajectory meets the real tolerances: the margin is the room for the linearisation
+            error. A large margin allows large steps, a small one brings the answer to the
+            tolerance; a stage ends when it converges, and the next starts from its answer.
+        screen: A row starts in the subproblem when it is within this fraction of its limit
+            (velocity, acceleration, position: of the limit's scale; cones and angle rows: of
+            the tolerance), in [0, 1); the others join when the model's solution violates them.
+        stride: The subproblems hold the rows of every ``stride``-th path point (and the last);
+            a step is judged on every point (its true ``t_f``, errors and angles), so the model
+            may be optimistic between its points by the polynomial's overshoot there (> 0).
+        corrections: Second-order corrections of a rejected step at most (>= 0): the subproblem
+            solved again from the same iterate with its residuals shifted by what the step's
+            true trajectory showed (Fletcher's second-order correction). They let a step keep
+            the size that the linearisation error would otherwise deny it.
+        generation_rounds: Re-solves of one subproblem with the rows its solution violated, at
+            most (>= 0); the last solution is taken as the step even if it still violates some
+            (the step is judged on the true trajectory, and they join the next subproblem).
+        solver: The conic solver (:data:`CONIC_SOLVERS`).
+        solver_options: Options passed to the conic solver's settings (clarabel:
+            ``DefaultSettings`` attributes).
+    """
+
+    iterations: int = 200
+    trust_radius: float = 0.05
+    min_trust_radius: float = 1e-6
+    max_trust_radius: float = 0.5
+    accept_ratio: float = 0.25
+    shrink: float = 0.3
+    expand: float = 1.5
+    penalty: float = 1.0
+    penalty_growth: float = 10.0
+    max_penalty_increases: int = 4
+    min_improvement: float = 1e-3
+    margins: tuple[float, ...] = (0.05, 0.01, 0.002)
+    screen: float = 0.1
+    stride: int = 8
+    corrections: int = 1
+    generation_rounds: int = 6
+    solver: str = "clarabel"
+    solver_options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        def need(ok: bool, key: str, rule: str) -> None:
+            if not ok:
+                raise InputError(f"SCP setting {key}={getattr(self, key)!r}: {rule}")
+
+        def integer(key: str) -> bool:
+            value = getattr(self, key)
+            return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+        def number(key: str) -> bool:
+            value = getattr(self, key)
+            return (
+                isinstance(value, int | float | np.number)
+                and not isinstance(value, bool)
+                and math.isfinite(value)
+            )
+
+        need(integer("iterations") and self.iterations > 0, "iterations", "must be an integer > 0")
+        for key in ("trust_radius", "min_trust_radius", "max_trust_radius", "penalty"):
+            need(number(key) and getattr(self, key) > 0, key, "must be a number > 0")
+        need(
+            self.min_trust_radius <= self.trust_radius <= self.max_trust_radius,
+            "trust_radius",
+            f"must lie in [min_trust_radius, max_trust_radius] = "
+            f"[{self.min_trust_radius}, {self.max_trust_radius}]",
+        )
+        for key in ("accept_ratio", "shrink", "min_improvement"):
+            need(number(key) and 0 < getattr(self, key) < 1, key, "must be in (0, 1)")
+        need(number("screen") and 0 <= self.screen < 1, "screen", "must be in [0, 1)")
+        margins = tuple(self.margins) if isinstance(self.margins, list | tuple) else ()
+        need(
+            len(margins) > 0
+            and all(isinstance(v, int | float) and 0 <= v < 1 for v in margins)
+            and all(a > b for a, b in itertools.pairwise(margins)),
+            "margins",
+            "must be a non-empty, decreasing list of numbers in [0, 1)",
+        )
+        object.__setattr__(self, "margins", tuple(float(v) for v in margins))
+        need(number("expand") and self.expand >= 1, "expand", "must be a number >= 1")
+        need(
+            number("penalty_growth") and self.penalty_growth > 1,
+            "penalty_growth",
+            "must be a number > 1",
+        )
+        need(integer("stride") and self.stride > 0, "stride", "must be an integer > 0")
+        for key in ("max_penalty_increases", "generation_rounds", "corrections"):
+            need(integer(key) and getattr(self, key) >= 0, key, "must be an integer >= 0")
+        need(self.solver in CONIC_SOLVERS, "solver", f"must be one of {list(CONIC_SOLVERS)}")
+        need(isinstance(self.solver_options, Mapping), "solver_options", "must be a table")
+
+    def to_dict(self) -> dict[str, object]:
+        out = asdict(self)
+        out["solver_options"] = dict(self.solver_options)
+        return out
+
+
+@dataclass
+class _Point:
+    """The true values at one iterate (control points ``c``), all path points."""
+
+    c: np.ndarray  # (n, d)
+    duration: float
+    residual: np.ndarray  # (task_dim, N): k(q_i) - chi_i, metres
+    error: np.ndarray  # (N,) metres
+    cos: np.ndarray | None  # (N,) n_i . a_i
+    feasible: bool  # both real tolerances (no margin) and the position limits
+    jacobian: np.ndarray | None = None  # (task_dim, n, N), on demand
+    axis_jacobian: np.ndarray | None = None  # (N, n): n_i^T da_i/dq
+
+    def jac(self) -> np.ndarray:
+        if self.jacobian is None:
+            raise AssertionError("this point was evaluated without Jacobians")
+        return self.jacobian
+
+    def cosines(self) -> np.ndarray:
+        if self.cos is None:
+            raise AssertionError("this point has no orientation task")
+        return self.cos
+
+    def axis_jac(self) -> np.ndarray:
+        if self.axis_jacobian is None:
+            raise AssertionError("this point has no orientation task or was evaluated without")
+        return self.axis_jacobian
+
+
+class _Model:
+    """The subproblem's data that do not change between iterations."""
+
+    def __init__(self, problem: MinTimeProblem, settings: SCPSettings) -> None:
+        self.problem = problem
+        self.settings = settings
+        d = problem.n_coeffs
+        bern = BernsteinBasis(problem.basis.degree)
+        s = problem.path.s
+        # Rows of the Bernstein basis and its derivatives at the path points, (N, d).
+        self.b0, self.b1, self.b2 = (bern.evaluate(s, k) for k in (0, 1, 2))
+        #: The path points whose rows the subproblems may hold.
+        self.candidates = np.zeros(len(s), dtype=bool)
+        self.candidates[:: settings.stride] = True
+        self.candidates[-1] = True
+        #: theta = c @ to_theta.T (Bernstein control points to the problem's coefficients).
+        self.to_theta = bern.change_to(problem.basis)
+        self.to_control = np.linalg.inv(self.to_theta)
+        self.n, self.d = problem.n_joints, d
+        self.eps = problem.tolerance
+        self.cos_scale = 1.0
+        #: The angle tolerance, rad (0 without an orientation task).
+        self.angle_tolerance = problem.angle_tolerance or 0.0
+        if problem.angle_tolerance is not None:
+            tol = problem.angle_tolerance
+            self.cos_real = math.cos(tol)
+            #: A cosine excess in units of the angle tolerance (d cos = sin(a) da near a = tol).
+            self.cos_scale = tol * math.sin(tol)
+        # One block per kind of linear row: (sign, basis rows, t coefficient, right-hand side)
+        # with the acceleration blocks filled per iteration (they depend on t_k).
+        self.vu, self.vl = problem.velocity_upper, problem.velocity_lower
+        self.au, self.al = problem.acceleration_upper, problem.acceleration_lower
+
+    # --- true values ------------------------------------------------------------------------
+
+    def theta(self, c: np.ndarray) -> np.ndarray:
+        return c @ self.to_theta.T
+
+    def excess(self, point: _Point, margin: float) -> float:
+        """The tolerance excess of ``point`` over the levels ``(1 - margin)``, summed over the
+        path points in units of the tolerances (the l1 penalty's argument)."""
+        out = float(np.maximum(point.error / self.eps - (1.0 - margin), 0.0).sum())
+        if point.cos is not None:
+            level = math.cos((1.0 - margin) * self.angle_tolerance)
+            out += float(np.maximum(level - point.cos, 0.0).sum() / self.cos_scale)
+        return out
+
+    def point(self, c: np.ndarray, jacobians: bool = False) -> _Point:
+        p = self.problem
+        q = c @ self.b0.T  # (n, N)
+        d1, d2 = c @ self.b1.T, c @ self.b2.T
+        vel = np.maximum(d1 / self.vu[:, None], d1 / self.vl[:, None])
+        acc = np.maximum(d2 / self.au[:, None], d2 / self.al[:, None])
+        duration = math.sqrt(max(float((vel**2).max()), float(acc.max())))
+        q_cm = np.ascontiguousarray(q)
+        jac = None
+        if jacobians:
+            rel, jac = p.chain.relative_position_jacobian_cm(q_cm)
+            jac = jac[: p.task_dim]
+        else:
+            rel = p.chain.relative_position_cm(q_cm)
+        residual = rel[: p.task_dim] - p.desired.T
+        error = np.sqrt((residual**2).sum(axis=0))
+        ok = float(error.max()) <= self.eps
+        cos = axis_jac = None
+        if p.normals is not None:
+            if jacobians:
+                axis, daxis = p.chain.relative_axis_jacobian_cm(q_cm, p.tool_axis)
+                axis_jac = np.einsum("in,icn->nc", p.normals.T, daxis)
+            else:
+                axis = p.chain.relative_axis_cm(q_cm, p.tool_axis)
+            cos = np.einsum("in,ni->n", axis, p.normals)
+            ok = ok and float(cos.min()) >= self.cos_real
+        below = (p.lower[:, None] - q).max()
+        above = (q - p.upper[:, None]).max()
+        ok = ok and max(below, above) <= 0.0 and math.isfinite(duration)
+        return _Point(
+            c=c,
+            duration=duration,
+            residual=residual,
+            error=error,
+            cos=cos,
+            feasible=bool(ok),
+            jacobian=jac,
+            axis_jacobian=axis_jac,
+        )
+
+
+class _Subproblem:
+    """One convexified subproblem at an iterate: its rows, built on demand, and its solves.
+
+    ``penalty`` None: the iterate is feasible, the error cones and angle rows are hard (at the
+    margin's level, or at the iterate's own value where that is above it) and the objective is
+    ``t``; otherwise they are elastic with the l1 penalty ``penalty``.
+    """
+
+    def __init__(
+        self,
+        model: _Model,
+        at: _Point,
+        radius: float,
+        penalty: float | None,
+        margin: float,
+        working: _WorkingSet | None = None,
+    ) -> None:
+        self.model, self.at, self.radius, self.penalty = model, at, radius, penalty
+        m, c = model, at.c
+        t_k = at.duration
+        n = m.n
+        self.n_theta = n * m.d
+        # Linear rows a_c . dc_j + a_t t <= b for every (kind, point, joint): kept as dense
+        # arrays over (n, N) per kind; only the selected ones become rows of the subproblem.
+        q, d1, d2 = c @ m.b0.T, c @ m.b1.T, c @ m.b2.T  # (n, N)
+        lower = np.minimum(m.problem.lower[:, None], q)  # a violated limit is not made worse
+        upper = np.maximum(m.problem.upper[:, None], q)
+        span = (upper - lower).max(axis=1)  # (n,)
+        self.kinds = [
+            # sign, basis, t coefficient (n,), b (n, N), scale of the row (n,)
+            (1.0, m.b1, -m.vu, -d1, m.vu * t_k),
+            (-1.0, m.b1, m.vl, d1, -m.vl * t_k),
+            (1.0, m.b2, -2.0 * m.au * t_k, -d2 - (m.au * t_k**2)[:, None], m.au * t_k**2),
+            (-1.0, m.b2, 2.0 * m.al * t_k, d2 + (m.al * t_k**2)[:, None], -m.al * t_k**2),
+            (1.0, m.b0, np.zeros(n), upper - q, span),
+            (-1.0, m.b0, np.zeros(n), q - lower, span),
+        ]
+        self.t_k = t_k
+        band = m.settings.screen
+        # Rows in from the start: those within ``band`` of their limit; the rest join when the
+        # model's solution violates them (constraint generation).
+        # Rows in from the start: the local maxima along the path of each row kind and joint
+        # within ``band`` of their limit (a row's neighbours follow it: the trajectory is a
+        # polynomial), and the rows the last subproblem's solution held active (``working``).
+        slack = [b - a_t[:, None] * t_k for _, _, a_t, b, _ in self.kinds]
+        keep = m.candidates
+        self.rows = [
+            (sl <= band * scale[:, None]) & _local_min(sl) & keep
+            for sl, (_, _, _, _, scale) in zip(slack, self.kinds, strict=True)
+        ]
+        self.level = np.full(m.problem.n_points, 1.0 - margin)
+        self.cos_level = np.ones(m.problem.n_points)  # no orientation task: never used
+        gap = self.level - at.error / m.eps  # >= 0 inside the cone's level
+        self.cones = (gap <= band) & _local_min(gap) & keep
+        self.angles = None
+        if m.problem.normals is not None:
+            self.cos_level = np.full(
+                m.problem.n_points, math.cos((1.0 - margin) * m.angle_tolerance)
+            )
+            gap_a = (at.cosines() - self.cos_level) / m.cos_scale
+            self.angles = (gap_a <= band) & _local_min(gap_a) & keep
+        if working is not None:
+            for mask, old in zip(self.rows, working.rows, strict=True):
+                mask |= old
+            self.cones |= working.cones
+            if self.angles is not None and working.angles is not None:
+                self.angles |= working.angles
+
+    # --- assembly -----------------------------------------------------------------------------
+
+    def _build(self) -> _Matrices:
+        """The subproblem's arrays: the linear rows (bounds included) and the error cones."""
+        m, n, d = self.model, self.model.n, self.model.d
+        nt = self.n_theta
+        col_t = nt
+        elastic = self.penalty is not None
+        cone_idx = np.flatnonzero(self.cones)
+        angle_idx = np.flatnonzero(self.angles) if self.angles is not None else np.zeros(0, int)
+        col_se = nt + 1
+        col_sa = col_se + (len(cone_idx) if elastic else 0)
+        nx = col_sa + (len(angle_idx) if elastic else 0)
+        rows = _Rows()
+        ar = np.arange(d)
+        for (sign, basis, a_t, b, _), mask in zip(self.kinds, self.rows, strict=True):
+            joints, points = np.nonzero(mask)
+            if not len(joints):
+                continue
+            idx = rows.add(b[joints, points])
+            rows.put(
+                np.repeat(idx, d),
+                (joints[:, None] * d + ar).ravel(),
+                (sign * basis[points]).ravel(),
+            )
+            if np.any(a_t != 0):
+                rows.put(idx, np.full(len(idx), col_t), a_t[joints])
+        # Angle rows: -g_i . dq_i (- scale s_a) <= n.a - cos_level.
+        if len(angle_idx):
+            g = self.at.axis_jac()[angle_idx]  # (P, n)
+            idx = rows.add(self.at.cosines()[angle_idx] - self.cos_level[angle_idx])
+            vals = -(g[:, :, None] * m.b0[angle_idx][:, None, :])  # (P, n, d)
+            rows.put(np.repeat(idx, n * d), np.tile(np.arange(nt), len(idx)), vals.ravel())
+            if elastic:
+                rows.put(idx, col_sa + np.arange(len(idx)), np.full(len(idx), -m.cos_scale))
+        jb = self.at.jac()[:, :, cone_idx].transpose(2, 0, 1)  # (P, task, n)
+        residual = self.at.residual[:, cone_idx].T / m.eps  # (P, task)
+        level = self.level[cone_idx]
+        # Bounds as rows: the trust box on dc, t >= t_k / 2 (the tangent stays positive),
+        # slacks >= 0.
+        idx = rows.add(np.full(2 * nt, self.radius))
+        rows.put(idx, np.concatenate([np.arange(nt), np.arange(nt)]), np.repeat([1.0, -1.0], nt))
+        idx = rows.add(np.concatenate([[-0.5 * self.t_k], np.zeros(nx - nt - 1)]))
+        rows.put(idx, np.arange(nt, nx), -np.ones(nx - nt))
+        n_linear = rows.n
+        cost = np.zeros(nx)
+        cost[col_t] = 1.0
+        if elastic:
+            cost[col_se:] = self.penalty
+        k = len(cone_idx)
+        task = jb.shape[1]
+        size = 1 + task
+        if k:
+            # (level (+ s_e), residual + J dq / eps) in the second-order cone, per point.
+            body = -(jb[:, :, :, None] * m.b0[cone_idx][:, None, None, :]) / m.eps
+            head = rows.add(np.column_stack([level, residual]).ravel())[::size]
+            if elastic:
+                rows.put(head, col_se + np.arange(k), -np.ones(k))
+            rows_body = (head[:, None] + 1 + np.arange(task)[None, :]).ravel()
+            rows.put(np.repeat(rows_body, n * d), np.tile(np.arange(nt), k * task), body.ravel())
+        return _Matrices(rows.matrix(nx), np.concatenate(rows.rhs), cost, n_linear, (size, k))
+
+    def linearised(self, dc: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The model's error (N,) in metres and tool-axis cosines (N,) after the step ``dc``."""
+        dq = dc @ self.model.b0.T  # (n, N)
+        lin = self.at.residual + np.einsum("tjn,jn->tn", self.at.jac(), dq)
+        cos = None
+        if self.at.axis_jacobian is not None:
+            cos = self.at.cos + np.einsum("nj,jn->n", self.at.axis_jacobian, dq)
+        return np.sqrt((lin**2).sum(axis=0)), cos
+
+    def _violated(self, dc: np.ndarray, t: float) -> int:
+        """Adds the rows and cones that the model's solution ``(dc, t)`` violates; their count."""
+        m = self.model
+        added = 0
+        tol = 1e-9
+        for (sign, basis, a_t, b, scale), mask in zip(self.kinds, self.rows, strict=True):
+            value = sign * (dc @ basis.T) + a_t[:, None] * t  # (n, N)
+            bad = (value > b + tol * scale[:, None]) & ~mask & m.candidates
+            added += int(bad.sum())
+            mask |= bad
+        error, cos = self.linearised(dc)
+        bad = (error / m.eps > self.level + tol) & ~self.cones & m.candidates
+        added += int(bad.sum())
+        self.cones |= bad
+        if self.angles is not None and cos is not None:
+            bad = (cos < self.cos_level - tol) & ~self.angles & m.candidates
+            added += int(bad.sum())
+            self.angles |= bad
+        return added
+
+    def solve(self) -> tuple[np.ndarray | None, float, int, int]:
+        """``(dc, model value, status, rows)``: the model's step, or None when it failed."""
+        m = self.model
+        rows = 0
+        rounds = m.settings.generation_rounds
+        for k in range(rounds + 1):
+            mats = self._build()
+            rows += mats.rows
+            try:
+                x, status = _clarabel(mats, m.settings.solver_options)
+            except Exception as exc:  # a failing conic solve: the iterate is kept
+                logger.info("scp: the %s solve raised %s", m.settings.solver, exc)
+                return None, math.inf, STATUS_FAILED, rows
+            if x is None:
+                return None, math.inf, status, rows
+            dc = x[: self.n_theta].reshape(m.n, m.d)
+            t = float(x[self.n_theta])
+            # The last round's solution is kept even if it violates rows left out: the step is
+            # judged on the true trajectory, and those rows join the next subproblem.
+            if self._violated(dc, t) == 0 or k == rounds:
+                self.t = t
+                self.working = self._active(dc, t)
+                return dc, float(mats.cost @ x), status, rows
+        raise AssertionError("unreachable")
+
+    def learn(self, trial: _Point) -> None:
+        """Adds to the working set the rows at any path point (not only the subproblem's) that
+        the step's true trajectory ``trial`` violates at the model's ``t``: what made the model
+        optimistic between its points."""
+        m, t, tk = self.model, self.t, self.t_k
+        c = trial.c
+        d1, d2, q = c @ m.b1.T, c @ m.b2.T, c @ m.b0.T
+        tangent = 2.0 * tk * t - tk**2
+        q0 = self.at.c @ m.b0.T
+        # Excess of each row over the model's bound; its local maxima along the path join.
+        excess = [
+            d1 - m.vu[:, None] * t,
+            m.vl[:, None] * t - d1,
+            d2 - m.au[:, None] * tangent,
+            m.al[:, None] * tangent - d2,
+            q - np.maximum(m.problem.upper[:, None], q0),
+            np.minimum(m.problem.lower[:, None], q0) - q,
+        ]
+        work = self.working
+        for mask, ex in zip(work.rows, excess, strict=True):
+            mask |= (ex > 0) & _local_min(-ex)
+        gap = trial.error / m.eps - self.level
+        work.cones |= (gap > 0) & _local_min(-gap)
+        if work.angles is not None and trial.cos is not None:
+            gap_a = self.cos_level - trial.cos
+            work.angles |= (gap_a > 0) & _local_min(-gap_a)
+
+    def _active(self, dc: np.ndarray, t: float) -> _WorkingSet:
+        """The rows, cones and angle rows that the model's solution holds (nearly) active."""
+        m, tol = self.model, 1e-6
+        rows = []
+        for (sign, basis, a_t, b, scale), mask in zip(self.kinds, self.rows, strict=True):
+            value = sign * (dc @ basis.T) + a_t[:, None] * t
+            rows.append(mask & (value >= b - tol * scale[:, None]))
+        error, cos = self.linearised(dc)
+        cones = self.cones & (error / m.eps >= self.level - tol)
+        angles = None
+        if cos is not None and self.angles is not None:
+            angles = self.angles & (cos <= self.cos_level + tol * m.cos_scale)
+        return _WorkingSet(rows, cones, angles)
+
+
+@dataclass
+class _WorkingSet:
+    """Masks of the rows a subproblem's solution held active, carried to the next subproblem."""
+
+    rows: list[np.ndarray]
+    cones: np.ndarray
+    angles: np.ndarray | None
+
+
+def _local_min(values: np.ndarray) -> np.ndarray:
+    """Where ``values`` (..., N) is a local minimum along its last axis (ends included)."""
+    out = np.ones(values.shape, dtype=bool)
+    out[..., 1:] &= values[..., 1:] <= values[..., :-1]
+    out[..., :-1] &= values[..., :-1] <= values[..., 1:]
+    return out
+
+
+class _Rows:
+    """Sparse rows collected block by block (COO triplets and right-hand sides)."""
+
+    def __init__(self) -> None:
+        self.r: list[Any] = []
+        self.c: list[Any] = []
+        self.v: list[Any] = []
+        self.rhs: list[Any] = []
+        self.n = 0
+
+    def add(self, rhs: np.ndarray) -> np.ndarray:
+        """Reserve ``len(rhs)`` rows; their indices."""
+        idx = self.n + np.arange(len(rhs))
+        self.rhs.append(np.asarray(rhs, dtype=float))
+        self.n += len(rhs)
+        return idx
+
+    def put(self, rows: Any, cols: Any, values: Any) -> None:
+        self.r.append(np.asarray(rows))
+        self.c.append(np.asarray(cols))
+        self.v.append(np.asarray(values, dtype=float))
+
+    def matrix(self, n_cols: int) -> sp.csc_matrix:
+        if not self.v:
+            return sp.csc_matrix((self.n, n_cols))
+        return sp.csc_matrix(
+            (np.concatenate(self.v), (np.concatenate(self.r), np.concatenate(self.c))),
+            shape=(self.n, n_cols),
+        )
+
+
+@dataclass
+class _Matrices:
+    """``min cost . x`` s.t. ``b - a x`` in the cones: the first ``n_linear`` rows nonnegative,
+    then ``cones = (size, count)`` second-order cones of dimension ``size``."""
+
+    a: sp.csc_matrix
+    b: np.ndarray
+    cost: np.ndarray
+    n_linear: int
+    cones: tuple[int, int]
+
+    @property
+    def rows(self) -> int:
+        return int(self.a.shape[0])
+
+
+def _clarabel(mats: _Matrices, options: Mapping[str, Any]) -> tuple[np.ndarray | None, int]:
+    import clarabel
+
+    nx = len(mats.cost)
+    size, count = mats.cones
+    cones = [clarabel.NonnegativeConeT(mats.n_linear)]
+    cones += [clarabel.SecondOrderConeT(size)] * count
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    for key, value in options.items():
+        setattr(settings, key, value)
+    zero = sp.csc_matrix((nx, nx))
+    solution = clarabel.DefaultSolver(zero, mats.cost, mats.a, mats.b, cones, settings).solve()
+    name = str(solution.status)
+    if name.endswith("AlmostSolved"):
+        return np.asarray(solution.x), STATUS_INACCURATE
+    if name.endswith("Solved"):
+        return np.asarray(solution.x), STATUS_SOLVED
+    logger.info("scp: clarabel status %s", name)
+    return None, STATUS_FAILED
+
+
+HISTORY_KEYS = (
+    "duration",
+    "max_error",
+    "max_angle_error",
+    "trust_radius",
+    "margin",
+    "penalty",
+    "model_improvement",
+    "true_improvement",
+    "linearisation_error",
+    "accepted",
+    "status",
+    "rows",
+)
+
+
+class _Run:
+    """The state of one SCP solve: the iterate, the trust region, the margin stage, the penalty.
+
+    While the iterate misses a tolerance the subproblems are elastic and a step is judged by the
+    l1 merit ``t_f + mu * excess`` (ratio test). Once it meets them the subproblems are hard
+    and a step is taken when its true trajectory still meets them and is faster (the model's
+    ``t`` is exact for the velocity rows and conservative for the acceleration rows, so the true
+    ``t_f`` is never above the model's); a hard subproblem without a solution (points above the
+    stage's level that the box cannot bring back) is solved again elastic.
+    """
+
+    def __init__(self, model: _Model, current: _Point) -> None:
+        self.model = model
+        self.settings = model.settings
+        self.current = current
+        self.best = current if current.feasible else None
+        self.radius = self.settings.trust_radius
+        self.stage = 0
+        self.penalty = self.settings.penalty
+        self.raises = 0
+        self.evaluations = 1
+        self.finished = False
+        self.history: dict[str, list[float]] = {key: [] for key in HISTORY_KEYS}
+        self.working: _WorkingSet | None = None
+
+    @property
+    def margin(self) -> float:
+        return self.settings.margins[self.stage]
+
+    def merit(self, point: _Point) -> float:
+        return point.duration + self.penalty * self.model.excess(point, self.margin)
+
+    def _judge(
+        self, trial: _Point, before: float, model_gain: float, elastic: bool
+    ) -> tuple[bool, float]:
+        """(accepted, true gain) of a step to ``trial``."""
+        true_gain = before - (self.merit(trial) if elastic else trial.duration)
+        if elastic and not self.current.feasible:
+            return true_gain >= self.settings.accept_ratio * model_gain, true_gain
+        return trial.feasible and true_gain > 0, true_gain  # a feasible iterate stays feasible
+
+    def step(self) -> dict[str, float]:
+        """Solve one subproblem, judge its step, update the state; the history entry."""
+        st, current = self.settings, self.current
+        elastic = not current.feasible
+        sub = _Subproblem(
+            self.model,
+            current,
+            self.radius,
+            self.penalty if elastic else None,
+            self.margin,
+            self.working,
+        )
+        dc, model_value, status, rows = sub.solve()
+        if dc is None and not elastic:
+            elastic = True
+            sub = _Subproblem(
+                self.model, current, self.radius, self.penalty, self.margin, self.working
+            )
+            dc, model_value, status, more = sub.solve()
+            rows += more
+        if dc is not None:
+            self.working = sub.working
+        before = self.merit(current) if elastic else current.duration
+        model_gain = before - model_value
+        true_gain = lin = math.nan
+        accepted = False
+        if dc is None:
+            self.radius *= st.shrink
+        elif model_gain > st.min_improvement * before:
+            trial = self.model.point(current.c + dc)
+            self.evaluations += 1
+            lin = _linearisation_error(self.model, sub, dc, trial)
+            accepted, true_gain = self._judge(trial, before, model_gain, elastic)
+            if not accepted:
+                sub.learn(trial)
+            for _ in range(st.corrections if not accepted else 0):
+                # Second-order correction: the same model with the residuals shifted by what
+                # the step's true trajectory showed, solved again from the same iterate.
+                sub = _Subproblem(
+                    self.model,
+                    _shifted(current, sub, dc, trial),
+                    self.radius,
+                    self.penalty if elastic else None,
+                    self.margin,
+                    self.working,
+                )
+                dc2, _, status2, more = sub.solve()
+                rows += more
+                status = max(status, status2)
+                if dc2 is None:
+                    break
+                dc, trial = dc2, self.model.point(current.c + dc2)
+                self.evaluations += 1
+                accepted, true_gain = self._judge(trial, before, model_gain, elastic)
+                if not accepted:
+                    sub.learn(trial)
+                self.working = sub.working
+            if accepted:
+                self.radius = min(self.radius * st.expand, st.max_trust_radius)
+                self.current = self.model.point(trial.c, jacobians=True)
+                if self.current.feasible and (
+                    self.best is None or self.current.duration < self.best.duration
+                ):
+                    self.best = self.current
+            else:
+                self.radius *= st.shrink
+        converged = (dc is not None and model_gain <= st.min_improvement * before) or (
+            self.radius < st.min_trust_radius
+        )
+        entry = {
+            "duration": self.current.duration,
+            "max_error": float(self.current.error.max()),
+            "max_angle_error": _max_angle(self.current),
+            "trust_radius": self.radius,
+            "margin": self.margin,
+            "penalty": self.penalty,
+            "model_improvement": model_gain,
+            "true_improvement": true_gain,
+            "linearisation_error": lin,
+            "accepted": float(accepted),
+            "status": float(status),
+            "rows": float(rows),
+        }
+        for key, value in entry.items():
+            self.history[key].append(value)
+        if converged:
+            if not self.current.feasible and self.raises < st.max_penalty_increases:
+                self.raises += 1
+                self.penalty *= st.penalty_growth
+                self.radius = max(self.radius, st.trust_radius)
+            elif self.current.feasible and self.stage + 1 < len(st.margins):
+                self.stage += 1
+                self.radius = max(self.radius, 0.1 * st.trust_radius)
+            else:
+                self.finished = True
+        return entry
+
+
+def solve_scp(
+    problem: MinTimeProblem,
+    theta0: np.ndarray,
+    settings: SCPSettings | None = None,
+    callback: Any = None,
+) -> MBDResult:
+    """Minimise ``t_f`` s.t. the tolerances and the joint limits by sequential convex programming.
+
+    Args:
+        problem: The problem (any URDF pair, 2D or 3D path, with or without an orientation task).
+        theta0: Initial coefficients, shape (n_joints, n_coeffs); feasible or not.
+        settings: Solver settings (default :class:`SCPSettings`).
+        callback: Called after every subproblem with the iteration index and the history entry.
+
+    Returns:
+        The re-verified result (the shared result type of every method), ``history`` with one
+        entry per subproblem: ``duration``, ``max_error``, ``max_angle_error`` of the iterate,
+        ``trust_radius``, ``penalty``, ``merit``, ``model_improvement``, ``true_improvement``,
+        ``accepted`` (1/0), ``status`` (:data:`STATUS_SOLVED`, ...), ``rows`` of the subproblem.
+    """
+    settings = settings or SCPSettings()
+    theta0 = np.asarray(problem._check_theta(theta0), dtype=float)
+    if theta0.ndim != 2:
+        raise InputError(f"theta0 must have shape {problem.theta_shape}, got {theta0.shape}")
+    start = time.perf_counter()
+    model = _Model(problem, settings)
+    run = _Run(model, model.point(theta0 @ model.to_control.T, jacobians=True))
+    for k in range(settings.iterations):
+        entry = run.step()
+        if callback is not None:
+            callback(k, entry)
+        if run.finished:
+            break
+    current, best = run.current, run.best
+    candidates = [("initial", theta0), ("iterate", model.theta(current.c))]
+    if best is not None:
+        candidates.append(("best feasible iterate", model.theta(best.c)))
+    source, theta, ver = _select(problem, candidates)
+    return MBDResult.verified(
+        problem,
+        theta,
+        theta0,
+        source,
+        time.perf_counter() - start,
+        run.evaluations,
+        {key: np.asarray(values, dtype=float) for key, values in run.history.items()},
+        settings,
+        verification=ver,
+    )
+
+
+def solve_scp_batch(
+    problem: MinTimeProblem, theta0: np.ndarray, settings: SCPSettings | None = None
+) -> list[MBDResult]:
+    """:func:`solve_scp` for every start of ``theta0`` (n_starts, n_joints, n_coeffs), on a pool
+    of ``REDUNDANT_MBD_THREADS`` threads (default: the CPU count): the conic solves and NumPy
+    release the GIL, and each start's arithmetic is the same as alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from ..fast import THREADS
+
+    theta0 = np.asarray(theta0, dtype=float)
+    if theta0.ndim != 3:
+        raise InputError(
+            f"theta0 must have shape (n_starts, n_joints, n_coeffs), got {theta0.shape}"
+        )
+    workers = max(1, min(THREADS, len(theta0)))
+    if workers == 1:
+        return [solve_scp(problem, t0, settings) for t0 in theta0]
+    with ThreadPoolExecutor(workers) as pool:
+        return list(pool.map(lambda t0: solve_scp(problem, t0, settings), theta0))
+
+
+def _linearisation_error(model: _Model, sub: _Subproblem, dc: np.ndarray, trial: _Point) -> float:
+    """Largest difference between the model's and the true errors (and angle cosines) of a
+    step, in units of the tolerances."""
+    error, cos = sub.linearised(dc)
+    lin = float(np.abs(trial.error - error).max()) / model.eps
+    if cos is not None and trial.cos is not None:
+        lin = max(lin, float(np.abs(trial.cos - cos).max()) / model.cos_scale)
+    return lin
+
+
+def _shifted(current: _Point, sub: _Subproblem, dc: np.ndarray, trial: _Point) -> _Point:
+    """``current`` with its residuals (and cosines) shifted so that the model, at the step
+    ``dc``, predicts the trial's true values: ``r + J dq -> r_trial + J (dq' - dq)``."""
+    dq = dc @ sub.model.b0.T
+    residual = trial.residual - np.einsum("tjn,jn->tn", current.jac(), dq)
+    cos = None
+    if trial.cos is not None and current.axis_jacobian is not None:
+        cos = trial.cos - np.einsum("nj,jn->n", current.axis_jacobian, dq)
+    return replace(current, residual=residual, error=np.sqrt((residual**2).sum(axis=0)), cos=cos)
+
+
+def _max_angle(point: _Point) -> float:
+    if point.cos is None:
+        return 0.0
+    return float(np.arccos(np.clip(point.cos, -1.0, 1.0)).max())

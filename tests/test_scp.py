@@ -1,0 +1,268 @@
+"""The SCP solver: its subproblem's rows against the library's own evaluators and finite
+differences, its guarantees (never worse than a feasible theta0, feasible from an infeasible one,
+deterministic), a failing conic solve, and its settings' validation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from conftest import (
+    THETA_ATOL,
+    THETA_RTOL,
+    assert_reverified,
+    make_orientation_problem,
+)
+from redundant_mbd import InputError
+from redundant_mbd.solvers import SCPSettings, solve_scp
+from redundant_mbd.solvers import scp as scp_module
+
+pytest.importorskip(
+    "clarabel", reason="needs clarabel (a required dependency): pip install clarabel"
+)
+
+SHORT = SCPSettings(iterations=25)
+
+
+def _subproblem(problem, theta, radius=0.01, margin=0.05, penalty=None):
+    """A subproblem at ``theta`` holding every row and cone (no screening)."""
+    model = scp_module._Model(problem, SCPSettings(screen=0.999999, stride=1))
+    point = model.point(theta @ model.to_control.T, jacobians=True)
+    sub = scp_module._Subproblem(model, point, radius, penalty, margin)
+    for mask in sub.rows:
+        mask[:] = True
+    sub.cones[:] = True
+    if sub.angles is not None:
+        sub.angles[:] = True
+    return model, point, sub
+
+
+def _rows_at(sub, mats, dc, t):
+    """``b - A x`` (the cone's slack) at the step ``dc`` and time ``t`` (slacks 0)."""
+    x = np.zeros(mats.a.shape[1])
+    x[: dc.size] = dc.ravel()
+    x[dc.size] = t
+    return mats.b - mats.a @ x
+
+
+def test_linear_rows_match_the_problem(problem, guesses, rng):
+    """Velocity, acceleration (with the tangent of t^2) and position rows at a step, against the
+    problem's own joint derivatives of the stepped trajectory."""
+    theta = guesses[0].theta0
+    model, point, sub = _subproblem(problem, theta)
+    mats = sub._build()
+    dc = rng.uniform(-0.01, 0.01, size=(model.n, model.d))
+    t = 1.1 * point.duration
+    slack = _rows_at(sub, mats, dc, t)
+    theta_new = (point.c + dc) @ model.to_theta.T
+    d1 = theta_new @ problem.p1.T  # (n, N), the problem's own derivatives
+    d2 = theta_new @ problem.p2.T
+    q = problem.joint_positions(theta_new)
+    tk = point.duration
+    tangent = 2 * tk * t - tk**2
+    n, big_n = d1.shape
+    expected = [
+        problem.velocity_upper[:, None] * t - d1,
+        d1 - problem.velocity_lower[:, None] * t,
+        problem.acceleration_upper[:, None] * tangent - d2,
+        d2 - problem.acceleration_lower[:, None] * tangent,
+        problem.upper[:, None] - q,
+        q - problem.lower[:, None],
+    ]
+    # Rows are kind by kind, joint-major (np.nonzero order), every (joint, point) present.
+    for k, want in enumerate(expected):
+        got = slack[k * n * big_n : (k + 1) * n * big_n].reshape(n, big_n)
+        scale = np.abs(want).max()
+        np.testing.assert_allclose(got, want, rtol=0, atol=THETA_RTOL * scale + THETA_ATOL)
+
+
+def test_error_cones_match_the_chain_and_finite_differences(problem, guesses, rng):
+    """The cone of each point holds ``(level, (k(q) - chi + J dq) / eps)``: ``k(q) - chi`` from the
+    problem's relative positions, ``J dq`` against a central difference of them along the step."""
+    theta = guesses[1].theta0
+    model, point, sub = _subproblem(problem, theta, margin=0.05)
+    mats = sub._build()
+    size, count = mats.cones
+    assert count == problem.n_points and size == 1 + problem.task_dim
+    dc = rng.normal(scale=1e-3, size=(model.n, model.d))
+    cone = _rows_at(sub, mats, dc, point.duration)[mats.n_linear :].reshape(count, size)
+    np.testing.assert_allclose(cone[:, 0], 0.95)
+    h = 1e-6
+    rel = [
+        problem.relative_positions((point.c + s * dc) @ model.to_theta.T)
+        for s in (-h / np.abs(dc).max(), h / np.abs(dc).max())
+    ]
+    directional = (rel[1] - rel[0]) / (2 * h / np.abs(dc).max())
+    residual = problem.relative_positions(theta) - problem.desired
+    expected = (residual + directional) / problem.tolerance
+    # The directional derivative by differences is exact to O(h^2 |k'''|) ~ 1e-12 m.
+    np.testing.assert_allclose(cone[:, 1:], expected, rtol=0, atol=1e-6)
+
+
+def test_angle_rows_match_finite_differences(spatial_urdf, rng):
+    problem, theta_true = make_orientation_problem(spatial_urdf, tol=0.2)
+    theta = theta_true + rng.normal(scale=0.01, size=theta_true.shape)
+    model, point, sub = _subproblem(problem, theta, margin=0.0)
+    mats = sub._build()
+    dc = rng.normal(scale=1e-4, size=(model.n, model.d))
+    slack = _rows_at(sub, mats, dc, point.duration)
+    n_kinds = 6 * model.n * problem.n_points
+    angle_slack = slack[n_kinds : n_kinds + problem.n_points]
+    # n . a after the step, to first order, from central differences of the problem's angles.
+    cos = [np.cos(problem.angle_errors((point.c + s * dc) @ model.to_theta.T)) for s in (-1.0, 1.0)]
+    first_order = np.cos(problem.angle_errors(theta)) + 0.5 * (cos[1] - cos[0])
+    np.testing.assert_allclose(
+        angle_slack, first_order - np.cos(problem.angle_tolerance), rtol=0, atol=1e-9
+    )
+
+
+def test_relative_axis_jacobian_matches_finite_differences(spatial_urdf, rng):
+    from conftest import make_spatial_dual
+
+    dual = make_spatial_dual(spatial_urdf)
+    q = rng.uniform(dual.lower, dual.upper, size=(20, dual.n_joints)).T.copy()
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    a, da = dual.chain.relative_axis_jacobian_cm(q, axis)
+    np.testing.assert_allclose(a, dual.chain.relative_axis_cm(q, axis), atol=1e-15)
+    h = 1e-6
+    for j in range(dual.n_joints):
+        step = np.zeros_like(q)
+        step[j] = h
+        fd = (
+            dual.chain.relative_axis_cm(q + step, axis)
+            - dual.chain.relative_axis_cm(q - step, axis)
+        ) / (2 * h)
+        # Central differences of unit vectors: truncation O(h^2) ~ 1e-12, rounding eps/h ~ 1e-10.
+        np.testing.assert_allclose(da[:, j], fd, atol=1e-8)
+
+
+def test_feasible_theta0_is_never_returned_worse(problem, guesses):
+    for guess in guesses[:2]:
+        result = solve_scp(problem, guess.theta0, SHORT)
+        assert_reverified(result, problem)
+        assert result.feasible and result.duration < guess.duration
+        assert len(result.history["duration"]) <= SHORT.iterations
+        assert np.all(
+            np.diff(result.history["duration"]) <= 1e-12
+        )  # feasible iterates only improve
+
+
+def test_same_input_same_result(problem, guesses):
+    a = solve_scp(problem, guesses[0].theta0, SCPSettings(iterations=8))
+    b = solve_scp(problem, guesses[0].theta0, SCPSettings(iterations=8))
+    np.testing.assert_array_equal(a.theta, b.theta)
+    assert a.source == b.source
+
+
+def _reachable_orientation_problem(urdf, angle_tolerance):
+    """A 3D path with normals traced by a trajectory within the joint limits (so the problem is
+    feasible), and that trajectory."""
+    from conftest import make_spatial_dual
+    from redundant_mbd import BernsteinBasis, CartesianPath, MinTimeProblem, MonomialBasis
+
+    dual = make_spatial_dual(urdf)
+    change = BernsteinBasis(9).change_to(MonomialBasis(9))
+    rng = np.random.default_rng(3)
+    mid = 0.5 * (dual.lower + dual.upper)
+    control = mid[:, None] + np.cumsum(rng.normal(scale=0.02, size=(dual.n_joints, 10)), 1)
+    theta = control @ change.T
+    q = (theta @ MonomialBasis(9).evaluate(np.linspace(0, 1, 40)).T).T
+    normals = np.array([dual.relative_placement(qi).rotation[:, 2] for qi in q])
+    path = CartesianPath(dual.chain.relative_position(q), normals=normals)
+    problem = MinTimeProblem(dual, path, 0.01, tool_axis="z", angle_tolerance=angle_tolerance)
+    assert problem.verify(theta).feasible
+    return problem, theta, change
+
+
+def test_infeasible_theta0_reaches_both_tolerances(spatial_urdf, rng):
+    """From a start that misses both the position and the angle tolerance."""
+    problem, theta_true, change = _reachable_orientation_problem(spatial_urdf, 0.02)
+    theta0 = theta_true + rng.normal(scale=0.03, size=theta_true.shape) @ change.T
+    start = problem.verify(theta0)
+    assert start.max_error > problem.tolerance and start.max_angle_error > problem.angle_tolerance
+    result = solve_scp(problem, theta0, SCPSettings(iterations=150))
+    assert_reverified(result, problem)
+    assert result.feasible
+    assert result.verification.max_angle_error <= problem.angle_tolerance
+
+
+def test_a_failing_conic_solve_keeps_the_iterate(problem, guesses, monkeypatch):
+    def broken(mats, options):
+        raise RuntimeError("forced failure")
+
+    monkeypatch.setattr(scp_module, "_clarabel", broken)
+    guess = guesses[0]
+    result = solve_scp(problem, guess.theta0, SCPSettings(iterations=5))
+    assert_reverified(result, problem)
+    # Nothing moved: theta0 itself (or its round trip through the control points) comes back.
+    np.testing.assert_allclose(
+        problem.joint_positions(result.theta),
+        problem.joint_positions(guess.theta0),
+        atol=THETA_ATOL,
+    )
+    assert np.all(result.history["status"] == scp_module.STATUS_FAILED)
+    assert np.all(result.history["accepted"] == 0)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("trust_radius", 0.0, "must be a number > 0"),
+        ("trust_radius", 1.0, "must lie in [min_trust_radius, max_trust_radius]"),
+        ("accept_ratio", 1.5, "must be in (0, 1)"),
+        ("penalty", -1.0, "must be a number > 0"),
+        ("penalty_growth", 1.0, "must be a number > 1"),
+        ("margins", (0.01, 0.05), "decreasing"),
+        ("solver", "gurobi", "must be one of ['clarabel']"),
+        ("iterations", 0, "must be an integer > 0"),
+        ("stride", 2.5, "must be an integer > 0"),
+    ],
+)
+def test_bad_settings_name_the_key(key, value, message):
+    with pytest.raises(
+        InputError,
+        match=rf"SCP setting {key}=.*{message}".replace("[", r"\[")
+        .replace("(", r"\(")
+        .replace(")", r"\)"),
+    ):
+        SCPSettings(**{key: value})
+
+
+def test_settings_round_trip_as_a_dict():
+    settings = SCPSettings(margins=[0.1, 0.01], solver_options={"max_iter": 50})
+    assert settings.margins == (0.1, 0.01)
+    assert SCPSettings(**settings.to_dict()) == dataclasses.replace(settings)
+
+
+def test_scene_solver_scp_table_reaches_the_cli(tmp_path):
+    """``[solver.scp]`` keys become the default method's settings, and the result records them."""
+    import json
+
+    from conftest import FANBLADE, PLANAR_URDF
+    from redundant_mbd import Scene
+    from redundant_mbd.cli import main
+
+    text = (
+        FANBLADE.read_text()
+        .replace('"planar_3r.urdf"', f'"{PLANAR_URDF}"')
+        .replace(
+            '"../paths/fanblade_leading_edge.csv"',
+            f'"{FANBLADE.parents[1] / "paths" / "fanblade_leading_edge.csv"}"',
+        )
+        + "\n[solver.scp]\niterations = 7\nmargins = [0.1, 0.01]\n"
+        + "solver_options = { max_iter = 80 }\n"
+    )
+    scene_file = tmp_path / "scp.toml"
+    scene_file.write_text(text)
+    scene = Scene.load(scene_file)
+    assert scene.scp == SCPSettings(
+        iterations=7, margins=(0.1, 0.01), solver_options={"max_iter": 80}
+    )
+    out = tmp_path / "r.json"
+    assert main(["solve", str(scene_file), "--output", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["settings"]["iterations"] == 7 and doc["settings"]["margins"] == [0.1, 0.01]
+    assert doc["settings"]["solver_options"] == {"max_iter": 80}
+    assert len(doc["history"]["duration"]) <= 7
