@@ -1,12 +1,14 @@
 """Compare every method on the eight fan-blade starts and write a report.
 
-Methods (``redundant_mbd.baselines.solve``): ``mbd`` (defaults), ``mbd-fast`` (the --fast budget),
+Methods (``redundant_mbd.solvers.solve``): ``scp`` (sequential convex programming from theta0, the
+default), ``mbd-scp`` (MBD, then SCP from its answers), ``mbd`` (defaults), ``mbd-fast`` (the --fast budget),
 ``mbd-paper`` (Algorithm 1 as printed), ``bilevel`` (the predecessor's primal-dual method),
 ``ipopt`` (IPOPT on the full NLP, 500 iterations), ``cmaes`` (CMA-ES on MBD's objective and
 budget), ``mbd-polish`` (MBD, then IPOPT from its answer until it stops improving) and
 ``mbd-polish-bilevel`` (MBD, then bi-level steps). Every method starts from the same theta0 per
 start and every result is re-verified in float64 by the same code. Writes
-``benchmarks/results/fanblade.md``, ``fanblade.json`` and ``fanblade.png`` (with matplotlib).
+``benchmarks/results/fanblade.md``, ``fanblade.json``, ``fanblade.png`` (t_f against error) and
+``fanblade_time.png`` (time to quality), the plots with matplotlib.
 Run: ``python benchmarks/fanblade.py [--quick]`` (needs the ``baselines`` extra).
 """
 
@@ -31,6 +33,7 @@ from redundant_mbd.baselines import (
     solve,
 )
 from redundant_mbd.cli import FAST_PRESET
+from redundant_mbd.solvers import SCPSettings
 
 OUT = ROOT / "benchmarks" / "results"
 BASELINES = ("bilevel", "ipopt", "cmaes")
@@ -47,7 +50,10 @@ def plan(quick: bool) -> dict[str, tuple[str, MBDSettings | None, object]]:
     ipopt_iterations = 25 if quick else 500
     wall = 5.0 if quick else IpoptSettings().max_wall_time
     mbd = MBDSettings(steps=200 // k)
+    scp = SCPSettings(iterations=200 // k)
     return {
+        "scp": ("scp", None, scp),
+        "mbd-scp": ("mbd-scp", mbd, scp),
         "mbd": ("mbd", mbd, None),
         "mbd-fast": ("mbd", MBDSettings(**FAST_PRESET), None),
         "mbd-paper": ("mbd-paper", MBDSettings.paper(steps=200 // k), None),
@@ -287,6 +293,46 @@ def plot(report: dict, file: Path) -> bool:
     return True
 
 
+def plot_time(report: dict, file: Path) -> bool:
+    """Time to quality: the mean over the starts of each method's iterate t_f against the time
+    per start (log axis). The report keeps per-iteration t_f, not time stamps: each run's
+    iterations are spread evenly over its runtime (the plot says so)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    grid = np.logspace(-2, 3, 300)
+    for name, data in report["methods"].items():
+        curves = []
+        for run in data["runs"]:
+            hist = np.asarray(run["history_t_f"], dtype=float)
+            if not len(hist) or run["runtime_s"] <= 0:
+                continue
+            # theta0 until the first iteration, the best iterate so far, the answer at the end.
+            times = run["runtime_s"] * np.arange(1, len(hist) + 1) / len(hist)
+            hist = np.where(np.isfinite(hist), hist, np.inf)
+            best = np.minimum.accumulate(np.concatenate([[run["initial_t_f"]], hist]))
+            best[-1] = run["t_f"]
+            idx = np.searchsorted(times, grid, side="right")
+            curves.append(best[idx])
+        if curves:
+            ax.plot(grid, np.nanmean(np.array(curves), axis=0), label=name)
+    ax.set_xscale("log")
+    ax.set_xlabel("time per start (s; iterations spread evenly over each run's runtime)")
+    ax.set_ylabel("mean over starts: t_f of θ0, best iterate, answer (s)")
+    ax.set_title("Fan-blade: time to quality, every method (same θ0 per start)")
+    ax.legend(fontsize=8, loc="best")
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(file, dpi=120)
+    plt.close(fig)
+    return True
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="3 starts, a tenth of the budgets")
@@ -327,6 +373,7 @@ def main() -> None:
     text = markdown(report)
     (args.out / f"{stem}.md").write_text(text)
     plot(report, args.out / f"{stem}.png")
+    plot_time(report, args.out / f"{stem}_time.png")
     print(text)
 
 
