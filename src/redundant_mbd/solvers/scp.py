@@ -53,6 +53,12 @@ logger = logging.getLogger(__name__)
 #: Conic solvers the subproblems can be given to.
 CONIC_SOLVERS = ("clarabel",)
 
+#: What SCP's own feasibility test keeps from the tolerances, m (errors) or rad (angles): its
+#: arithmetic on control points and the float64 re-verification on monomial coefficients differ by
+#: far less (conditioning of the monomial basis, tests/conftest.py), so a step it takes is feasible
+#: in the re-verification too.
+FEASIBILITY_MARGIN = 1e-8
+
 #: ``history["status"]`` codes of each subproblem: solved, solved to reduced accuracy, failed
 #: (the iterate is kept and the trust region shrinks).
 STATUS_SOLVED, STATUS_INACCURATE, STATUS_FAILED = 0, 1, 2
@@ -229,11 +235,9 @@ class _Model:
         self.angle_tolerance = problem.angle_tolerance or 0.0
         if problem.angle_tolerance is not None:
             tol = problem.angle_tolerance
-            self.cos_real = math.cos(tol)
+            self.cos_real = math.cos(tol - FEASIBILITY_MARGIN)
             #: A cosine excess in units of the angle tolerance (d cos = sin(a) da near a = tol).
             self.cos_scale = tol * math.sin(tol)
-        # One block per kind of linear row: (sign, basis rows, t coefficient, right-hand side)
-        # with the acceleration blocks filled per iteration (they depend on t_k).
         self.vu, self.vl = problem.velocity_upper, problem.velocity_lower
         self.au, self.al = problem.acceleration_upper, problem.acceleration_lower
 
@@ -267,7 +271,7 @@ class _Model:
             rel = p.chain.relative_position_cm(q_cm)
         residual = rel[: p.task_dim] - p.desired.T
         error = np.sqrt((residual**2).sum(axis=0))
-        ok = float(error.max()) <= self.eps
+        ok = float(error.max()) <= self.eps - FEASIBILITY_MARGIN
         cos = axis_jac = None
         if p.normals is not None:
             if jacobians:
@@ -279,7 +283,7 @@ class _Model:
             ok = ok and float(cos.min()) >= self.cos_real
         below = (p.lower[:, None] - q).max()
         above = (q - p.upper[:, None]).max()
-        ok = ok and max(below, above) <= 0.0 and math.isfinite(duration)
+        ok = ok and max(below, above) <= -FEASIBILITY_MARGIN and math.isfinite(duration)
         return _Point(
             c=c,
             duration=duration,
@@ -296,8 +300,8 @@ class _Subproblem:
     """One convexified subproblem at an iterate: its rows, built on demand, and its solves.
 
     ``penalty`` None: the iterate is feasible, the error cones and angle rows are hard (at the
-    margin's level, or at the iterate's own value where that is above it) and the objective is
-    ``t``; otherwise they are elastic with the l1 penalty ``penalty``.
+    stage's level ``1 - margin``) and the objective is ``t``; otherwise they are elastic with the
+    l1 penalty ``penalty``.
     """
 
     def __init__(
@@ -331,8 +335,6 @@ class _Subproblem:
         ]
         self.t_k = t_k
         band = m.settings.screen
-        # Rows in from the start: those within ``band`` of their limit; the rest join when the
-        # model's solution violates them (constraint generation).
         # Rows in from the start: the local maxima along the path of each row kind and joint
         # within ``band`` of their limit (a row's neighbours follow it: the trajectory is a
         # polynomial), and the rows the last subproblem's solution held active (``working``).
@@ -776,8 +778,10 @@ def solve_scp(
     Returns:
         The re-verified result (the shared result type of every method), ``history`` with one
         entry per subproblem: ``duration``, ``max_error``, ``max_angle_error`` of the iterate,
-        ``trust_radius``, ``penalty``, ``merit``, ``model_improvement``, ``true_improvement``,
-        ``accepted`` (1/0), ``status`` (:data:`STATUS_SOLVED`, ...), ``rows`` of the subproblem.
+        ``trust_radius``, ``margin``, ``penalty``, ``model_improvement``, ``true_improvement``,
+        ``linearisation_error`` (units of the tolerance), ``accepted`` (1/0), ``status``
+        (:data:`STATUS_SOLVED`, ...; the worst of the iteration's solves) and ``rows`` (summed
+        over the iteration's solves).
     """
     settings = settings or SCPSettings()
     theta0 = np.asarray(problem._check_theta(theta0), dtype=float)
