@@ -127,3 +127,21 @@ def test_feasible_checks_every_constraint(problem):
     np.testing.assert_array_equal(problem.feasible(ev), [True, False, False, False, True])
     # A margin tightens the tolerance (float32-scored samples).
     np.testing.assert_array_equal(problem.feasible(ev, margin=1e-5), [False] * 5)
+
+
+def test_best_verified_prefers_the_fastest_feasible_candidate(problem, guesses):
+    """The one candidate selection every solver returns through: feasible beats infeasible,
+    then the shorter t_f; with none feasible, the smaller error."""
+    fast_bad = guesses[0].theta0.copy()
+    fast_bad[3:] *= 0.5  # the tool arm moves half as far: quicker, and off the path
+    slow_ok, slower_ok = guesses[0].theta0, guesses[2].theta0
+    ver = {
+        name: problem.verify(t) for name, t in [("a", fast_bad), ("b", slow_ok), ("c", slower_ok)]
+    }
+    assert not ver["a"].feasible and ver["b"].feasible and ver["c"].feasible
+    assert ver["a"].duration < ver["b"].duration < ver["c"].duration
+    name, theta, v = problem.best_verified([("a", fast_bad), ("c", slower_ok), ("b", slow_ok)])
+    assert name == "b" and theta is slow_ok and v == ver["b"]
+    name, _, _ = problem.best_verified([("a", fast_bad), ("a2", fast_bad * 1.01)])
+    errors = {"a": ver["a"].max_error, "a2": problem.verify(fast_bad * 1.01).max_error}
+    assert name == min(errors, key=errors.get)

@@ -528,7 +528,7 @@ def solve_mbd_batch(
         candidates = [("iterate", final[k])]
         if settings.elitism:
             candidates += [("elite", best_theta[k]), ("initial", theta0[k])]
-        source, theta, ver = _select(problem, candidates)
+        source, theta, ver = problem.best_verified(candidates)
         if np.array_equal(theta, theta0[k]):
             source = "initial"
         logger.info(
@@ -576,15 +576,3 @@ def _groups(n_starts: int, overlap: bool) -> list[slice]:
 
 def _range(g: slice) -> range:
     return range(g.start, g.stop)
-
-
-def _select(
-    problem: MinTimeProblem, candidates: list[tuple[str, np.ndarray]]
-) -> tuple[str, np.ndarray, Verification]:
-    """Re-verify every candidate in float64 (NumPy reference); the fastest feasible one wins, or,
-    if none is feasible, the one with the smallest error."""
-    verified = [(name, theta, problem.verify(theta)) for name, theta in candidates]
-    feasible = [c for c in verified if c[2].feasible]
-    if feasible:
-        return min(feasible, key=lambda c: c[2].duration)
-    return min(verified, key=lambda c: c[2].max_error)

@@ -387,6 +387,20 @@ class MinTimeProblem:
             dense_max_error=self.dense_max_error(theta),
         )
 
+    def best_verified(
+        self, candidates: Sequence[tuple[str, np.ndarray]]
+    ) -> tuple[str, np.ndarray, Verification]:
+        """The candidate every solver returns: each ``(name, theta)`` re-verified in float64
+        (:meth:`verify`); the fastest feasible one wins or, if none is feasible, the one with the
+        smallest error. Returns ``(name, theta, verification)``."""
+        if not candidates:
+            raise InputError("best_verified needs at least one candidate")
+        verified = [(name, theta, self.verify(theta)) for name, theta in candidates]
+        feasible = [c for c in verified if c[2].feasible]
+        if feasible:
+            return min(feasible, key=lambda c: c[2].duration)
+        return min(verified, key=lambda c: c[2].max_error)
+
     def project(
         self,
         theta: np.ndarray,

@@ -26,7 +26,6 @@ from ..mbd import (
     FLOAT32_MARGIN,
     MBDResult,
     MBDSettings,
-    _select,
     sampling_map,
 )
 from ..problem import Evaluation, MinTimeProblem
@@ -168,8 +167,8 @@ def solve_cmaes(
         hist["best_duration"].append(float(np.sqrt(best_v)))
         hist["n_feasible"].append(float(feas.sum()))
     final, _ = candidates(np.asarray(es.result.xfavorite)[None])
-    source, theta, ver = _select(
-        problem, [("iterate", final[0]), ("elite", best_theta), ("initial", theta0)]
+    source, theta, ver = problem.best_verified(
+        [("iterate", final[0]), ("elite", best_theta), ("initial", theta0)]
     )
     if np.array_equal(theta, theta0):
         source = "initial"

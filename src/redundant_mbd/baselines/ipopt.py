@@ -32,7 +32,7 @@ from ..basis import BernsteinBasis
 from ..constants import POSITION_LIMIT_SLACK
 from ..exceptions import InputError
 from ..kinematics import SerialChain
-from ..mbd import MBDResult, _select
+from ..mbd import MBDResult
 from ..problem import MinTimeProblem
 from ._optional import require
 
@@ -309,7 +309,7 @@ def solve_ipopt(
             candidates.append(
                 ("best", iterates[int(np.argmin(np.where(ok, ev.speed_bound, np.inf)))])
             )
-    source, theta, ver = _select(problem, candidates)
+    source, theta, ver = problem.best_verified(candidates)
     its = stats.get("iterations", {})
     history = {
         "duration": np.sqrt(ev.speed_bound) if ev is not None else np.array([ver.duration]),

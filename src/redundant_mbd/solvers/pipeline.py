@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..mbd import MBDResult, MBDSettings, RngLike, _select, solve_mbd_batch
+from ..mbd import MBDResult, MBDSettings, RngLike, solve_mbd_batch
 from ..problem import MinTimeProblem
 from .scp import SCPSettings, solve_scp_batch
 
@@ -59,8 +59,8 @@ def solve_mbd_scp(
     share = (time.perf_counter() - began) / len(first)
     results = []
     for start, mbd, refined in zip(theta0, first, second, strict=True):
-        source, theta, ver = _select(
-            problem, [(f"mbd: {mbd.source}", mbd.theta), (f"scp: {refined.source}", refined.theta)]
+        source, theta, ver = problem.best_verified(
+            [(f"mbd: {mbd.source}", mbd.theta), (f"scp: {refined.source}", refined.theta)]
         )
         history = dict(refined.history)
         history.update({f"mbd_{key}": value for key, value in mbd.history.items()})

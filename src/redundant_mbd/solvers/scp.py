@@ -45,7 +45,7 @@ import scipy.sparse as sp
 
 from ..basis import BernsteinBasis
 from ..exceptions import InputError
-from ..mbd import MBDResult, _select
+from ..mbd import MBDResult
 from ..problem import MinTimeProblem
 
 logger = logging.getLogger(__name__)
@@ -800,7 +800,7 @@ def solve_scp(
     candidates = [("initial", theta0), ("iterate", model.theta(current.c))]
     if best is not None:
         candidates.append(("best feasible iterate", model.theta(best.c)))
-    source, theta, ver = _select(problem, candidates)
+    source, theta, ver = problem.best_verified(candidates)
     return MBDResult.verified(
         problem,
         theta,
