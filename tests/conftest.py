@@ -120,6 +120,30 @@ def make_orientation_problem(spatial_urdf, axis="z", tol=0.1):
     return MinTimeProblem(dual, path, 0.01, tool_axis=axis, angle_tolerance=tol), theta
 
 
+def fanblade_copy(
+    folder: Path, name: str = "scene.toml", replace: dict[str, str] | None = None, append: str = ""
+) -> Path:
+    """The fan-blade scene written to ``folder`` with absolute URDF and path files, each
+    ``replace`` key (which must occur) replaced by its value and ``append`` added at the end."""
+    text = (
+        FANBLADE.read_text()
+        .replace('"planar_3r.urdf"', f'"{PLANAR_URDF}"')
+        .replace(
+            '"../paths/fanblade_leading_edge.csv"',
+            f'"{ROOT / "paths" / "fanblade_leading_edge.csv"}"',
+        )
+    )
+    for old, new in (replace or {}).items():
+        assert old in text, old
+        text = text.replace(old, new)
+    file = folder / name
+    file.write_text(text + append)
+    return file
+
+
+ALL_ANGLES = "tool_angles = [5.12, 0.00, 1.04, 0.56, 4.76, 1.22, 4.98, 6.01]"
+
+
 def assert_reverified(result, problem) -> None:
     """``result`` (an ``MBDResult``) carries the float64 verification of its own ``theta``."""
     ver = problem.verify(result.theta)

@@ -11,7 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import FANBLADE, PLANAR_URDF, THETA_ATOL, THETA_RTOL
+from conftest import ALL_ANGLES, FANBLADE, PLANAR_URDF, THETA_ATOL, THETA_RTOL, fanblade_copy
 from redundant_mbd.cli import main
 
 TINY = ["--method", "mbd", "--steps", "4", "--samples", "16"]  # MBD at a tiny budget
@@ -131,20 +131,7 @@ def test_default_method_is_scp_and_its_result_verifies(tmp_path, capsys):
 
 
 def test_all_starts_writes_one_file_per_start(tmp_path, capsys):
-    scene = tmp_path / "scene.toml"
-    text = (
-        FANBLADE.read_text()
-        .replace('"planar_3r.urdf"', f'"{PLANAR_URDF}"')
-        .replace(
-            '"../paths/fanblade_leading_edge.csv"',
-            f'"{FANBLADE.parents[1] / "paths" / "fanblade_leading_edge.csv"}"',
-        )
-        .replace(
-            "tool_angles = [5.12, 0.00, 1.04, 0.56, 4.76, 1.22, 4.98, 6.01]",
-            "tool_angles = [5.12, 0.56]",
-        )
-    )
-    scene.write_text(text)
+    scene = fanblade_copy(tmp_path, replace={ALL_ANGLES: "tool_angles = [5.12, 0.56]"})
     code = main(["solve", str(scene), "--all-starts", "--output-dir", str(tmp_path / "res"), *TINY])
     printed = capsys.readouterr().out
     assert code == 0
@@ -165,23 +152,11 @@ def test_all_starts_writes_one_file_per_start(tmp_path, capsys):
 
 def _two_start_scene(tmp_path: Path, tolerance: float) -> Path:
     """The fan-blade scene with two starts (theta0 errors 1.51 and 1.92 mm) and another tolerance."""
-    scene = tmp_path / "two.toml"
-    text = (
-        FANBLADE.read_text()
-        .replace('"planar_3r.urdf"', f'"{PLANAR_URDF}"')
-        .replace(
-            '"../paths/fanblade_leading_edge.csv"',
-            f'"{FANBLADE.parents[1] / "paths" / "fanblade_leading_edge.csv"}"',
-        )
-        .replace(
-            "tool_angles = [5.12, 0.00, 1.04, 0.56, 4.76, 1.22, 4.98, 6.01]",
-            "tool_angles = [0.56, 1.22]",
-        )
-        .replace("tolerance = 0.005", f"tolerance = {tolerance}")
+    return fanblade_copy(
+        tmp_path,
+        "two.toml",
+        {ALL_ANGLES: "tool_angles = [0.56, 1.22]", "tolerance = 0.005": f"tolerance = {tolerance}"},
     )
-    assert f"tolerance = {tolerance}" in text
-    scene.write_text(text)
-    return scene
 
 
 def test_solve_table_says_which_theta0_were_infeasible(tmp_path, capsys):

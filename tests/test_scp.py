@@ -240,22 +240,16 @@ def test_scene_solver_scp_table_reaches_the_cli(tmp_path):
     """``[solver.scp]`` keys become the default method's settings, and the result records them."""
     import json
 
-    from conftest import FANBLADE, PLANAR_URDF
+    from conftest import fanblade_copy
     from redundant_mbd import Scene
     from redundant_mbd.cli import main
 
-    text = (
-        FANBLADE.read_text()
-        .replace('"planar_3r.urdf"', f'"{PLANAR_URDF}"')
-        .replace(
-            '"../paths/fanblade_leading_edge.csv"',
-            f'"{FANBLADE.parents[1] / "paths" / "fanblade_leading_edge.csv"}"',
-        )
-        + "\n[solver.scp]\niterations = 7\nmargins = [0.1, 0.01]\n"
-        + "solver_options = { max_iter = 80 }\n"
+    scene_file = fanblade_copy(
+        tmp_path,
+        "scp.toml",
+        append="\n[solver.scp]\niterations = 7\nmargins = [0.1, 0.01]\n"
+        "solver_options = { max_iter = 80 }\n",
     )
-    scene_file = tmp_path / "scp.toml"
-    scene_file.write_text(text)
     scene = Scene.load(scene_file)
     assert scene.scp == SCPSettings(
         iterations=7, margins=(0.1, 0.01), solver_options={"max_iter": 80}
