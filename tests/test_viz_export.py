@@ -113,10 +113,13 @@ CHROMIUM_FLAGS = [
     "--disable-background-networking",
     "--disable-component-update",
     "--disable-sync",
+    # Without it, pages of several megabytes of meshes hung Debian's chromium 156 in two of three
+    # runs under --virtual-time-budget (measured; with it, four of four finished in 3 s).
+    "--run-all-compositor-stages-before-draw",
 ]
 
 
-def test_static_html_renders_in_headless_chromium(result_file, tmp_path):
+def _chromium() -> str:
     import os
     import shutil
 
@@ -125,17 +128,19 @@ def test_static_html_renders_in_headless_chromium(result_file, tmp_path):
         if os.environ.get("CI"):
             pytest.fail("chromium is not installed in CI (.ci/run installs Debian's chromium)")
         pytest.skip("chromium not installed (Debian: apt-get install chromium); CI runs this test")
-    html = tmp_path / "replay.html"
-    assert main(["replay", str(result_file[0]), "--html", str(html)]) == 0
-    shot = tmp_path / "shot.png"
+    return chromium
+
+
+def screenshot(html, png, profile, size=(800, 600)) -> np.ndarray:
+    """The page ``html`` rendered by headless Chromium: RGB in [0, 255], shape (h, w, 3)."""
     subprocess.run(
         [
-            chromium,
+            _chromium(),
             *CHROMIUM_FLAGS,
-            f"--user-data-dir={tmp_path / 'profile'}",
-            "--window-size=800,600",
+            f"--user-data-dir={profile}",
+            f"--window-size={size[0]},{size[1]}",
             "--virtual-time-budget=3000",
-            f"--screenshot={shot}",
+            f"--screenshot={png}",
             html.as_uri(),
         ],
         capture_output=True,
@@ -144,9 +149,96 @@ def test_static_html_renders_in_headless_chromium(result_file, tmp_path):
     )
     import matplotlib.image as mpimg
 
-    img = mpimg.imread(shot)[..., :3]
+    return (mpimg.imread(png)[..., :3] * 255).round().astype(int)
+
+
+def test_static_html_renders_in_headless_chromium(result_file, tmp_path):
+    pytest.importorskip("matplotlib", reason="needs matplotlib: pip install '.[plots]'")
+    html = tmp_path / "replay.html"
+    assert main(["replay", str(result_file[0]), "--html", str(html)]) == 0
+    img = screenshot(html, tmp_path / "shot.png", tmp_path / "profile")
     assert img.shape[:2] == (600, 800)
-    assert len(np.unique((img * 255).astype(int).reshape(-1, 3), axis=0)) > 100  # not blank
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 100  # not blank
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    orange = (r > 0.7) & (g > 0.25) & (g < 0.65) & (b < 0.35)  # the tool arm
+    orange = (r > 180) & (g > 64) & (g < 166) & (b < 90)  # the tool arm
     assert orange.sum() > 200
+
+
+@pytest.mark.parametrize("scene_name", ["two_ur5_helix", "fanblade"])
+def test_every_link_is_visible_in_the_browser(scene_name, tmp_path):
+    """With a distinct flat colour per link, each colour covers pixels of the screenshot: no link
+    (a UR5's upper arm and forearm among them, which meshcat's Collada loader dropped) is
+    missing, and the camera has the whole scene in view."""
+    pytest.importorskip("matplotlib", reason="needs matplotlib: pip install '.[plots]'")
+    from conftest import ROOT
+    from redundant_mbd import MBDSettings, Scene, solve_mbd
+    from redundant_mbd.trajectory import Trajectory
+    from redundant_mbd.viz import MeshcatServer, build_replay, static_html
+
+    if scene_name != "fanblade":
+        from redundant_mbd.robot import example_robot_data_dir
+
+        try:
+            example_robot_data_dir()
+        except Exception:
+            pytest.skip("needs example-robot-data: pip install '.[robots]'")
+    scene = Scene.load(ROOT / "robots" / f"{scene_name}.toml")
+    guess = scene.initial_guess(scene.starts[0])
+    result = solve_mbd(scene.problem, guess.theta0, MBDSettings(steps=2, samples=8), rng=0)
+    trajectory = Trajectory(result.theta, result.duration, scene.dual_arm.joints)
+    with MeshcatServer.start() as server:
+        replay = build_replay(scene.problem, trajectory, server.visualizer(), link_colours=True)
+        html = tmp_path / "links.html"
+        html.write_text(static_html(replay))
+    img = screenshot(html, tmp_path / "links.png", tmp_path / "profile")
+    counts = {}
+    for path, colour in replay.links.items():
+        rgb = np.round(255 * np.array(colour)).astype(int)
+        counts[path] = int((np.abs(img - rgb).max(axis=-1) <= 8).sum())
+    if scene_name == "two_ur5_helix":
+        assert len(counts) == 14  # seven links per UR5
+        assert any("upper_arm" in p for p in counts) and any("forearm" in p for p in counts)
+    hidden = {p: n for p, n in counts.items() if n < 30}
+    assert not hidden, f"links with fewer than 30 pixels of their colour: {hidden}"
+
+
+def test_a_geometry_meshcat_cannot_draw_becomes_its_box_with_a_warning(scene, caplog):
+    """No link is dropped silently: an ellipsoid (no meshcat primitive) is drawn as its
+    bounding box, and the warning names the file, the geometry and the link."""
+    import coal
+    import meshcat.geometry as mg
+    import pinocchio as pin
+
+    from redundant_mbd.viz.meshcat_replay import _meshcat_geometry
+
+    arm = scene.dual_arm.tool
+    frame = arm.model.getFrameId("tcp")
+    obj = pin.GeometryObject(
+        "odd",
+        frame,
+        arm.model.frames[frame].parentJoint,
+        pin.SE3.Identity(),
+        coal.Ellipsoid(0.1, 0.2, 0.3),
+    )
+    with caplog.at_level("WARNING"):
+        geometry, corners = _meshcat_geometry(obj, arm)
+    assert isinstance(geometry, mg.Box)
+    np.testing.assert_allclose(geometry.lengths, [0.2, 0.4, 0.6])
+    np.testing.assert_allclose(corners.max(axis=0), [0.1, 0.2, 0.3])
+    message = caplog.records[-1].getMessage()
+    assert "planar_3r.urdf" in message and "'odd'" in message and "of link '" in message
+
+
+def test_path_tube_surrounds_the_polyline_at_its_radius():
+    from redundant_mbd.viz.meshcat_replay import _tube
+
+    s = np.linspace(0, 4 * np.pi, 200)
+    helix = np.column_stack([0.1 * np.cos(s), 0.1 * np.sin(s), 0.02 * s])
+    vertices, faces = _tube(helix, 0.003, sides=10)
+    assert vertices.shape == (200 * 10, 3) and faces.shape == (2 * 199 * 10, 3)
+    assert faces.max() == len(vertices) - 1 and faces.min() == 0
+    rings = vertices.reshape(200, 10, 3) - helix[:, None]
+    np.testing.assert_allclose(np.linalg.norm(rings, axis=-1), 0.003, rtol=1e-5)  # float32
+    tangent = np.gradient(helix, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    assert np.abs(np.einsum("rki,ri->rk", rings, tangent)).max() < 1e-6  # rings across the path

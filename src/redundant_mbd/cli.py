@@ -187,6 +187,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="serve for this long, then stop (default: until Ctrl-C)",
     )
     replay.add_argument(
+        "--tube", action="store_true", help="also draw the tolerance tube around the path"
+    )
+    replay.add_argument(
+        "--link-colours",
+        action="store_true",
+        help="a distinct flat colour per link (to see that every link is drawn)",
+    )
+    replay.add_argument(
         "--host",
         default=None,
         metavar="ADDRESS",
@@ -525,7 +533,13 @@ def _replay(args: argparse.Namespace) -> int:
     doc, scene = _load_result(args)
     trajectory = Trajectory.from_result(doc)
     with MeshcatServer.start(host) as server:
-        replay = build_replay(scene.problem, trajectory, server.visualizer())
+        replay = build_replay(
+            scene.problem,
+            trajectory,
+            server.visualizer(),
+            tube=args.tube,
+            link_colours=args.link_colours,
+        )
         if args.html is not None:
             write_text_atomic(static_html(replay), args.html)
             print(f"wrote {args.html} (t_f {trajectory.duration:.3f} s, open it in a browser)")

@@ -1,13 +1,25 @@
-"""Meshcat replay of a result: both arms, both TCP frames, the desired and the traced path.
+"""Meshcat replay of a result: both arms link by link, both TCP frames, the desired and the traced
+path (and, optionally, the tolerance tube and the tool-axis directions).
 
-The desired path and the traced path hang off the workpiece TCP (so they move with the part), and
-the trajectory plays in real time at the optimised t_f as a meshcat animation that the browser can
-scrub. Arms are drawn from their URDF visuals through Pinocchio's ``MeshcatVisualizer``.
+Every visual geometry of both URDFs is sent to meshcat by this module, not by meshcat's loaders:
+meshes as the triangles that Pinocchio's own loader (assimp, with the file's unit and up axis and
+the URDF's scale) read into coal, primitives as meshcat primitives. meshcat's three.js Collada
+loader silently drops some example-robot-data meshes (the UR5's ``upperarm.dae``), which left the
+arms without their upper arms and forearms. A geometry that is neither is drawn as its bounding
+box and named in a warning: no link is dropped silently.
+
+The paths hang off the workpiece TCP (they move with the part), drawn as tubes whose radius follows
+the scene's size; the camera frames the bounding box of both arms over the whole trajectory. The
+trajectory plays in real time at the optimised t_f as a meshcat animation that the browser can
+scrub.
 """
 
 from __future__ import annotations
 
+import colorsys
+import functools
 import logging
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,16 +36,35 @@ logger = logging.getLogger(__name__)
 
 #: Frames per second of the replay animation.
 FPS = 30
+#: Colours of the arms (RGB in [0, 1]) with ``palette="arms"``.
+ARM_COLOURS = {"workpiece": (0.35, 0.55, 0.85), "tool": (0.95, 0.5, 0.1)}
+#: Path tube radius as a fraction of the scene's size (the largest extent of both arms' bounding
+#: box over the trajectory); the traced path's tube is thinner and drawn inside the desired one.
+PATH_RADIUS = 0.004
+#: Tool-axis markers: their length as a fraction of the scene's size.
+AXIS_LENGTH = 0.05
+#: The meshcat node everything is drawn under; it is shifted so that the scene's centre sits at
+#: the origin, where meshcat's camera looks.
+ROOT = "replay"
 
 
 @dataclass
 class ReplayScene:
-    """A meshcat visualizer holding the scene and its animation (see :func:`build_replay`)."""
+    """A meshcat visualizer holding the scene and its animation (see :func:`build_replay`).
 
-    viewer: Any  # meshcat.Visualizer
-    animation: Any  # meshcat.animation.Animation
+    Attributes:
+        viewer: The ``meshcat.Visualizer``.
+        animation: The ``meshcat.animation.Animation``.
+        duration: The trajectory's t_f, seconds.
+        links: Meshcat paths of every drawn body, with the colour (RGB in [0, 1]) it got.
+        server: The server :func:`build_replay` started, if it started one.
+    """
+
+    viewer: Any
+    animation: Any
     duration: float
-    server: MeshcatServer | None = None  # the server build_replay started, if it started one
+    links: dict[str, tuple[float, float, float]]
+    server: MeshcatServer | None = None
 
     def close(self) -> None:
         """Stop the server that :func:`build_replay` started (a viewer passed in is left alone)."""
@@ -41,31 +72,159 @@ class ReplayScene:
             self.server.close()
 
 
-def _arm_visualizer(arm: Arm, viewer: Any, name: str, color: np.ndarray) -> Any:
-    from pinocchio.visualize import MeshcatVisualizer
+def distinct_colours(n: int) -> list[tuple[float, float, float]]:
+    """``n`` saturated colours of well separated hues (RGB in [0, 1]), none grey."""
+    return [colorsys.hsv_to_rgb((k * 0.618034) % 1.0, 0.9, 0.95) for k in range(n)]
 
+
+def _hex(rgb: tuple[float, float, float]) -> int:
+    r, g, b = (round(255 * max(0.0, min(1.0, c))) for c in rgb)
+    return (r << 16) | (g << 8) | b
+
+
+@functools.lru_cache(maxsize=64)
+def _mesh_arrays(key: tuple[str, tuple[float, ...], int], geometry: Any) -> tuple[Any, Any]:
+    """Vertices (V, 3) and faces (F, 3) of a coal BVH mesh (cached per file, scale and size)."""
+    vertices = np.asarray(geometry.vertices(), dtype=np.float32)
+    faces = np.empty((geometry.num_tris, 3), dtype=np.uint32)
+    for k in range(geometry.num_tris):
+        tri = geometry.tri_indices(k)
+        faces[k] = (tri[0], tri[1], tri[2])
+    return vertices, faces
+
+
+def _meshcat_geometry(obj: pin.GeometryObject, arm: Arm) -> tuple[Any, np.ndarray]:
+    """The meshcat geometry of one visual object and its local bounding-box corners (8, 3)."""
+    import coal
+    import meshcat.geometry as g
+    from pinocchio.visualize.meshcat_visualizer import loadPrimitive
+
+    geom = obj.geometry
+    geom.computeLocalAABB()
+    box = geom.aabb_local
+    lo, hi = np.asarray(box.min_), np.asarray(box.max_)
+    corners = np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+    if isinstance(geom, coal.BVHModelBase) and geom.num_tris > 0:
+        key = (str(obj.meshPath), tuple(np.asarray(obj.meshScale, dtype=float)), int(geom.num_tris))
+        vertices, faces = _mesh_arrays(key, geom)
+        return g.TriangularMeshGeometry(vertices, faces), corners
+    if isinstance(geom, coal.ShapeBase):
+        with warnings.catch_warnings():  # Pinocchio warns and returns None for other shapes
+            warnings.simplefilter("ignore", UserWarning)
+            try:
+                primitive = loadPrimitive(obj)
+            except Exception:  # a primitive meshcat cannot draw: its box below
+                primitive = None
+        if primitive is not None:
+            return primitive, corners
+    if not (np.all(np.isfinite(corners)) and np.abs(corners).max() < 1e3):  # unbounded shapes
+        corners = np.array(
+            [[x, y, z] for x in (-0.05, 0.05) for y in (-0.05, 0.05) for z in (-0.05, 0.05)]
+        )
+        lo, hi = corners.min(axis=0), corners.max(axis=0)
+    logger.warning(
+        "%s: cannot draw the visual geometry %r (%s) of link %r; drawing its bounding box",
+        arm.urdf_path,
+        obj.name,
+        type(geom).__name__,
+        arm.model.frames[obj.parentFrame].name,
+    )
+    return g.Box(tuple(np.maximum(hi - lo, 1e-3))), corners
+
+
+def _visual_model(arm: Arm, name: str) -> pin.GeometryModel:
+    """The arm's URDF visuals through Pinocchio (meshes resolved through its package dirs)."""
     if arm.urdf_path is None:
         raise InputError(f"{arm.source}: the {name} arm has no URDF file to draw")
     try:
-        visual = pin.buildGeomFromUrdf(
+        return pin.buildGeomFromUrdf(
             arm.model, str(arm.urdf_path), pin.GeometryType.VISUAL, None, list(arm.package_dirs)
         )
     except Exception as exc:  # missing meshes, unknown package:// paths
         raise InputError(f"{arm.urdf_path}: cannot load the visual geometry: {exc}") from exc
-    import coal
 
-    for obj in visual.geometryObjects:
-        if isinstance(obj.geometry, coal.ShapeBase):  # primitives get one colour per arm
-            obj.meshColor = color
-    viz = MeshcatVisualizer(arm.model, pin.GeometryModel(), visual)
-    viz.initViewer(viewer=viewer)
-    viz.loadViewerModel(rootNodeName=name)
-    viewer[name].set_transform(arm.base.homogeneous)
-    return viz
+
+@dataclass
+class _ArmView:
+    """One arm's drawn bodies: their meshcat paths and colours, local box corners."""
+
+    arm: Arm
+    geometry: pin.GeometryModel
+    paths: list[str]
+    colours: list[tuple[float, float, float]]
+    corners: list[np.ndarray]
+
+    def __post_init__(self) -> None:
+        self.data = self.arm.model.createData()
+        self.geometry_data = self.geometry.createData()
+
+    def placements(self, q: np.ndarray) -> list[np.ndarray]:
+        """World placements (4 x 4) of every drawn body at configuration ``q`` (meshcat applies
+        a primitive's own intrinsic transform itself)."""
+        pin.forwardKinematics(self.arm.model, self.data, q)
+        pin.updateGeometryPlacements(self.arm.model, self.data, self.geometry, self.geometry_data)
+        base = self.arm.base.homogeneous
+        return [base @ placement.homogeneous for placement in self.geometry_data.oMg]
+
+
+def _load_arm(
+    arm: Arm,
+    visual: pin.GeometryModel,
+    viewer: Any,
+    name: str,
+    colours: list[tuple[float, float, float]],
+    flat: bool,
+) -> _ArmView:
+    """Send every visual body of ``arm`` to ``viewer`` under ``name/<geometry name>``."""
+    import meshcat.geometry as g
+
+    paths, corners = [], []
+    for obj, colour in zip(visual.geometryObjects, colours, strict=True):
+        geometry, box = _meshcat_geometry(obj, arm)
+        path = f"{ROOT}/{name}/{obj.name}"
+        # Flat, unlit colours let a screenshot's pixels be counted per link.
+        material = (g.MeshBasicMaterial if flat else g.MeshLambertMaterial)(color=_hex(colour))
+        viewer[path].set_object(geometry, material)
+        paths.append(path)
+        corners.append(box)
+    return _ArmView(arm, visual, paths, list(colours), corners)
+
+
+def _tube(points: np.ndarray, radius: float, sides: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """A closed-ring tube mesh along a polyline ``points`` (N, 3): vertices and faces."""
+    points = np.asarray(points, dtype=float)
+    tangent = np.gradient(points, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    ref = np.eye(3)[int(np.argmin(np.abs(tangent.mean(axis=0))))]
+    normals = np.empty_like(points)
+    n = np.cross(tangent[0], ref)
+    for i, t in enumerate(tangent):  # parallel transport: the rings do not twist
+        n = n - (n @ t) * t
+        n /= max(np.linalg.norm(n), 1e-12)
+        normals[i] = n
+    binormals = np.cross(tangent, normals)
+    angles = 2 * np.pi * np.arange(sides) / sides
+    ring = (
+        np.cos(angles)[None, :, None] * normals[:, None]
+        + np.sin(angles)[None, :, None] * binormals[:, None]
+    )
+    vertices = (points[:, None] + radius * ring).reshape(-1, 3)
+    seg, side = np.meshgrid(np.arange(len(points) - 1), np.arange(sides), indexing="ij")
+    a, b = seg * sides + side, seg * sides + (side + 1) % sides
+    c, d = a + sides, b + sides
+    faces = np.concatenate([np.stack([a, b, c], -1), np.stack([b, d, c], -1)]).reshape(-1, 3)
+    return vertices.astype(np.float32), faces.astype(np.uint32)
 
 
 def build_replay(
-    problem: MinTimeProblem, trajectory: Trajectory, viewer: Any | None = None
+    problem: MinTimeProblem,
+    trajectory: Trajectory,
+    viewer: Any | None = None,
+    tube: bool = False,
+    link_colours: bool = False,
+    axis_every: int = 10,
 ) -> ReplayScene:
     """Load the scene into meshcat and record the replay animation.
 
@@ -74,89 +233,141 @@ def build_replay(
         trajectory: The result's trajectory.
         viewer: A ``meshcat.Visualizer`` to draw into; by default one connected to a new
             :class:`.MeshcatServer` on 127.0.0.1 (stop it with :meth:`ReplayScene.close`).
+        tube: Also draw the tolerance tube around the desired path (transparent).
+        link_colours: A distinct flat colour per body (:func:`distinct_colours`) instead of one
+            shaded colour per arm: every link can be seen, and counted in a screenshot.
+        axis_every: With an orientation task, draw the path's direction at every k-th point.
     """
     if viewer is None:
         server = MeshcatServer.start()
         try:
-            viewer = server.visualizer()
-            replay = _build(problem, trajectory, viewer)
+            replay = _build(
+                problem, trajectory, server.visualizer(), tube, link_colours, axis_every
+            )
         except BaseException:
             server.close()
             raise
         replay.server = server
         return replay
-    return _build(problem, trajectory, viewer)
+    return _build(problem, trajectory, viewer, tube, link_colours, axis_every)
 
 
-def _build(problem: MinTimeProblem, trajectory: Trajectory, viewer: Any) -> ReplayScene:
+def _build(
+    problem: MinTimeProblem,
+    trajectory: Trajectory,
+    viewer: Any,
+    tube: bool,
+    link_colours: bool,
+    axis_every: int,
+) -> ReplayScene:
     import meshcat.geometry as g
     from meshcat.animation import Animation
 
     dual = problem.dual_arm
     viewer.delete()
-    vizs = {
-        "workpiece": _arm_visualizer(
-            dual.workpiece, viewer, "workpiece", np.array([0.35, 0.55, 0.85, 1.0])
-        ),
-        "tool": _arm_visualizer(dual.tool, viewer, "tool", np.array([0.95, 0.5, 0.1, 1.0])),
-    }
-    desired = problem.desired
-    if desired.shape[1] == 2:
-        desired = np.column_stack([desired, np.zeros(len(desired))])
-    q_path = problem.joint_positions(trajectory.theta)  # (n, N) at the path points
-    traced = dual.chain.relative_position(q_path.T)
-    if problem.task_dim == 2:
-        traced[:, 2] = 0.0
-    part = viewer["part"]
-    part["desired"].set_object(
-        g.Line(g.PointsGeometry(desired.T.astype(np.float32)), g.LineBasicMaterial(color=0x2266DD))
-    )
-    part["traced"].set_object(
-        g.Line(g.PointsGeometry(traced.T.astype(np.float32)), g.LineBasicMaterial(color=0xDD3311))
-    )
-    part["tcp"].set_object(g.triad(0.3))
-    viewer["tool_tcp"].set_object(g.triad(0.3))
+    models = {name: _visual_model(getattr(dual, name), name) for name in ("workpiece", "tool")}
+    total = sum(len(m.geometryObjects) for m in models.values())
+    palette = distinct_colours(total)
+    views, used = {}, 0
+    for name, visual in models.items():
+        count = len(visual.geometryObjects)
+        colours = palette[used : used + count] if link_colours else [ARM_COLOURS[name]] * count
+        used += count
+        views[name] = _load_arm(getattr(dual, name), visual, viewer, name, colours, link_colours)
 
     times = np.linspace(
         0.0, trajectory.duration, max(2, int(np.ceil(trajectory.duration * FPS)) + 1)
     )
     q_t = trajectory.sample(times)[0]
-    animation = Animation(default_framerate=FPS)
-    for frame, q in enumerate(q_t):
+    frames = []
+    for q in q_t:
         q_tool, q_work = dual.split(q)
-        with animation.at_frame(viewer, frame) as f:
-            for name, arm_q in (("workpiece", q_work), ("tool", q_tool)):
-                viz = vizs[name]
-                viz.viewer = f
-                viz.display(arm_q)
-                f[name].set_transform(getattr(dual, name).base.homogeneous)
-            f["part"].set_transform(dual.workpiece.tcp_placement(q_work).homogeneous)
-            f["tool_tcp"].set_transform(dual.tool.tcp_placement(q_tool).homogeneous)
-    for viz in vizs.values():
-        viz.viewer = viewer
-    _frame_camera(viewer, dual, q_t)
+        frames.append(
+            {
+                "workpiece": views["workpiece"].placements(q_work),
+                "tool": views["tool"].placements(q_tool),
+                "part": dual.workpiece.tcp_placement(q_work).homogeneous,
+                "tool_tcp": dual.tool.tcp_placement(q_tool).homogeneous,
+            }
+        )
+    # The scene's extent: every body's box corners over the trajectory.
+    corners = [
+        (placement[:3, :3] @ box.T).T + placement[:3, 3]
+        for frame in frames[:: max(1, len(frames) // 20)]
+        for name in ("workpiece", "tool")
+        for placement, box in zip(frame[name], views[name].corners, strict=True)
+    ]
+    pts = np.concatenate(corners)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    size = float(np.max(hi - lo))
+
+    desired = problem.desired
+    if desired.shape[1] == 2:
+        desired = np.column_stack([desired, np.zeros(len(desired))])
+    traced = dual.chain.relative_position(problem.joint_positions(trajectory.theta).T)
+    if problem.task_dim == 2:
+        traced[:, 2] = 0.0
+    radius = PATH_RADIUS * size
+    part = viewer[f"{ROOT}/part"]
+    part["desired"].set_object(
+        g.TriangularMeshGeometry(*_tube(desired, radius)),
+        g.MeshLambertMaterial(color=0x2266DD, transparent=True, opacity=0.45),
+    )
+    part["traced"].set_object(
+        g.TriangularMeshGeometry(*_tube(traced, 0.55 * radius)),
+        g.MeshLambertMaterial(color=0xDD3311),
+    )
+    if tube:
+        part["tolerance"].set_object(
+            g.TriangularMeshGeometry(*_tube(desired, problem.tolerance, sides=16)),
+            g.MeshLambertMaterial(color=0x22AA44, transparent=True, opacity=0.2),
+        )
+    if problem.normals is not None and axis_every > 0:
+        for k in range(0, problem.n_points, axis_every):
+            ends = np.stack([desired[k], desired[k] + AXIS_LENGTH * size * problem.normals[k]])
+            part[f"axes/{k}"].set_object(
+                g.TriangularMeshGeometry(*_tube(ends, 0.3 * radius, sides=6)),
+                g.MeshLambertMaterial(color=0x22AA44),
+            )
+    part["tcp"].set_object(g.triad(0.1 * size))
+    viewer[f"{ROOT}/tool_tcp"].set_object(g.triad(0.1 * size))
+
+    animation = Animation(default_framerate=FPS)
+    for k, frame in enumerate(frames):
+        with animation.at_frame(viewer, k) as f:
+            for name in ("workpiece", "tool"):
+                for path, placement in zip(views[name].paths, frame[name], strict=True):
+                    f[path].set_transform(placement)
+            f[f"{ROOT}/part"].set_transform(frame["part"])
+            f[f"{ROOT}/tool_tcp"].set_transform(frame["tool_tcp"])
+    for name in ("workpiece", "tool"):  # the first frame until the animation starts
+        for path, placement in zip(views[name].paths, frames[0][name], strict=True):
+            viewer[path].set_transform(placement)
+    viewer[f"{ROOT}/part"].set_transform(frames[0]["part"])
+    viewer[f"{ROOT}/tool_tcp"].set_transform(frames[0]["tool_tcp"])
+    viewer["/Grid"].set_property("visible", False)  # seen from above, the 10 m grid hides nothing
+    if link_colours:  # a white background: no link colour is also a background colour
+        viewer["/Background"].set_property("visible", False)
+    _frame_camera(viewer, 0.5 * (lo + hi), size)
     viewer.set_animation(animation, play=True, repetitions=0)
-    return ReplayScene(viewer=viewer, animation=animation, duration=trajectory.duration)
+    links = {p: c for view in views.values() for p, c in zip(view.paths, view.colours, strict=True)}
+    return ReplayScene(
+        viewer=viewer, animation=animation, duration=trajectory.duration, links=links
+    )
 
 
-def _frame_camera(viewer: Any, dual: Any, q_t: np.ndarray) -> None:
-    """Aim the camera at the middle of both arms, from above and to the side."""
+def _frame_camera(viewer: Any, centre: np.ndarray, size: float) -> None:
+    """Shift the scene so that ``centre`` is at the origin (meshcat's camera looks at the origin)
+    and put the camera above and to the side of it, at a distance that makes a ``size``-metre
+    scene fill the view (three.js's default 75° vertical field of view)."""
     import meshcat.transformations as tf
 
-    points = [dual.tool.base.translation, dual.workpiece.base.translation]
-    for q in q_t[:: max(1, len(q_t) // 10)]:
-        q_tool, q_work = dual.split(q)
-        points += [
-            dual.tool.tcp_placement(q_tool).translation,
-            dual.workpiece.tcp_placement(q_work).translation,
-        ]
-    pts = np.array(points)
-    centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
-    size = float(np.max(pts.max(axis=0) - pts.min(axis=0))) + 1.0
-    viewer["/Cameras/default"].set_transform(tf.translation_matrix(centre))
+    viewer[ROOT].set_transform(tf.translation_matrix(-np.asarray(centre)))
     # The camera's "rotated" frame has y up (three.js): look from above, slightly to the side.
+    direction = np.array([0.35, 0.75, 0.55])
+    distance = 1.25 * size
     viewer["/Cameras/default/rotated/<object>"].set_property(
-        "position", [0.2 * size, 0.9 * size, 0.45 * size]
+        "position", (distance * direction / np.linalg.norm(direction)).tolist()
     )
 
 
