@@ -242,3 +242,13 @@ def test_path_tube_surrounds_the_polyline_at_its_radius():
     tangent = np.gradient(helix, axis=0)
     tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
     assert np.abs(np.einsum("rki,ri->rk", rings, tangent)).max() < 1e-6  # rings across the path
+
+
+def test_replay_frame_option_is_checked(scene, guesses):
+    from redundant_mbd import InputError
+    from redundant_mbd.trajectory import Trajectory
+    from redundant_mbd.viz import build_replay
+
+    trajectory = Trajectory(guesses[0].theta0, guesses[0].duration, scene.dual_arm.joints)
+    with pytest.raises(InputError, match="frame must be 'scene' or 'path', got 'tcp'"):
+        build_replay(scene.problem, trajectory, frame="tcp")

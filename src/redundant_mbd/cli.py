@@ -190,6 +190,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--tube", action="store_true", help="also draw the tolerance tube around the path"
     )
     replay.add_argument(
+        "--frame",
+        choices=["scene", "path"],
+        default="scene",
+        help="what the camera frames: both arms over the trajectory (default) or the path",
+    )
+    replay.add_argument(
         "--link-colours",
         action="store_true",
         help="a distinct flat colour per link (to see that every link is drawn)",
@@ -539,6 +545,7 @@ def _replay(args: argparse.Namespace) -> int:
             server.visualizer(),
             tube=args.tube,
             link_colours=args.link_colours,
+            frame=args.frame,
         )
         if args.html is not None:
             write_text_atomic(static_html(replay), args.html)

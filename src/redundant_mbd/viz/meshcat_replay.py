@@ -225,6 +225,7 @@ def build_replay(
     tube: bool = False,
     link_colours: bool = False,
     axis_every: int = 10,
+    frame: str = "scene",
 ) -> ReplayScene:
     """Load the scene into meshcat and record the replay animation.
 
@@ -237,19 +238,23 @@ def build_replay(
         link_colours: A distinct flat colour per body (:func:`distinct_colours`) instead of one
             shaded colour per arm: every link can be seen, and counted in a screenshot.
         axis_every: With an orientation task, draw the path's direction at every k-th point.
+        frame: What the camera frames: ``"scene"`` (both arms over the whole trajectory) or
+            ``"path"`` (the path where the part is at the start, and its surroundings).
     """
+    if frame not in ("scene", "path"):
+        raise InputError(f"frame must be 'scene' or 'path', got {frame!r}")
     if viewer is None:
         server = MeshcatServer.start()
         try:
             replay = _build(
-                problem, trajectory, server.visualizer(), tube, link_colours, axis_every
+                problem, trajectory, server.visualizer(), tube, link_colours, axis_every, frame
             )
         except BaseException:
             server.close()
             raise
         replay.server = server
         return replay
-    return _build(problem, trajectory, viewer, tube, link_colours, axis_every)
+    return _build(problem, trajectory, viewer, tube, link_colours, axis_every, frame)
 
 
 def _build(
@@ -259,6 +264,7 @@ def _build(
     tube: bool,
     link_colours: bool,
     axis_every: int,
+    frame: str = "scene",
 ) -> ReplayScene:
     import meshcat.geometry as g
     from meshcat.animation import Animation
@@ -293,9 +299,9 @@ def _build(
     # The scene's extent: every body's box corners over the trajectory.
     corners = [
         (placement[:3, :3] @ box.T).T + placement[:3, 3]
-        for frame in frames[:: max(1, len(frames) // 20)]
+        for snapshot in frames[:: max(1, len(frames) // 20)]
         for name in ("workpiece", "tool")
-        for placement, box in zip(frame[name], views[name].corners, strict=True)
+        for placement, box in zip(snapshot[name], views[name].corners, strict=True)
     ]
     pts = np.concatenate(corners)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
@@ -333,13 +339,13 @@ def _build(
     viewer[f"{ROOT}/tool_tcp"].set_object(g.triad(0.1 * size))
 
     animation = Animation(default_framerate=FPS)
-    for k, frame in enumerate(frames):
+    for k, snapshot in enumerate(frames):
         with animation.at_frame(viewer, k) as f:
             for name in ("workpiece", "tool"):
-                for path, placement in zip(views[name].paths, frame[name], strict=True):
+                for path, placement in zip(views[name].paths, snapshot[name], strict=True):
                     f[path].set_transform(placement)
-            f[f"{ROOT}/part"].set_transform(frame["part"])
-            f[f"{ROOT}/tool_tcp"].set_transform(frame["tool_tcp"])
+            f[f"{ROOT}/part"].set_transform(snapshot["part"])
+            f[f"{ROOT}/tool_tcp"].set_transform(snapshot["tool_tcp"])
     for name in ("workpiece", "tool"):  # the first frame until the animation starts
         for path, placement in zip(views[name].paths, frames[0][name], strict=True):
             viewer[path].set_transform(placement)
@@ -348,6 +354,11 @@ def _build(
     viewer["/Grid"].set_property("visible", False)  # seen from above, the 10 m grid hides nothing
     if link_colours:  # a white background: no link colour is also a background colour
         viewer["/Background"].set_property("visible", False)
+    if frame == "path":  # the path in the world where the part is held at the start
+        start = frames[0]["part"]
+        world = (start[:3, :3] @ desired.T).T + start[:3, 3]
+        lo, hi = world.min(axis=0), world.max(axis=0)
+        size = 2.5 * float(np.max(hi - lo))
     _frame_camera(viewer, 0.5 * (lo + hi), size)
     viewer.set_animation(animation, play=True, repetitions=0)
     links = {p: c for view in views.values() for p, c in zip(view.paths, view.colours, strict=True)}
