@@ -13,21 +13,24 @@ or m) of the joint trajectories, as a step ``dc`` from the current iterate, and 
 - with an orientation task, ``n_i . a(q_i) + n_i . (da/dq) dq_i >= cos((1 - margin) tol) - ...``
   with the exact ``da/dq_j = w_j x a`` of the chain (:meth:`DualChain.relative_axis_jacobian_cm`).
 
-The slacks ``s >= 0`` carry an l1 exact penalty ``mu`` (TrajOpt, Schulman et al. 2014; reference
-code ``joschu/trajopt``, ``sco/optimizers.cpp``): the merit is ``t_f + mu * (sum of the error and
-angle excesses in units of their tolerances)``, a box trust region of half-width ``Delta`` bounds
-``dc``, and the ratio of the true to the model's merit decrease decides: accept and expand by
-``expand`` above ``accept_ratio``, else reject and shrink by ``shrink``. A round ends when the
-model cannot improve the merit by ``min_improvement`` (relative) or the box is below
-``min_trust_radius``; while the iterate still violates a tolerance, ``mu`` grows by
-``penalty_growth`` (at most ``max_penalty_increases`` times) and another round starts.
+A box of half-width ``Delta`` on ``dc`` is the trust region (:class:`_Run`). From a feasible
+iterate the subproblem is hard (cones and angle rows at the stage's level ``1 - margin``, objective
+``t``) and a step is taken when its true trajectory, on every path point, still meets the real
+tolerances and is faster; the box then grows by ``expand``, else it shrinks by ``shrink``. From
+an infeasible iterate the error and angle rows get slacks ``s >= 0`` with an l1 exact penalty
+``mu`` (TrajOpt, Schulman et al. 2014; reference code ``joschu/trajopt``, ``sco/optimizers.cpp``):
+merit ``t_f + mu * (sum of the excesses in units of the tolerances)``, ratio test against
+``accept_ratio``, ``mu`` times ``penalty_growth`` while a round ends infeasible. The margins run in
+stages (``margins``): room for the linearisation error, large first, small at the end. A rejected
+step gets second-order corrections (the subproblem solved again with its residuals shifted by
+what the step's true trajectory showed).
 
-Every path point is in the problem, but a subproblem holds only the rows that can matter inside
-the trust region (constraint generation): the rows whose slack the box can close are put in, the
-model's solution is checked against every row, the violated ones are added and the subproblem
-solved again until none is. The model is therefore exact on all points, at the cost of a few
-small solves. The returned trajectory is the fastest of theta0, the final iterate and the best
-feasible iterate in the float64 re-verification (:meth:`MinTimeProblem.verify`).
+A subproblem holds only the rows that matter (on every ``stride``-th path point): each row kind's
+local maxima within ``screen`` of its limit, the rows the last solution held active, and the rows
+a rejected step's true trajectory violated at any point; the model's solution is checked against
+the other rows of its points and re-solved with the violated ones (constraint generation, at most
+``generation_rounds`` times). The returned trajectory is the fastest of theta0, the final iterate
+and the best feasible iterate in the float64 re-verification (:meth:`MinTimeProblem.verify`).
 """
 
 from __future__ import annotations
