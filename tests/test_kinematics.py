@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import make_spatial_dual
+from conftest import FK_ATOL, make_spatial_dual
 from redundant_mbd import SerialChain
 
 
@@ -100,7 +100,7 @@ def test_tool_jacobian_columns_match_pinocchio(dual_arm, rng):
     q = rng.uniform(-3, 3, size=(8, 6))
     _, jt = dual_arm.chain.relative_position_jacobian(q, tool_only=True)
     _, jall = dual_arm.chain.relative_position_jacobian(q)
-    np.testing.assert_allclose(jt, jall[..., 3:], atol=1e-14)
+    np.testing.assert_allclose(jt, jall[..., 3:], atol=FK_ATOL)
     for k in range(len(q)):
         np.testing.assert_allclose(jall[k], dual_arm.relative_jacobian(q[k])[:3], atol=1e-12)
 

@@ -76,7 +76,8 @@ def test_dual_ascent_grows_lambda_while_error_too_large(problem, guesses):
     err = result.history["max_error"]
     assert np.all(err > problem.tolerance)
     expected = 0.5 + 0.05 * np.cumsum(err / problem.tolerance - 1.0)
-    np.testing.assert_allclose(lam, expected, rtol=1e-12)
+    # The same ten-odd steps summed in another order: a few ulp apart; a wrong rule is 5 % off.
+    np.testing.assert_allclose(lam, expected, rtol=1e-9)
     assert np.all(np.diff(lam) > 0)
     assert not result.feasible
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import FK_ATOL, THETA_ATOL
 from redundant_mbd import BernsteinBasis, InputError
 
 
@@ -76,10 +77,12 @@ def test_max_error_matches_pinocchio_loop(problem, guesses):
             for i in range(problem.n_points)
         ]
     )
-    np.testing.assert_allclose(problem.tracking_errors(theta), ref, atol=1e-12)
-    assert problem.max_error(theta) == pytest.approx(ref.max(), abs=1e-12)
+    # The same q both ways: forward kinematics agrees to a few ulp of the reach.
+    np.testing.assert_allclose(problem.tracking_errors(theta), ref, atol=FK_ATOL)
+    assert problem.max_error(theta) == pytest.approx(ref.max(), abs=FK_ATOL)
+    # A batch goes to the compiled kernels, which evaluate q from control points.
     batch = np.stack([theta, theta + 0.01])
-    assert problem.max_error(batch)[0] == pytest.approx(ref.max(), abs=1e-12)
+    assert problem.max_error(batch)[0] == pytest.approx(ref.max(), abs=THETA_ATOL)
 
 
 def test_position_violation(problem, guesses):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import (
+    FK_ATOL,
     THETA_ATOL,
     THETA_RTOL,
     assert_reverified,
@@ -125,7 +126,7 @@ def test_relative_axis_jacobian_matches_finite_differences(spatial_urdf, rng):
     q = rng.uniform(dual.lower, dual.upper, size=(20, dual.n_joints)).T.copy()
     axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
     a, da = dual.chain.relative_axis_jacobian_cm(q, axis)
-    np.testing.assert_allclose(a, dual.chain.relative_axis_cm(q, axis), atol=1e-15)
+    np.testing.assert_allclose(a, dual.chain.relative_axis_cm(q, axis), atol=FK_ATOL)
     h = 1e-6
     for j in range(dual.n_joints):
         step = np.zeros_like(q)

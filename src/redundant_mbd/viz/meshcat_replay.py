@@ -17,7 +17,6 @@ scrub.
 from __future__ import annotations
 
 import colorsys
-import functools
 import logging
 import warnings
 from dataclasses import dataclass
@@ -82,14 +81,21 @@ def _hex(rgb: tuple[float, float, float]) -> int:
     return (r << 16) | (g << 8) | b
 
 
-@functools.lru_cache(maxsize=64)
+#: Vertices and faces of the meshes converted in this process, by file, scale and size.
+_MESHES: dict[tuple[str, tuple[float, ...], int], tuple[np.ndarray, np.ndarray]] = {}
+
+
 def _mesh_arrays(key: tuple[str, tuple[float, ...], int], geometry: Any) -> tuple[Any, Any]:
-    """Vertices (V, 3) and faces (F, 3) of a coal BVH mesh (cached per file, scale and size)."""
+    """Vertices (V, 3) and faces (F, 3) of a coal BVH mesh (cached per file, scale and size:
+    every load of a URDF makes new geometry objects, so they are not part of the key)."""
+    if key in _MESHES:
+        return _MESHES[key]
     vertices = np.asarray(geometry.vertices(), dtype=np.float32)
     faces = np.empty((geometry.num_tris, 3), dtype=np.uint32)
     for k in range(geometry.num_tris):
         tri = geometry.tri_indices(k)
         faces[k] = (tri[0], tri[1], tri[2])
+    _MESHES[key] = (vertices, faces)
     return vertices, faces
 
 
