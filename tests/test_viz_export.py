@@ -187,7 +187,7 @@ def test_every_link_is_visible_in_the_browser(scene_name, tmp_path):
     result = solve_mbd(scene.problem, guess.theta0, MBDSettings(steps=2, samples=8), rng=0)
     trajectory = Trajectory(result.theta, result.duration, scene.dual_arm.joints)
     with MeshcatServer.start() as server:
-        replay = build_replay(scene.problem, trajectory, server.visualizer(), link_colours=True)
+        replay = build_replay(scene.problem, trajectory, server.visualizer(), colours="links")
         html = tmp_path / "links.html"
         html.write_text(static_html(replay))
     img = screenshot(html, tmp_path / "links.png", tmp_path / "profile")
@@ -221,12 +221,42 @@ def test_a_geometry_meshcat_cannot_draw_becomes_its_box_with_a_warning(scene, ca
         coal.Ellipsoid(0.1, 0.2, 0.3),
     )
     with caplog.at_level("WARNING"):
-        geometry, corners = _meshcat_geometry(obj, arm)
+        geometry, corners, _ = _meshcat_geometry(obj, arm)
     assert isinstance(geometry, mg.Box)
     np.testing.assert_allclose(geometry.lengths, [0.2, 0.4, 0.6])
     np.testing.assert_allclose(corners.max(axis=0), [0.1, 0.2, 0.3])
     message = caplog.records[-1].getMessage()
     assert "planar_3r.urdf" in message and "'odd'" in message and "of link '" in message
+
+
+def test_an_unreadable_mesh_becomes_its_box_with_a_warning(scene, tmp_path, caplog):
+    """A mesh file that trimesh cannot read is drawn as the box of the geometry Pinocchio
+    loaded, and both warnings name the file."""
+    import coal
+    import meshcat.geometry as mg
+    import pinocchio as pin
+
+    from redundant_mbd.viz.meshcat_replay import _meshcat_geometry
+
+    broken = tmp_path / "broken.dae"
+    broken.write_text("<COLLADA>not a mesh")
+    mesh = coal.BVHModelOBBRSS()
+    mesh.beginModel(1, 3)
+    mesh.addTriangle(np.zeros(3), np.array([0.1, 0, 0]), np.array([0, 0.2, 0]))
+    mesh.endModel()
+    arm = scene.dual_arm.tool
+    frame = arm.model.getFrameId("tcp")
+    obj = pin.GeometryObject(
+        "shell", frame, arm.model.frames[frame].parentJoint, pin.SE3.Identity(), mesh
+    )
+    obj.meshPath = str(broken)
+    with caplog.at_level("WARNING"):
+        geometry, corners, colours = _meshcat_geometry(obj, arm)
+    assert isinstance(geometry, mg.Box) and colours is None
+    np.testing.assert_allclose(corners.max(axis=0), [0.1, 0.2, 0.0], atol=1e-12)
+    messages = [r.getMessage() for r in caplog.records]
+    assert all("broken.dae" in m or "planar_3r.urdf" in m for m in messages)
+    assert any(str(broken) in m for m in messages) and "'shell'" in messages[-1]
 
 
 def test_path_tube_surrounds_the_polyline_at_its_radius():
@@ -252,3 +282,74 @@ def test_replay_frame_option_is_checked(scene, guesses):
     trajectory = Trajectory(guesses[0].theta0, guesses[0].duration, scene.dual_arm.joints)
     with pytest.raises(InputError, match="frame must be 'scene' or 'path', got 'tcp'"):
         build_replay(scene.problem, trajectory, frame="tcp")
+
+
+@pytest.mark.parametrize(
+    "link", ["base", "shoulder", "upperarm", "forearm", "wrist1", "wrist2", "wrist3"]
+)
+def test_drawn_ur5_meshes_lie_on_the_collision_meshes(link):
+    """The triangles sent to meshcat lie on the link's surface: their centroids are within 2 mm
+    of the link's collision mesh, a separate STL file read by coal (measured: at most 0.8 mm).
+    Wrongly indexed triangles (coal's Collada import of the UR5 wrists) cut across the link,
+    up to 27 mm off; a wrong unit or up axis would be off by the link's size."""
+    import coal
+
+    from redundant_mbd.robot import example_robot_data_dir
+    from redundant_mbd.viz.meshcat_replay import load_mesh
+
+    try:
+        share = example_robot_data_dir()
+    except Exception:
+        pytest.skip("needs example-robot-data: pip install '.[robots]'")
+    meshes = share / "robots" / "ur_description" / "meshes" / "ur5"
+    vertices, faces, colours = load_mesh(str(meshes / "visual" / f"{link}.dae"), np.ones(3))
+    assert colours.shape == vertices.shape and np.all((0 <= colours) & (colours <= 1))
+    collision = coal.MeshLoader().load(str(meshes / "collision" / f"{link}.stl"), np.ones(3))
+    centroids = vertices.astype(float)[faces[::7]].mean(axis=1)
+    point, origin = coal.Sphere(1e-9), coal.Transform3s()
+    gaps = [
+        coal.distance(
+            point,
+            coal.Transform3s(np.eye(3), c),
+            collision,
+            origin,
+            coal.DistanceRequest(),
+            coal.DistanceResult(),
+        )
+        for c in centroids
+    ]
+    assert max(gaps) < 2e-3
+
+
+@pytest.mark.parametrize("extent", [0.2, 1.0, 5.0])
+def test_camera_distance_just_fits_every_point(extent):
+    """At :func:`camera_distance` every point projects inside the field of view (pinhole model,
+    with the 5 % margin), 10 % closer some point does not: a 0.2 m and a 5 m scene alike fill
+    the view."""
+    from redundant_mbd.viz.meshcat_replay import (
+        CAMERA_DIRECTION,
+        FIELD_OF_VIEW,
+        MIN_ASPECT,
+        camera_distance,
+    )
+
+    rng = np.random.default_rng(1)
+    points = extent * rng.uniform(-1, 1, (300, 3)) * [1.0, 0.5, 0.3] + [2.0, -1.0, 0.5]
+    centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
+    u = CAMERA_DIRECTION
+    up = np.array([0, 0, 1.0]) - u[2] * u
+    up /= np.linalg.norm(up)
+    right = np.cross(up, u)
+
+    def widest(d):  # the largest |image coordinate| / its half-size, pinhole at centre + d u
+        rel = points - (centre + d * u)
+        depth = -(rel @ u)
+        half = np.tan(FIELD_OF_VIEW / 2)
+        return max(
+            np.max(np.abs(rel @ up) / depth / half),
+            np.max(np.abs(rel @ right) / depth / (MIN_ASPECT * half)),
+        )
+
+    d = camera_distance(points)
+    assert widest(d) == pytest.approx(1 / 1.05, rel=1e-9)
+    assert widest(0.9 * d) > 1 / 1.05

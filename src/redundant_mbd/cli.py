@@ -196,9 +196,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="what the camera frames: both arms over the trajectory (default) or the path",
     )
     replay.add_argument(
-        "--link-colours",
-        action="store_true",
-        help="a distinct flat colour per link (to see that every link is drawn)",
+        "--colours",
+        choices=["arms", "mesh", "links"],
+        default="arms",
+        help="one colour per arm (default), the meshes' own colours, or a distinct flat colour "
+        "per link (to see that every link is drawn)",
     )
     replay.add_argument(
         "--host",
@@ -544,7 +546,7 @@ def _replay(args: argparse.Namespace) -> int:
             trajectory,
             server.visualizer(),
             tube=args.tube,
-            link_colours=args.link_colours,
+            colours=args.colours,
             frame=args.frame,
         )
         if args.html is not None:

@@ -2,8 +2,9 @@
 path (and, optionally, the tolerance tube and the tool-axis directions).
 
 Every visual geometry of both URDFs is sent to meshcat by this module, not by meshcat's loaders:
-meshes as the triangles that Pinocchio's own loader (assimp, with the file's unit and up axis and
-the URDF's scale) read into coal, primitives as meshcat primitives. meshcat's three.js Collada
+Pinocchio resolves the URDF's visuals (files through the package dirs, placements, scales),
+meshes go as the triangles trimesh reads (with the file's unit, the URDF's scale and the
+materials' colours), primitives as meshcat primitives. meshcat's three.js Collada
 loader silently drops some example-robot-data meshes (the UR5's ``upperarm.dae``), which left the
 arms without their upper arms and forearms. A geometry that is neither is drawn as its bounding
 box and named in a warning: no link is dropped silently.
@@ -37,9 +38,11 @@ logger = logging.getLogger(__name__)
 FPS = 30
 #: Colours of the arms (RGB in [0, 1]) with ``palette="arms"``.
 ARM_COLOURS = {"workpiece": (0.35, 0.55, 0.85), "tool": (0.95, 0.5, 0.1)}
+#: The colourings of :func:`build_replay`.
+COLOUR_MODES = ("arms", "mesh", "links")
 #: Path tube radius as a fraction of the scene's size (the largest extent of both arms' bounding
 #: box over the trajectory); the traced path's tube is thinner and drawn inside the desired one.
-PATH_RADIUS = 0.004
+PATH_RADIUS = 0.006
 #: Tool-axis markers: their length as a fraction of the scene's size.
 AXIS_LENGTH = 0.05
 #: The meshcat node everything is drawn under; it is shifted so that the scene's centre sits at
@@ -81,26 +84,63 @@ def _hex(rgb: tuple[float, float, float]) -> int:
     return (r << 16) | (g << 8) | b
 
 
-#: Vertices and faces of the meshes converted in this process, by file, scale and size.
-_MESHES: dict[tuple[str, tuple[float, ...], int], tuple[np.ndarray, np.ndarray]] = {}
+#: Vertices, faces and vertex colours of the meshes converted in this process, by file and scale.
+_MESHES: dict[tuple[str, tuple[float, ...]], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
-def _mesh_arrays(key: tuple[str, tuple[float, ...], int], geometry: Any) -> tuple[Any, Any]:
-    """Vertices (V, 3) and faces (F, 3) of a coal BVH mesh (cached per file, scale and size:
-    every load of a URDF makes new geometry objects, so they are not part of the key)."""
+def load_mesh(path: str, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices (V, 3) in metres, faces (F, 3) and vertex colours (V, 3, RGB in [0, 1]) of a mesh
+    file, every sub-mesh in the file's own frame with its unit (trimesh; cached per file and
+    scale).
+
+    trimesh, not coal's assimp import: coal merges the vertices of some example-robot-data
+    Collada files (the UR5's wrists) onto the wrong triangles, which draws as slivers across
+    the link. The sub-meshes keep their material colours (grey where a file has none).
+
+    Raises:
+        ValueError: The file cannot be read as a triangle mesh.
+    """
+    import trimesh
+
+    key = (str(path), tuple(np.asarray(scale, dtype=float)))
     if key in _MESHES:
         return _MESHES[key]
-    vertices = np.asarray(geometry.vertices(), dtype=np.float32)
-    faces = np.empty((geometry.num_tris, 3), dtype=np.uint32)
-    for k in range(geometry.num_tris):
-        tri = geometry.tri_indices(k)
-        faces[k] = (tri[0], tri[1], tri[2])
-    _MESHES[key] = (vertices, faces)
-    return vertices, faces
+    loaded: Any = trimesh.load(str(path), force="scene")
+    meshes = [m for m in loaded.dump() if len(getattr(m, "faces", ())) > 0]
+    if not meshes:
+        raise ValueError(f"{path}: no triangles")
+    vertices, faces, colours, offset = [], [], [], 0
+    for mesh in meshes:
+        vertices.append(np.asarray(mesh.vertices, dtype=float) * key[1])
+        faces.append(np.asarray(mesh.faces, dtype=np.int64) + offset)
+        offset += len(mesh.vertices)
+        colours.append(np.broadcast_to(_mesh_colour(mesh), (len(mesh.vertices), 3)))
+    _MESHES[key] = (
+        np.concatenate(vertices).astype(np.float32),
+        np.concatenate(faces).astype(np.uint32),
+        np.concatenate(colours).astype(np.float32),
+    )
+    return _MESHES[key]
 
 
-def _meshcat_geometry(obj: pin.GeometryObject, arm: Arm) -> tuple[Any, np.ndarray]:
-    """The meshcat geometry of one visual object and its local bounding-box corners (8, 3)."""
+def _mesh_colour(mesh: Any) -> np.ndarray:
+    """The RGB colour in [0, 1] of one trimesh sub-mesh: its material's, or grey."""
+    visual = mesh.visual
+    colour = None
+    if getattr(visual, "kind", None) == "vertex":
+        colour = np.asarray(visual.vertex_colors, dtype=float)[:, :3].mean(axis=0)
+    elif getattr(visual, "material", None) is not None:
+        colour = getattr(visual.material, "main_color", None)
+    if colour is None:
+        return np.full(3, 0.6)
+    return np.asarray(colour, dtype=float)[:3] / 255.0
+
+
+def _meshcat_geometry(
+    obj: pin.GeometryObject, arm: Arm
+) -> tuple[Any, np.ndarray, np.ndarray | None]:
+    """The meshcat geometry of one visual object, its local bounding-box corners (8, 3) and
+    its mesh's vertex colours (None for primitives and boxes)."""
     import coal
     import meshcat.geometry as g
     from pinocchio.visualize.meshcat_visualizer import loadPrimitive
@@ -112,10 +152,13 @@ def _meshcat_geometry(obj: pin.GeometryObject, arm: Arm) -> tuple[Any, np.ndarra
     corners = np.array(
         [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
     )
-    if isinstance(geom, coal.BVHModelBase) and geom.num_tris > 0:
-        key = (str(obj.meshPath), tuple(np.asarray(obj.meshScale, dtype=float)), int(geom.num_tris))
-        vertices, faces = _mesh_arrays(key, geom)
-        return g.TriangularMeshGeometry(vertices, faces), corners
+    if isinstance(geom, coal.BVHModelBase) and obj.meshPath:
+        try:
+            vertices, faces, colours = load_mesh(obj.meshPath, np.asarray(obj.meshScale))
+        except Exception as exc:  # unreadable by trimesh: its box below, with the reason
+            logger.warning("%s: %s", obj.meshPath, exc)
+        else:
+            return g.TriangularMeshGeometry(vertices, faces), corners, colours
     if isinstance(geom, coal.ShapeBase):
         with warnings.catch_warnings():  # Pinocchio warns and returns None for other shapes
             warnings.simplefilter("ignore", UserWarning)
@@ -124,7 +167,7 @@ def _meshcat_geometry(obj: pin.GeometryObject, arm: Arm) -> tuple[Any, np.ndarra
             except Exception:  # a primitive meshcat cannot draw: its box below
                 primitive = None
         if primitive is not None:
-            return primitive, corners
+            return primitive, corners, None
     if not (np.all(np.isfinite(corners)) and np.abs(corners).max() < 1e3):  # unbounded shapes
         corners = np.array(
             [[x, y, z] for x in (-0.05, 0.05) for y in (-0.05, 0.05) for z in (-0.05, 0.05)]
@@ -137,7 +180,7 @@ def _meshcat_geometry(obj: pin.GeometryObject, arm: Arm) -> tuple[Any, np.ndarra
         type(geom).__name__,
         arm.model.frames[obj.parentFrame].name,
     )
-    return g.Box(tuple(np.maximum(hi - lo, 1e-3))), corners
+    return g.Box(tuple(np.maximum(hi - lo, 1e-3))), corners, None
 
 
 def _visual_model(arm: Arm, name: str) -> pin.GeometryModel:
@@ -181,17 +224,24 @@ def _load_arm(
     viewer: Any,
     name: str,
     colours: list[tuple[float, float, float]],
-    flat: bool,
+    mode: str,
 ) -> _ArmView:
     """Send every visual body of ``arm`` to ``viewer`` under ``name/<geometry name>``."""
     import meshcat.geometry as g
 
     paths, corners = [], []
     for obj, colour in zip(visual.geometryObjects, colours, strict=True):
-        geometry, box = _meshcat_geometry(obj, arm)
+        geometry, box, vertex_colours = _meshcat_geometry(obj, arm)
         path = f"{ROOT}/{name}/{obj.name}"
-        # Flat, unlit colours let a screenshot's pixels be counted per link.
-        material = (g.MeshBasicMaterial if flat else g.MeshLambertMaterial)(color=_hex(colour))
+        if mode == "links":  # flat, unlit colours let a screenshot's pixels be counted per link
+            material = g.MeshBasicMaterial(color=_hex(colour))
+        elif mode == "mesh" and vertex_colours is not None:
+            geometry.color = vertex_colours
+            material = g.MeshLambertMaterial(color=0xFFFFFF, vertexColors=True)
+        elif mode == "mesh" and obj.overrideMaterial:  # a URDF <material> colour
+            material = g.MeshLambertMaterial(color=_hex(tuple(np.asarray(obj.meshColor)[:3])))
+        else:
+            material = g.MeshLambertMaterial(color=_hex(colour))
         viewer[path].set_object(geometry, material)
         paths.append(path)
         corners.append(box)
@@ -229,7 +279,7 @@ def build_replay(
     trajectory: Trajectory,
     viewer: Any | None = None,
     tube: bool = False,
-    link_colours: bool = False,
+    colours: str = "arms",
     axis_every: int = 10,
     frame: str = "scene",
 ) -> ReplayScene:
@@ -241,26 +291,29 @@ def build_replay(
         viewer: A ``meshcat.Visualizer`` to draw into; by default one connected to a new
             :class:`.MeshcatServer` on 127.0.0.1 (stop it with :meth:`ReplayScene.close`).
         tube: Also draw the tolerance tube around the desired path (transparent).
-        link_colours: A distinct flat colour per body (:func:`distinct_colours`) instead of one
-            shaded colour per arm: every link can be seen, and counted in a screenshot.
+        colours: ``"arms"``: one shaded colour per arm (:data:`ARM_COLOURS`); ``"mesh"``: the
+            meshes' own material colours; ``"links"``: a distinct flat colour per body
+            (:func:`distinct_colours`), so that every link can be counted in a screenshot.
         axis_every: With an orientation task, draw the path's direction at every k-th point.
         frame: What the camera frames: ``"scene"`` (both arms over the whole trajectory) or
             ``"path"`` (the path where the part is at the start, and its surroundings).
     """
     if frame not in ("scene", "path"):
         raise InputError(f"frame must be 'scene' or 'path', got {frame!r}")
+    if colours not in COLOUR_MODES:
+        raise InputError(f"colours must be one of {', '.join(COLOUR_MODES)}, got {colours!r}")
     if viewer is None:
         server = MeshcatServer.start()
         try:
             replay = _build(
-                problem, trajectory, server.visualizer(), tube, link_colours, axis_every, frame
+                problem, trajectory, server.visualizer(), tube, colours, axis_every, frame
             )
         except BaseException:
             server.close()
             raise
         replay.server = server
         return replay
-    return _build(problem, trajectory, viewer, tube, link_colours, axis_every, frame)
+    return _build(problem, trajectory, viewer, tube, colours, axis_every, frame)
 
 
 def _build(
@@ -268,7 +321,7 @@ def _build(
     trajectory: Trajectory,
     viewer: Any,
     tube: bool,
-    link_colours: bool,
+    colours: str,
     axis_every: int,
     frame: str = "scene",
 ) -> ReplayScene:
@@ -283,9 +336,9 @@ def _build(
     views, used = {}, 0
     for name, visual in models.items():
         count = len(visual.geometryObjects)
-        colours = palette[used : used + count] if link_colours else [ARM_COLOURS[name]] * count
+        flat = palette[used : used + count] if colours == "links" else [ARM_COLOURS[name]] * count
         used += count
-        views[name] = _load_arm(getattr(dual, name), visual, viewer, name, colours, link_colours)
+        views[name] = _load_arm(getattr(dual, name), visual, viewer, name, flat, colours)
 
     times = np.linspace(
         0.0, trajectory.duration, max(2, int(np.ceil(trajectory.duration * FPS)) + 1)
@@ -358,14 +411,13 @@ def _build(
     viewer[f"{ROOT}/part"].set_transform(frames[0]["part"])
     viewer[f"{ROOT}/tool_tcp"].set_transform(frames[0]["tool_tcp"])
     viewer["/Grid"].set_property("visible", False)  # seen from above, the 10 m grid hides nothing
-    if link_colours:  # a white background: no link colour is also a background colour
+    if colours == "links":  # a white background: no link colour is also a background colour
         viewer["/Background"].set_property("visible", False)
     if frame == "path":  # the path in the world where the part is held at the start
         start = frames[0]["part"]
-        world = (start[:3, :3] @ desired.T).T + start[:3, 3]
-        lo, hi = world.min(axis=0), world.max(axis=0)
-        size = 2.5 * float(np.max(hi - lo))
-    _frame_camera(viewer, 0.5 * (lo + hi), size)
+        _frame_camera(viewer, (start[:3, :3] @ desired.T).T + start[:3, 3], zoom_out=2.5)
+    else:
+        _frame_camera(viewer, pts)
     viewer.set_animation(animation, play=True, repetitions=0)
     links = {p: c for view in views.values() for p, c in zip(view.paths, view.colours, strict=True)}
     return ReplayScene(
@@ -373,19 +425,41 @@ def _build(
     )
 
 
-def _frame_camera(viewer: Any, centre: np.ndarray, size: float) -> None:
-    """Shift the scene so that ``centre`` is at the origin (meshcat's camera looks at the origin)
-    and put the camera above and to the side of it, at a distance that makes a ``size``-metre
-    scene fill the view (three.js's default 75° vertical field of view)."""
+#: The camera's direction from the scene's centre in the world frame (z up): above and to the
+#: side. meshcat's camera frame "rotated" has three.js's y up: (x, y, z) there is (x, -z, y) here.
+CAMERA_DIRECTION = np.array([0.35, -0.55, 0.75]) / np.linalg.norm([0.35, -0.55, 0.75])
+#: three.js's default vertical field of view (75°) and the narrowest window aspect (width /
+#: height) the framing allows for.
+FIELD_OF_VIEW, MIN_ASPECT = np.radians(75.0), 1.2
+
+
+def camera_distance(points: np.ndarray, direction: np.ndarray = CAMERA_DIRECTION) -> float:
+    """The smallest distance from the centre of ``points`` (P, 3; their bounding box's centre)
+    along ``direction`` at which a perspective camera looking back at the centre sees every
+    point, with a 5 % margin (vertical field of view :data:`FIELD_OF_VIEW`, aspect
+    :data:`MIN_ASPECT`)."""
+    p = points - 0.5 * (points.min(axis=0) + points.max(axis=0))
+    up = np.array([0.0, 0.0, 1.0]) - direction[2] * direction
+    up /= np.linalg.norm(up)
+    right = np.cross(up, direction)
+    tan_v = np.tan(0.5 * FIELD_OF_VIEW) / 1.05
+    tan_h = MIN_ASPECT * tan_v
+    # A point at depth (d - p·u) is in view when |p·up| ≤ tan_v (d - p·u), likewise sideways.
+    need = p @ direction + np.maximum(np.abs(p @ up) / tan_v, np.abs(p @ right) / tan_h)
+    return float(max(need.max(), 1e-3))
+
+
+def _frame_camera(viewer: Any, points: np.ndarray, zoom_out: float = 1.0) -> None:
+    """Shift the scene so that the centre of ``points`` (P, 3, world) is at the origin (meshcat's
+    camera looks at the origin) and put the camera above and to the side, just far enough to
+    see every point (:func:`camera_distance`, times ``zoom_out``)."""
     import meshcat.transformations as tf
 
-    viewer[ROOT].set_transform(tf.translation_matrix(-np.asarray(centre)))
-    # The camera's "rotated" frame has y up (three.js): look from above, slightly to the side.
-    direction = np.array([0.35, 0.75, 0.55])
-    distance = 1.25 * size
-    viewer["/Cameras/default/rotated/<object>"].set_property(
-        "position", (distance * direction / np.linalg.norm(direction)).tolist()
-    )
+    centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
+    viewer[ROOT].set_transform(tf.translation_matrix(-centre))
+    distance = zoom_out * camera_distance(points)
+    x, y, z = distance * CAMERA_DIRECTION
+    viewer["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
 
 
 def static_html(replay: ReplayScene) -> str:
