@@ -1,4 +1,4 @@
-"""Command-line interface: ``redundant-mbd solve | verify | replay | plot | export | inspect``.
+"""Command-line interface of redundant-mbd: solve, verify, collisions, replay, plot, export, inspect.
 
 The only module that prints. Exit codes: 0 success (every solve met the tolerance), 1 a solve ran
 but missed the tolerance (results are still written), 2 invalid input (one-line error, no
@@ -34,6 +34,8 @@ from .solvers.registry import DEFAULT_METHOD, METHODS
 from .solvers.registry import solve as solve_method
 
 EXIT_OK, EXIT_MISSED, EXIT_INPUT = 0, 1, 2
+#: The methods that keep a scene's clearance while they optimise (the others are checked only).
+COLLISION_METHODS = ("scp", "mbd-scp")
 
 #: Budget of ``--fast``: the smallest steps x samples whose mean t_f over the fan-blade scene's eight
 #: starts stayed within 1 % of 200 x 256 (``benchmarks/solve_speed.py --only quality``).
@@ -170,6 +172,21 @@ def build_parser() -> argparse.ArgumentParser:
     inspect = sub.add_parser("inspect", help="list a URDF's joints, limits and links")
     inspect.add_argument("urdf", type=Path)
 
+    collisions = sub.add_parser(
+        "collisions",
+        help="list a scene's collision bodies and pairs, with the clearance of theta0 per pair",
+    )
+    collisions.add_argument("scene", type=Path)
+    collisions.add_argument(
+        "--start", type=int, default=0, help="the start whose theta0 is checked (default 0)"
+    )
+    collisions.add_argument(
+        "--result", type=Path, default=None, help="check this result's trajectory instead"
+    )
+    collisions.add_argument(
+        "--all", action="store_true", help="list every checked pair (default: the 12 closest)"
+    )
+
     replay = sub.add_parser("replay", help="replay a result in meshcat (browser) or as HTML")
     replay.add_argument("result", type=Path)
     _scene_option(replay)
@@ -239,6 +256,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _export(args)
         if args.command == "plot":
             return _plot(args)
+        if args.command == "collisions":
+            return _collisions(args)
         return _inspect(args)
     except RedundantMBDError as exc:
         print(f"redundant-mbd: error: {exc}", file=sys.stderr)
@@ -352,6 +371,12 @@ def _solve(args: argparse.Namespace) -> int:
     guesses = [(k, phi, scene.initial_guess(phi)) for k, phi in starts]  # fail fast on IK errors
     label = f"{len(starts)} starts" if len(starts) > 1 else _start_label(starts[0][1])
     method = "mbd-paper" if args.paper else args.method
+    if problem.collision is not None and method not in COLLISION_METHODS:
+        print(
+            f"redundant-mbd: note: {method} does not avoid collisions; its answers are checked "
+            f"for them (the [collision] section), {' and '.join(COLLISION_METHODS)} avoid them",
+            file=sys.stderr,
+        )
     stacked = np.stack([g.theta0 for _, _, g in guesses])
     began = time.perf_counter()
     results = solve_method(
@@ -450,6 +475,14 @@ def _table(rows: list[tuple[str, MBDResult, Path]], problem: Any, wall: float) -
             if angles
             else []
         ),
+        *(
+            [
+                _Column("initial clearance (mm)", [1e3 * _clear(v) for v in initial], 1),
+                _Column("clearance (mm)", [1e3 * _clear(r.verification) for r in results], 1),
+            ]
+            if problem.collision is not None
+            else []
+        ),
         _Column("feasible", [r.feasible for r in results]),
         _Column("runtime (s)", [r.runtime_s for r in results], 2),
     ]
@@ -470,6 +503,8 @@ def _table(rows: list[tuple[str, MBDResult, Path]], problem: Any, wall: float) -
     tolerances = f"tolerance {1e3 * problem.tolerance:g} mm" + (
         f", {np.degrees(problem.angle_tolerance):.3g} deg" if angles else ""
     )
+    if problem.collision is not None:
+        tolerances += f", clearance {1e3 * problem.collision.clearance:g} mm"
     ok = [k for k, v in enumerate(initial) if v.feasible]
     if ok:
         before = np.mean([initial[k].duration for k in ok])
@@ -491,6 +526,11 @@ def _table(rows: list[tuple[str, MBDResult, Path]], problem: Any, wall: float) -
         "solve time, or its share of a batched one)"
     )
     return "\n".join(lines)
+
+
+def _clear(ver: Any) -> float:
+    """The verified smallest clearance, m (inf without a checked pair)."""
+    return math.inf if ver.min_clearance is None else float(ver.min_clearance)
 
 
 def _load_result(args: argparse.Namespace) -> tuple[dict[str, Any], Scene]:
@@ -517,6 +557,14 @@ def _verify(args: argparse.Namespace) -> int:
         f"feasible {ver.feasible} (recorded {recorded['feasible']}); on 10x the points against a "
         f"spline of the path: {1e3 * ver.dense_max_error:.4f} mm"
     )
+    if ver.clearance is not None:
+        pair = " - ".join(ver.clearance_pair) if ver.clearance_pair else "no checked pair"
+        recorded_clear = doc.get("min_clearance")
+        was = "" if recorded_clear is None else f" (recorded {1e3 * recorded_clear:.2f})"
+        print(
+            f"{args.result}: smallest clearance {1e3 * _clear(ver):.2f} mm{was} between {pair} at "
+            f"s = {ver.clearance_s:.4f} (required {1e3 * ver.clearance:g} mm, on 10x the points)"
+        )
     agree = (
         math.isclose(ver.duration, doc["t_f"], rel_tol=1e-9, abs_tol=1e-12)
         and math.isclose(ver.max_error, doc["max_error"], rel_tol=1e-6, abs_tol=1e-12)
@@ -606,6 +654,52 @@ def _export(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return EXIT_OK
+
+
+def _collisions(args: argparse.Namespace) -> int:
+    from .collision import pair_minimum
+
+    scene = Scene.load(args.scene)
+    problem = scene.problem
+    model = problem.collision
+    if model is None:
+        raise RedundantMBDError(f"{scene.file}: no [collision] table (docs/scene-file.md)")
+    if args.result is not None:
+        doc = read_result(args.result)
+        check_against_problem(doc, problem, args.result)
+        theta, what = np.asarray(doc["theta"], dtype=float), str(args.result)
+    else:
+        if not 0 <= args.start < len(scene.starts):
+            raise RedundantMBDError(
+                f"--start {args.start}: {scene.file} has {len(scene.starts)} starts "
+                f"(valid: 0..{len(scene.starts) - 1})"
+            )
+        theta = scene.initial_guess(scene.starts[args.start]).theta0
+        what = f"theta0 of start {args.start}"
+    info = model.describe()
+    print(f"{scene.file}: {len(info['bodies'])} bodies: {', '.join(info['bodies'])}")
+    for a, b, why in info["allowed"]:
+        print(f"  allowed: {a} - {b} ({why})")
+    for a, b in info["static"]:
+        print(f"  not checked: {a} - {b} (neither moves)")
+    s_dense = np.linspace(0.0, 1.0, 10 * (problem.n_points - 1) + 1)
+    q = (theta @ problem.basis.evaluate(s_dense, 0).T).T
+    distances = pair_minimum(model, q)
+    print(
+        f"{len(distances)} checked pairs, clearance {1e3 * model.clearance:g} mm; smallest "
+        f"distance of each over {what} (10x the path points), closest first:"
+    )
+    ranked = sorted(distances.items(), key=lambda item: item[1])
+    shown = ranked if args.all else ranked[:12]
+    width = max((len(f"{a} - {b}") for (a, b), _ in shown), default=0)
+    for (a, b), d in shown:
+        flag = "" if d >= model.clearance else "  BELOW THE CLEARANCE"
+        print(f"  {f'{a} - {b}':<{width}}  {1e3 * d:9.2f} mm{flag}")
+    if len(shown) < len(ranked):
+        print(
+            f"  ... {len(ranked) - len(shown)} more, from {1e3 * ranked[len(shown)][1]:.2f} mm (--all)"
+        )
+    return EXIT_OK if min(distances.values(), default=math.inf) >= model.clearance else EXIT_MISSED
 
 
 def _inspect(args: argparse.Namespace) -> int:

@@ -15,6 +15,7 @@ Everything is evaluated batched, at the path points ``s_i``.
 
 from __future__ import annotations
 
+import copy
 import os
 import warnings
 from collections.abc import Callable, Sequence
@@ -23,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .basis import Basis, BernsteinBasis, MonomialBasis
+from .collision import CollisionModel
 from .constants import (
     DEFAULT_TOLERANCE,
     DENSE_CHECK_FACTOR,
@@ -79,6 +81,12 @@ class Verification:
         angle_tolerance: The angle tolerance checked against (rad), or None.
         dense_max_error: E on ten times the path points against a cubic spline of the path
             (reported, not part of ``feasible``: the problem is defined at the path points).
+        clearance: The required clearance (m) of a problem with collision checking, or None.
+        min_clearance: Smallest distance of any checked pair (m; negative: penetration) on ten
+            times the path points (between them too), or None without collision checking;
+            ``feasible`` needs it at least ``clearance``.
+        clearance_pair: The two bodies of that distance.
+        clearance_s: The path parameter where it occurs.
     """
 
     duration: float
@@ -90,6 +98,10 @@ class Verification:
     max_angle_error: float = 0.0
     angle_tolerance: float | None = None
     dense_max_error: float = float("nan")
+    clearance: float | None = None
+    min_clearance: float | None = None
+    clearance_pair: tuple[str, str] | None = None
+    clearance_s: float | None = None
 
 
 class MinTimeProblem:
@@ -112,6 +124,8 @@ class MinTimeProblem:
             ``"y"``, ``"z"``, ``"-z"``, ... or a 3-vector); used when the path has normals.
         angle_tolerance: Largest angle (rad) between that axis and the path's direction at every
             point; required exactly when the path has normals.
+        collision: Collision checking (:class:`~redundant_mbd.collision.CollisionModel`): every
+            checked pair of bodies keeps its clearance along the whole trajectory; None: none.
     """
 
     def __init__(
@@ -124,6 +138,7 @@ class MinTimeProblem:
         precision: str = "float64",
         tool_axis: str | Sequence[float] = "z",
         angle_tolerance: float | None = None,
+        collision: CollisionModel | None = None,
     ) -> None:
         if not np.isfinite(tolerance) or tolerance <= 0.0:
             raise InputError(f"tolerance must be a finite number > 0 (metres), got {tolerance!r}")
@@ -171,6 +186,8 @@ class MinTimeProblem:
         self.backend = "numba" if backend != "numpy" and fast.AVAILABLE else "numpy"
         self.precision = _check_precision(precision)
         self._kernels: dict[str, object] = {}
+        self.collision = collision
+        self._clearances: dict[bytes, tuple[float, tuple[str, str] | None, float]] = {}
 
     def _fast(self, precision: str | None):
         """The compiled kernels in ``precision`` (None: the problem's), or None for NumPy."""
@@ -375,6 +392,12 @@ class MinTimeProblem:
             and np.isfinite(angle)
             and angle_ok
         )
+        required = distance = where = None
+        pair = None
+        if self.collision is not None:
+            required = self.collision.clearance
+            distance, pair, where = self.dense_clearance(theta)
+            feasible = feasible and bool(distance >= required)
         return Verification(
             duration=float(np.sqrt(v)),
             max_error=e,
@@ -385,6 +408,10 @@ class MinTimeProblem:
             max_angle_error=angle,
             angle_tolerance=self.angle_tolerance,
             dense_max_error=self.dense_max_error(theta),
+            clearance=required,
+            min_clearance=distance,
+            clearance_pair=pair,
+            clearance_s=where,
         )
 
     def best_verified(
@@ -546,6 +573,34 @@ class MinTimeProblem:
         q = theta @ self.basis.evaluate(s_dense, 0).T
         rel = self.chain.relative_position(np.ascontiguousarray(q.T))[:, : self.task_dim]
         return float(np.sqrt(((rel - desired) ** 2).sum(axis=1)).max())
+
+    def without_collision(self) -> MinTimeProblem:
+        """The same problem without collision checking (shares the kernels)."""
+        other = copy.copy(self)
+        other.collision = None
+        other._clearances = {}
+        return other
+
+    def dense_clearance(
+        self, theta: np.ndarray, factor: int = DENSE_CHECK_FACTOR
+    ) -> tuple[float, tuple[str, str] | None, float]:
+        """The smallest distance of any checked pair over ``factor`` times as many points as the
+        path has (m; negative: penetration), its two bodies and its path parameter ``s``
+        (cached per ``theta``: the solvers verify their candidates more than once)."""
+        if self.collision is None:
+            raise InputError("this problem has no collision checking")
+        theta = self._check_theta(theta)
+        key = np.ascontiguousarray(theta).tobytes() + bytes([factor % 256])
+        if key not in self._clearances:
+            s_dense = np.linspace(0.0, 1.0, factor * (self.n_points - 1) + 1)
+            q = (theta @ self.basis.evaluate(s_dense, 0).T).T
+            profile = self.collision.profile(q)
+            k = profile.worst
+            pair = None if profile.pair[k] < 0 else self.collision.pair_names(profile.pair[k])
+            if len(self._clearances) > 64:
+                self._clearances.clear()
+            self._clearances[key] = (float(profile.distance[k]), pair, float(s_dense[k]))
+        return self._clearances[key]
 
 
 def _axis(axis: str | Sequence[float]) -> np.ndarray:

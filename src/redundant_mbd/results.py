@@ -81,6 +81,7 @@ def result_to_dict(
         "max_angle_error": result.verification.max_angle_error,
         "dense_max_error": result.verification.dense_max_error,
         "angle_tolerance": problem.angle_tolerance,
+        **_clearance_keys(result),
         "initial": {"t_f": result.initial_duration, "max_error": result.initial_max_error},
         "source": result.source,
         "runtime_s": result.runtime_s,
@@ -93,6 +94,19 @@ def result_to_dict(
             for k, v in result.history.items()
         },
         "versions": versions(),
+    }
+
+
+def _clearance_keys(result: MBDResult) -> dict[str, Any]:
+    """``clearance`` (required, m, or null), ``min_clearance`` (m; negative: penetration; null
+    without checked pairs), ``clearance_pair``, ``clearance_s``."""
+    ver = result.verification
+    distance = ver.min_clearance
+    return {
+        "clearance": ver.clearance,
+        "min_clearance": distance if distance is not None and np.isfinite(distance) else None,
+        "clearance_pair": None if ver.clearance_pair is None else list(ver.clearance_pair),
+        "clearance_s": ver.clearance_s,
     }
 
 

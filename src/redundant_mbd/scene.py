@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .basis import make_basis
+from .collision import SHAPES, CollisionModel, CollisionSettings, Shape
 from .constants import DEFAULT_TOLERANCE
 from .dual_arm import DualArm
 from .exceptions import InputError, SceneError
@@ -39,7 +40,35 @@ _ARM_KEYS = {
     "locked_joints": "table_floats",
 }
 _ARM_REQUIRED = ("urdf", "tcp_frame", "acceleration_limits")
-_SECTIONS = ("tool_arm", "workpiece_arm", "path", "problem", "initial_guess", "solver")
+_SECTIONS = (
+    "tool_arm",
+    "workpiece_arm",
+    "path",
+    "problem",
+    "initial_guess",
+    "solver",
+    "collision",
+)
+#: Keys of the ``[collision]`` table and of its ``[[collision.part]]`` / ``[[collision.obstacle]]``
+#: entries, with their TOML types.
+_COLLISION_TYPES = {
+    "clearance": "float",
+    "geometry": "str",
+    "self_collision": "bool",
+    "allowed": "pairs",
+    "part": "shapes",
+    "obstacle": "shapes",
+}
+_SHAPE_TYPES = {
+    "shape": "str",
+    "size": "vec3",
+    "radius": "float",
+    "length": "float",
+    "file": "str",
+    "scale": "vec3",
+    "xyz": "vec3",
+    "rpy": "vec3",
+}
 _SOLVER_TYPES = {f.name: f.type for f in fields(MBDSettings)}
 #: Keys of the ``[solver.scp]`` table and their TOML types.
 _SCP_TYPES = {
@@ -61,6 +90,7 @@ _SCP_TYPES = {
     "generation_rounds": "int",
     "solver": "str",
     "solver_options": "table",
+    "collision_first": "bool",
 }
 
 
@@ -128,6 +158,7 @@ class Scene:
         solver: MBD settings (``[solver]``, every key optional).
         scp: SCP settings (``[solver.scp]``, every key optional).
         seed: Random seed of the solver.
+        collision: Collision checking (``[collision]``), or None.
     """
 
     file: Path
@@ -147,6 +178,7 @@ class Scene:
     solver: MBDSettings = field(default_factory=MBDSettings)
     scp: SCPSettings = field(default_factory=SCPSettings)
     seed: int = 0
+    collision: CollisionSettings | None = None
 
     @classmethod
     def load(cls, file: str | Path) -> Scene:
@@ -299,6 +331,7 @@ class Scene:
             solver=settings,
             scp=scp,
             seed=seed,
+            collision=_collision_settings(raw["collision"], file) if "collision" in raw else None,
         )
 
     # --- building the objects ---------------------------------------------------------------------
@@ -319,6 +352,14 @@ class Scene:
     @cached_property
     def problem(self) -> MinTimeProblem:
         """The minimum-time problem of this scene."""
+        collision = None
+        if self.collision is not None:
+            try:
+                collision = CollisionModel(self.dual_arm, self.collision, str(self.file))
+            except InputError as exc:
+                message = str(exc)
+                prefix = "" if message.startswith(str(self.file)) else f"{self.file}: [collision] "
+                raise exc.prefixed(prefix) from exc
         try:
             return MinTimeProblem(
                 self.dual_arm,
@@ -327,6 +368,7 @@ class Scene:
                 make_basis(self.basis, self.degree),
                 tool_axis=self.tool_axis,
                 angle_tolerance=self.angle_tolerance,
+                collision=collision,
             )
         except InputError as exc:
             raise exc.prefixed(f"{self.file}: [problem] ") from exc
@@ -345,6 +387,64 @@ class Scene:
         return initial_guess_numerical(
             self.problem, np.asarray(start, dtype=float), xyz, rpy, seed=self.ik_seed
         )
+
+
+def _collision_settings(table: Any, file: Path) -> CollisionSettings:
+    """The ``[collision]`` table: typed, shapes checked, mesh files resolved."""
+    if not isinstance(table, dict):
+        raise SceneError(f"{file}: [collision] must be a table")
+    _known(table, tuple(_COLLISION_TYPES), file, "collision")
+    values: dict[str, Any] = {}
+    for key in ("clearance", "geometry", "self_collision"):
+        if key in table:
+            values[key] = _typed(table[key], _COLLISION_TYPES[key], file, f"collision.{key}")
+    allowed = table.get("allowed", [])
+    if not isinstance(allowed, list) or not all(
+        isinstance(p, list) and len(p) == 2 and all(isinstance(n, str) and n for n in p)
+        for p in allowed
+    ):
+        raise SceneError(
+            f"{file}: collision.allowed must be a list of [body, body] name pairs, got {allowed!r}"
+        )
+    values["allowed"] = tuple((a, b) for a, b in allowed)
+    values["part"] = tuple(
+        shape for _, shape in _shapes(table.get("part", []), file, "collision.part", named=False)
+    )
+    values["obstacles"] = tuple(_shapes(table.get("obstacle", []), file, "collision.obstacle"))
+    try:
+        return CollisionSettings(**values)
+    except InputError as exc:
+        raise SceneError(f"{file}: [collision] {exc}") from None
+
+
+def _shapes(entries: Any, file: Path, key: str, named: bool = True) -> list[tuple[str, Shape]]:
+    """``[[collision.part]]`` / ``[[collision.obstacle]]`` entries as ``(name, Shape)``."""
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        raise SceneError(f"{file}: {key} must be an array of tables ([[{key}]])")
+    out = []
+    for k, entry in enumerate(entries):
+        where = f"{key}[{k}]"
+        keys = (*_SHAPE_TYPES, "name") if named else tuple(_SHAPE_TYPES)
+        _known(entry, keys, file, where)
+        if "shape" not in entry:
+            raise SceneError(f"{file}: {where} missing key 'shape' (one of {', '.join(SHAPES)})")
+        if named and "name" not in entry:
+            raise SceneError(f"{file}: {where} missing key 'name'")
+        values = {
+            name: _typed(entry[name], kind, file, f"{where}.{name}")
+            for name, kind in _SHAPE_TYPES.items()
+            if name in entry
+        }
+        kind = values.pop("shape")
+        if "file" in values:
+            values["file"] = (file.parent / values["file"]).resolve()
+        try:
+            shape = Shape(kind, **values)
+        except InputError as exc:
+            raise SceneError(f"{file}: {where}: {exc}") from None
+        name = _typed(entry["name"], "str", file, f"{where}.name") if named else "part"
+        out.append((name, shape))
+    return out
 
 
 def _scp_settings(table: Any, file: Path) -> SCPSettings:

@@ -47,6 +47,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..basis import BernsteinBasis
+from ..constants import DENSE_CHECK_FACTOR
 from ..exceptions import InputError
 from ..mbd import MBDResult
 from ..problem import MinTimeProblem
@@ -61,6 +62,20 @@ CONIC_SOLVERS = ("clarabel",)
 #: far less (conditioning of the monomial basis, tests/conftest.py), so a step it takes is feasible
 #: in the re-verification too.
 FEASIBILITY_MARGIN = 1e-8
+
+#: What SCP's own clearance test keeps above the required clearance at the path points, m: room
+#: for the dip of a distance between two path points (the re-verification checks ten times as
+#: many points) and for GJK's precision on curved shapes.
+CLEARANCE_MARGIN = 1e-4
+#: Pairs closer than the clearance plus this (m) at a subproblem's points get a linearised
+#: distance row: a step of the trust region's size moves a link by about this much.
+CLEARANCE_BAND = 0.05
+#: A step whose path points keep the clearance is also checked on the re-verification's dense
+#: grid, around the path points closer than the clearance plus this, m.
+DENSE_WINDOW = 0.005
+#: A contact starts in a subproblem when it is within this many clearance units (the larger of
+#: the clearance and the tolerance) of its level; the others join when the model violates them.
+CONTACT_SCREEN = 0.5
 
 #: ``history["status"]`` codes of each subproblem: solved, solved to reduced accuracy, failed
 #: (the iterate is kept and the trust region shrinks).
@@ -107,6 +122,8 @@ class SCPSettings:
         solver: The conic solver (:data:`CONIC_SOLVERS`).
         solver_options: Options passed to the conic solver's settings (clarabel:
             ``DefaultSettings`` attributes).
+        collision_first: With collision checking, solve without it first and repair that
+            answer only if it collides (:func:`solve_scp`).
     """
 
     iterations: int = 200
@@ -127,6 +144,7 @@ class SCPSettings:
     generation_rounds: int = 6
     solver: str = "clarabel"
     solver_options: Mapping[str, Any] = field(default_factory=dict)
+    collision_first: bool = True
 
     def __post_init__(self) -> None:
         def need(ok: bool, key: str, rule: str) -> None:
@@ -177,6 +195,7 @@ class SCPSettings:
             need(integer(key) and getattr(self, key) >= 0, key, "must be an integer >= 0")
         need(self.solver in CONIC_SOLVERS, "solver", f"must be one of {list(CONIC_SOLVERS)}")
         need(isinstance(self.solver_options, Mapping), "solver_options", "must be a table")
+        need(isinstance(self.collision_first, bool), "collision_first", "must be true or false")
 
     def to_dict(self) -> dict[str, object]:
         out = asdict(self)
@@ -196,6 +215,10 @@ class _Point:
     feasible: bool  # both real tolerances (no margin) and the position limits
     jacobian: np.ndarray | None = None  # (task_dim, n, N), on demand
     axis_jacobian: np.ndarray | None = None  # (N, n): n_i^T da_i/dq
+    clear: np.ndarray | None = None  # (N,) smallest checked-pair distance per point, m
+    # Linearised distances near the clearance: basis rows (P, d), distance (P,), gradient (P, n).
+    contacts: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    too_close: np.ndarray | None = None  # s of dense samples below the clearance (path points ok)
 
     def jac(self) -> np.ndarray:
         if self.jacobian is None:
@@ -243,6 +266,22 @@ class _Model:
             self.cos_scale = tol * math.sin(tol)
         self.vu, self.vl = problem.velocity_upper, problem.velocity_lower
         self.au, self.al = problem.acceleration_upper, problem.acceleration_lower
+        self.collision = problem.collision
+        #: Clearance excesses are counted in this unit (m): the larger of the clearance and the
+        #: Cartesian tolerance.
+        self.clear_unit = self.eps
+        #: Where pair distances are linearised (values of s): the candidate path points, and
+        #: where a rejected step came too close (path points, or between them on the dense grid
+        #: of the re-verification).
+        self.collision_s = s[self.candidates]
+        #: Samples joined :attr:`collision_s` since the iterate's contacts were computed.
+        self.contacts_stale = False
+        self._bern = bern
+        #: The dense grid of the re-verification (DENSE_CHECK_FACTOR times the path points).
+        self.dense_s = np.linspace(0.0, 1.0, DENSE_CHECK_FACTOR * (len(s) - 1) + 1)
+        if self.collision is not None:
+            self.clearance = self.collision.clearance
+            self.clear_unit = max(self.clearance, self.eps)
 
     # --- true values ------------------------------------------------------------------------
 
@@ -256,7 +295,55 @@ class _Model:
         if point.cos is not None:
             level = math.cos((1.0 - margin) * self.angle_tolerance)
             out += float(np.maximum(level - point.cos, 0.0).sum() / self.cos_scale)
+        if point.clear is not None:
+            out += float(np.maximum(self.clear_level(margin) - point.clear, 0.0).sum())
         return out
+
+    def clear_level(self, margin: float) -> float:
+        """The clearance the model asks for with ``margin``, in units of :attr:`clear_unit`."""
+        return (self.clearance + margin * self.clear_unit) / self.clear_unit
+
+    def contacts(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Linearised pair distances of the control points ``c`` at :attr:`collision_s`: basis
+        rows (P, d) of their samples, distances (P,) and gradients in q (P, n), in units of
+        :attr:`clear_unit`."""
+        assert self.collision is not None
+        rows = self._bern.evaluate(self.collision_s, 0)
+        near = self.collision.near(rows @ c.T, CLEARANCE_BAND)
+        basis = rows[np.array([k for k, _, _, _ in near], dtype=int)].reshape(-1, self.d)
+        dist = np.array([d for _, _, d, _ in near]) / self.clear_unit
+        grad = np.array([g for _, _, _, g in near]).reshape(-1, self.n) / self.clear_unit
+        return basis, dist.reshape(-1), grad
+
+    def add_collision_samples(self, s_new: np.ndarray) -> None:
+        """Linearise the pair distances at ``s_new`` too (from the next contacts on)."""
+        s_new = np.setdiff1d(s_new, self.collision_s)
+        if len(s_new):
+            self.collision_s = np.union1d(self.collision_s, s_new)
+            self.contacts_stale = True
+
+    def dense_low(self, c: np.ndarray, clear: np.ndarray) -> tuple[float, np.ndarray]:
+        """The smallest pair distance (m) on the re-verification's dense grid around the path
+        points whose distance is a local minimum within ``DENSE_WINDOW`` of the clearance
+        (``clear``: per path
+        point, in units of :attr:`clear_unit`), and the dense samples below the clearance plus
+        ``CLEARANCE_MARGIN`` (their local minima)."""
+        assert self.collision is not None
+        # Between two path points a smooth distance dips below its samples only near a local
+        # minimum of them: the intervals around the local minima within the window.
+        low = np.flatnonzero(
+            (clear * self.clear_unit < self.clearance + DENSE_WINDOW) & _local_min(clear)
+        )
+        if not len(low):
+            return math.inf, np.zeros(0)
+        f = DENSE_CHECK_FACTOR
+        idx = np.unique((f * low[:, None] + np.arange(-f + 1, f)[None, :]).ravel())
+        idx = idx[(idx >= 0) & (idx < len(self.dense_s))]
+        s_check = self.dense_s[idx]
+        distance = self.collision.profile(self._bern.evaluate(s_check, 0) @ c.T).distance
+        gap = self.clearance + CLEARANCE_MARGIN - distance
+        bad = (gap > 0) & _local_min(-gap)
+        return float(distance.min()), s_check[bad]
 
     def point(self, c: np.ndarray, jacobians: bool = False) -> _Point:
         p = self.problem
@@ -287,6 +374,17 @@ class _Model:
         below = (p.lower[:, None] - q).max()
         above = (q - p.upper[:, None]).max()
         ok = ok and max(below, above) <= -FEASIBILITY_MARGIN and math.isfinite(duration)
+        clear = contacts = None
+        too_close = np.zeros(0)
+        if self.collision is not None:
+            distance = self.collision.profile(q_cm.T).distance
+            ok = ok and float(distance.min()) >= self.clearance + CLEARANCE_MARGIN
+            clear = distance / self.clear_unit
+            if ok:  # between the path points too, where the re-verification looks
+                dense, too_close = self.dense_low(c, clear)
+                ok = dense >= self.clearance + CLEARANCE_MARGIN
+            if jacobians:
+                contacts = self.contacts(c)
         return _Point(
             c=c,
             duration=duration,
@@ -296,6 +394,9 @@ class _Model:
             feasible=bool(ok),
             jacobian=jac,
             axis_jacobian=axis_jac,
+            clear=clear,
+            contacts=contacts,
+            too_close=too_close,
         )
 
 
@@ -348,6 +449,12 @@ class _Subproblem:
             for sl, (_, _, _, _, scale) in zip(slack, self.kinds, strict=True)
         ]
         self.level = np.full(m.problem.n_points, 1.0 - margin)
+        self.clear_level = m.clear_level(margin) if m.collision is not None else 0.0
+        #: The contacts (linearised pair distances) in the subproblem: within ``screen`` times
+        #: the clearance unit of their level; the others join when the solution violates them.
+        self.contact_rows = np.zeros(0, dtype=bool)
+        if at.contacts is not None:
+            self.contact_rows = at.contacts[1] - self.clear_level <= CONTACT_SCREEN
         self.cos_level = np.ones(m.problem.n_points)  # no orientation task: never used
         gap = self.level - at.error / m.eps  # >= 0 inside the cone's level
         self.cones = (gap <= band) & _local_min(gap) & keep
@@ -375,9 +482,14 @@ class _Subproblem:
         elastic = self.penalty is not None
         cone_idx = np.flatnonzero(self.cones)
         angle_idx = np.flatnonzero(self.angles) if self.angles is not None else np.zeros(0, int)
+        contacts = None
+        if self.at.contacts is not None:
+            contacts = tuple(a[self.contact_rows] for a in self.at.contacts)
+        n_contacts = 0 if contacts is None else len(contacts[0])
         col_se = nt + 1
         col_sa = col_se + (len(cone_idx) if elastic else 0)
-        nx = col_sa + (len(angle_idx) if elastic else 0)
+        col_sc = col_sa + (len(angle_idx) if elastic else 0)
+        nx = col_sc + (n_contacts if elastic else 0)
         rows = _Rows()
         ar = np.arange(d)
         for (sign, basis, a_t, b, _), mask in zip(self.kinds, self.rows, strict=True):
@@ -400,6 +512,14 @@ class _Subproblem:
             rows.put(np.repeat(idx, n * d), np.tile(np.arange(nt), len(idx)), vals.ravel())
             if elastic:
                 rows.put(idx, col_sa + np.arange(len(idx)), np.full(len(idx), -m.cos_scale))
+        # Clearance rows, in units of clear_unit: -g . dq_i (- s_c) <= d - level.
+        if contacts is not None and n_contacts:
+            basis, dist, grad = contacts
+            idx = rows.add(dist - self.clear_level)
+            vals = -(grad[:, :, None] * basis[:, None, :])  # (P, n, d)
+            rows.put(np.repeat(idx, n * d), np.tile(np.arange(nt), len(idx)), vals.ravel())
+            if elastic:
+                rows.put(idx, col_sc + np.arange(len(idx)), -np.ones(len(idx)))
         jb = self.at.jac()[:, :, cone_idx].transpose(2, 0, 1)  # (P, task, n)
         residual = self.at.residual[:, cone_idx].T / m.eps  # (P, task)
         level = self.level[cone_idx]
@@ -454,6 +574,12 @@ class _Subproblem:
             bad = (cos < self.cos_level - tol) & ~self.angles & m.candidates
             added += int(bad.sum())
             self.angles |= bad
+        if self.at.contacts is not None:
+            basis, dist, grad = self.at.contacts
+            model = dist + np.einsum("pj,pj->p", grad, basis @ dc.T)
+            bad = (model < self.clear_level - tol) & ~self.contact_rows
+            added += int(bad.sum())
+            self.contact_rows |= bad
         return added
 
     def solve(self) -> tuple[np.ndarray | None, float, int, int]:
@@ -507,6 +633,11 @@ class _Subproblem:
         if work.angles is not None and trial.cos is not None:
             gap_a = self.cos_level - trial.cos
             work.angles |= (gap_a > 0) & _local_min(-gap_a)
+        if trial.clear is not None:
+            gap_c = self.clear_level - trial.clear
+            m.add_collision_samples(m.problem.path.s[(gap_c > 0) & _local_min(-gap_c)])
+        if trial.too_close is not None:
+            m.add_collision_samples(trial.too_close)
 
     def _active(self, dc: np.ndarray, t: float) -> _WorkingSet:
         """The rows, cones and angle rows that the model's solution holds (nearly) active."""
@@ -732,6 +863,9 @@ class _Run:
                     self.best = self.current
             else:
                 self.radius *= st.shrink
+                if self.model.contacts_stale:  # the rejected step came close at other points
+                    self.model.contacts_stale = False
+                    self.current = replace(current, contacts=self.model.contacts(current.c))
         converged = (dc is not None and model_gain <= st.min_improvement * before) or (
             self.radius < st.min_trust_radius
         )
@@ -772,8 +906,14 @@ def solve_scp(
 ) -> MBDResult:
     """Minimise ``t_f`` s.t. the tolerances and the joint limits by sequential convex programming.
 
+    With collision checking (``problem.collision``) and ``settings.collision_first`` (the
+    default), the problem is first solved without it: if that answer keeps the clearance it is
+    the answer (no collision row can make a plan faster); otherwise the collision-aware solve
+    starts from it, and from ``theta0`` too when that does not end feasible.
+
     Args:
-        problem: The problem (any URDF pair, 2D or 3D path, with or without an orientation task).
+        problem: The problem (any URDF pair, 2D or 3D path, with or without an orientation task,
+            with or without collision checking).
         theta0: Initial coefficients, shape (n_joints, n_coeffs); feasible or not.
         settings: Solver settings (default :class:`SCPSettings`).
         callback: Called after every subproblem with the iteration index and the history entry.
@@ -784,37 +924,64 @@ def solve_scp(
         ``trust_radius``, ``margin``, ``penalty``, ``model_improvement``, ``true_improvement``,
         ``linearisation_error`` (units of the tolerance), ``accepted`` (1/0), ``status``
         (:data:`STATUS_SOLVED`, ...; the worst of the iteration's solves) and ``rows`` (summed
-        over the iteration's solves).
+        over the iteration's solves); the solves of every phase one after the other.
     """
     settings = settings or SCPSettings()
     theta0 = np.asarray(problem._check_theta(theta0), dtype=float)
     if theta0.ndim != 2:
         raise InputError(f"theta0 must have shape {problem.theta_shape}, got {theta0.shape}")
     start = time.perf_counter()
-    model = _Model(problem, settings)
-    run = _Run(model, model.point(theta0 @ model.to_control.T, jacobians=True))
-    for k in range(settings.iterations):
-        entry = run.step()
+    runs: list[_Run] = []
+    candidates = [("initial", theta0)]
+    counter = itertools.count()
+
+    def numbered(k: int, entry: dict[str, float]) -> None:
         if callback is not None:
-            callback(k, entry)
-        if run.finished:
-            break
-    current, best = run.current, run.best
-    candidates = [("initial", theta0), ("iterate", model.theta(current.c))]
-    if best is not None:
-        candidates.append(("best feasible iterate", model.theta(best.c)))
+            callback(next(counter), entry)
+
+    def phase(target: MinTimeProblem, start_theta: np.ndarray, name: str) -> None:
+        run, model = _run(target, start_theta, settings, numbered)
+        runs.append(run)
+        candidates.append((f"{name}iterate", model.theta(run.current.c)))
+        if run.best is not None and run.best is not run.current:
+            candidates.append((f"{name}best feasible iterate", model.theta(run.best.c)))
+
+    if problem.collision is not None and settings.collision_first:
+        phase(problem.without_collision(), theta0, "collision-free problem's ")
+        _, free, ver = problem.best_verified(candidates[1:])
+        if not ver.feasible:
+            phase(problem, free, "")
+            if not problem.best_verified(candidates[-2:])[2].feasible:
+                phase(problem, theta0, "from theta0: ")
+    else:
+        phase(problem, theta0, "")
     source, theta, ver = problem.best_verified(candidates)
+    history = {key: np.concatenate([run.history[key] for run in runs]) for key in HISTORY_KEYS}
     return MBDResult.verified(
         problem,
         theta,
         theta0,
         source,
         time.perf_counter() - start,
-        run.evaluations,
-        {key: np.asarray(values, dtype=float) for key, values in run.history.items()},
+        sum(run.evaluations for run in runs),
+        {key: np.asarray(values, dtype=float) for key, values in history.items()},
         settings,
         verification=ver,
     )
+
+
+def _run(
+    problem: MinTimeProblem, theta0: np.ndarray, settings: SCPSettings, callback: Any
+) -> tuple[_Run, _Model]:
+    """One SCP solve from ``theta0``: its final state and model."""
+    model = _Model(problem, settings)
+    run = _Run(model, model.point(theta0 @ model.to_control.T, jacobians=True))
+    for k in range(settings.iterations):
+        entry = run.step()
+        callback(k, entry)
+        if run.finished:
+            break
+    return run, model
 
 
 def solve_scp_batch(

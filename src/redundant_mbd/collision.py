@@ -1,0 +1,598 @@
+"""Collision geometry of a dual-arm cell: both URDFs' links, the held part and static obstacles.
+
+The bodies come from each arm's URDF (``<collision>`` elements, or ``<visual>`` ones) through
+Pinocchio's :class:`pinocchio.GeometryModel`, the part (fixed in the workpiece TCP frame) and the
+obstacles (fixed in the world) from the scene. Distances are coal's (GJK/EPA, signed: negative is
+penetration) between:
+
+- primitives (box, sphere, cylinder, capsule) as they are;
+- meshes as their **convex hulls** (as TrajOpt does): a hull contains its mesh, so the distance
+  between hulls is a lower bound of the distance between the meshes: a plan whose hulls keep
+  the clearance keeps it with the meshes too, never the other way round. A concave part (a bowl)
+  is conservative: split it into convex pieces (several ``[[collision.part]]`` entries).
+
+A checked pair's distance along a trajectory is screened with one bounding sphere per body (a
+lower bound, vectorised over configurations), and coal is asked only where the bound does not
+already decide: the result is the exact hull distance, as if every pair were computed.
+
+Body names: ``tool/<link>``, ``workpiece/<link>``, ``part``, ``obstacle/<name>``.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .exceptions import InputError
+
+logger = logging.getLogger(__name__)
+
+#: Shapes of parts and obstacles and the keys each needs.
+SHAPES = {
+    "box": ("size",),
+    "sphere": ("radius",),
+    "cylinder": ("radius", "length"),
+    "capsule": ("radius", "length"),
+    "mesh": ("file",),
+}
+#: ``geometry`` choices: which URDF elements the arms' bodies come from.
+GEOMETRY_TYPES = ("collision", "visual")
+
+
+@dataclass(frozen=True)
+class Shape:
+    """A part or obstacle body: a primitive or a mesh at a placement.
+
+    Attributes:
+        kind: One of :data:`SHAPES`.
+        size: Box edge lengths (x, y, z), m.
+        radius: Sphere, cylinder or capsule radius, m.
+        length: Cylinder or capsule length along its z axis, m.
+        file: Mesh file (any format assimp reads), already resolved.
+        scale: Mesh scale per axis.
+        xyz: Position in its frame (part: the workpiece TCP frame; obstacle: the world), m.
+        rpy: Orientation, roll-pitch-yaw, rad.
+    """
+
+    kind: str
+    size: tuple[float, float, float] | None = None
+    radius: float | None = None
+    length: float | None = None
+    file: Path | None = None
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if self.kind not in SHAPES:
+            raise InputError(f"shape {self.kind!r}: choose one of {', '.join(SHAPES)}")
+        for key in SHAPES[self.kind]:
+            if getattr(self, key) is None:
+                raise InputError(f"a {self.kind} needs {key!r}")
+        positive = {
+            "size": self.size,
+            "radius": self.radius,
+            "length": self.length,
+            "scale": self.scale if self.kind == "mesh" else None,
+        }
+        for key, value in positive.items():
+            if value is not None and not np.all(np.asarray(value, dtype=float) > 0):
+                raise InputError(f"{key} must be > 0, got {value!r}")
+        if self.file is not None and not Path(self.file).is_file():
+            raise InputError(f"file {str(self.file)!r} not found")
+
+    def geometry(self) -> Any:
+        """The coal geometry (meshes: their convex hull)."""
+        import coal
+
+        if self.kind == "box":
+            return coal.Box(*self.size)  # type: ignore[misc]
+        if self.kind == "sphere":
+            return coal.Sphere(self.radius)
+        if self.kind == "cylinder":
+            return coal.Cylinder(self.radius, self.length)
+        if self.kind == "capsule":
+            return coal.Capsule(self.radius, self.length)
+        try:
+            mesh = coal.MeshLoader().load(str(self.file), np.asarray(self.scale, dtype=float))
+        except Exception as exc:  # assimp cannot read it
+            raise InputError(f"file {str(self.file)!r}: cannot read the mesh ({exc})") from None
+        return mesh
+
+    @property
+    def placement(self) -> pin.SE3:
+        return pin.SE3(pin.rpy.rpyToMatrix(np.asarray(self.rpy, float)), np.asarray(self.xyz))
+
+
+@dataclass(frozen=True)
+class CollisionSettings:
+    """The scene's ``[collision]`` table.
+
+    Attributes:
+        clearance: Smallest allowed distance between the bodies of every checked pair, m (>= 0).
+        geometry: The arms' bodies from their URDFs' ``"collision"`` or ``"visual"`` elements.
+        self_collision: Also check the non-adjacent links of each arm against each other.
+        allowed: Pairs of body names never checked (``"tool/<link>"``, ``"workpiece/<link>"``,
+            ``"part"``, ``"obstacle/<name>"``).
+        part: The held part's bodies, fixed in the workpiece TCP frame.
+        obstacles: ``(name, shape)`` of the static bodies, fixed in the world frame.
+    """
+
+    clearance: float = 0.01
+    geometry: str = "collision"
+    self_collision: bool = False
+    allowed: tuple[tuple[str, str], ...] = ()
+    part: tuple[Shape, ...] = ()
+    obstacles: tuple[tuple[str, Shape], ...] = ()
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.clearance) and self.clearance >= 0):
+            raise InputError(f"clearance must be a number >= 0 (metres), got {self.clearance!r}")
+        if self.geometry not in GEOMETRY_TYPES:
+            raise InputError(
+                f"geometry must be one of {', '.join(GEOMETRY_TYPES)}, got {self.geometry!r}"
+            )
+        names = [name for name, _ in self.obstacles]
+        for name in names:
+            if not name or "/" in name or names.count(name) > 1:
+                raise InputError(f"obstacle name {name!r} must be unique, without '/'")
+
+
+@dataclass
+class Body:
+    """One collision geometry: what it is attached to and its bounding sphere.
+
+    Attributes:
+        name: The body's name (``tool/<link>``, ``workpiece/<link>``, ``part``,
+            ``obstacle/<name>``).
+        owner: ``"tool"``, ``"workpiece"`` (a link of that arm), ``"part"`` or ``"world"``.
+        joint: The arm's joint the body moves with (0: fixed to the arm's base); for the part,
+            the joint of the workpiece TCP frame.
+        local: Placement relative to that joint (part: to the workpiece TCP frame; obstacle: to
+            the world).
+        geometry: The coal geometry distances are computed with (meshes: their convex hull).
+        spheres: Spheres whose union contains the geometry (:func:`covering_spheres`): centres
+            in the body's frame and radii, shape (k, 4), m.
+    """
+
+    name: str
+    owner: str
+    joint: int
+    local: pin.SE3
+    geometry: Any
+    spheres: np.ndarray = field(repr=False)
+
+    @property
+    def static(self) -> bool:
+        """Fixed in the world whatever the configuration."""
+        return self.owner == "world" or (self.owner in ("tool", "workpiece") and self.joint == 0)
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """The smallest distance over checked pairs and configurations (see
+    :meth:`CollisionModel.profile`).
+
+    Attributes:
+        distance: Per configuration, the smallest distance of its checked pairs, m (M,).
+        pair: Per configuration, the index of that pair in :attr:`CollisionModel.pairs` (M,).
+    """
+
+    distance: np.ndarray
+    pair: np.ndarray
+
+    @property
+    def worst(self) -> int:
+        """The configuration with the smallest distance."""
+        return int(np.argmin(self.distance))
+
+
+def _convex(geometry: Any) -> Any:
+    """A mesh's convex hull (coal Convex); primitives unchanged."""
+    import coal
+
+    if isinstance(geometry, coal.BVHModelBase):
+        geometry.buildConvexRepresentation(False)
+        return geometry.convex
+    return geometry
+
+
+def _oriented_box(geometry: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A box that contains ``geometry``: its centre (3,), axes (3, 3; columns, the longest
+    first) and half extents (3,), in the geometry's frame."""
+    import coal
+
+    if isinstance(geometry, coal.ConvexBase):
+        points = np.asarray(geometry.points())
+        centred = points - points.mean(axis=0)
+        axes = np.linalg.svd(centred, full_matrices=False)[2].T  # principal axes (columns)
+        local = centred @ axes
+        lo, hi = local.min(axis=0), local.max(axis=0)
+        centre = points.mean(axis=0) + axes @ (0.5 * (lo + hi))
+        half = 0.5 * (hi - lo)
+    elif isinstance(geometry, coal.Sphere):
+        centre, axes, half = np.zeros(3), np.eye(3), np.full(3, float(geometry.radius))
+    elif isinstance(geometry, coal.Box):
+        centre, axes, half = np.zeros(3), np.eye(3), np.asarray(geometry.halfSide, dtype=float)
+    elif isinstance(geometry, coal.Cylinder | coal.Capsule):
+        r, h = float(geometry.radius), float(geometry.halfLength)
+        if isinstance(geometry, coal.Capsule):
+            h += r
+        centre, axes, half = np.zeros(3), np.eye(3), np.array([r, r, h])
+    else:
+        geometry.computeLocalAABB()
+        lo, hi = np.asarray(geometry.aabb_local.min_), np.asarray(geometry.aabb_local.max_)
+        centre, axes, half = 0.5 * (lo + hi), np.eye(3), 0.5 * (hi - lo)
+    order = np.argsort(-half)
+    return centre, axes[:, order], half[order]
+
+
+def covering_spheres(geometry: Any, max_spheres: int = 8) -> np.ndarray:
+    """Spheres whose union contains ``geometry``: its oriented box (:func:`_oriented_box`) cut
+    into about cubic slabs along its longest axis, each slab inside its circumscribed sphere.
+    Rows ``(x, y, z, radius)`` in the geometry's frame, m. A sphere is itself; a distance
+    between two sets is a lower bound of the distance between what they contain."""
+    import coal
+
+    if isinstance(geometry, coal.Sphere):
+        return np.array([[0.0, 0.0, 0.0, float(geometry.radius)]])
+    centre, axes, half = _oriented_box(geometry)
+    count = int(np.clip(np.ceil(half[0] / max(half[1], 1e-9)), 1, max_spheres))
+    slab = half[0] / count
+    offsets = (-half[0] + slab * (2 * np.arange(count) + 1))[:, None] * axes[:, 0]
+    radius = float(np.sqrt(slab**2 + half[1] ** 2 + half[2] ** 2))
+    return np.column_stack([centre + offsets, np.full(count, radius)])
+
+
+class CollisionModel:
+    """Bodies, checked pairs and distances of a dual-arm cell.
+
+    Args:
+        dual_arm: The two arms (:class:`~redundant_mbd.dual_arm.DualArm`).
+        settings: The ``[collision]`` settings.
+        source: Where the settings come from (a scene file), for messages.
+
+    Raises:
+        InputError: A URDF without geometry, an unknown body name in ``allowed``.
+    """
+
+    def __init__(self, dual_arm: Any, settings: CollisionSettings, source: str = "") -> None:
+        self.dual_arm = dual_arm
+        self.settings = settings
+        self.clearance = float(settings.clearance)
+        self.source = source
+        self.bodies: list[Body] = []
+        self._arm_links: dict[str, list[tuple[str, int, int]]] = {}
+        for owner in ("tool", "workpiece"):
+            self._add_arm(owner, getattr(dual_arm, owner))
+        work = dual_arm.workpiece
+        tcp_joint = int(work.model.frames[work.tcp_frame_id].parentJoint)
+        tcp_in_joint = work.model.frames[work.tcp_frame_id].placement
+        for shape in settings.part:
+            geom = _convex(shape.geometry())
+            placement = tcp_in_joint * shape.placement
+            self.bodies.append(
+                Body("part", "part", tcp_joint, placement, geom, covering_spheres(geom))
+            )
+        for name, shape in settings.obstacles:
+            geom = _convex(shape.geometry())
+            self.bodies.append(
+                Body(f"obstacle/{name}", "world", 0, shape.placement, geom, covering_spheres(geom))
+            )
+        self.pairs, self.allowed, self.static_pairs = self._pairs()
+        self._sphere_tables()
+        self._owner_joint = {
+            "tool": (dual_arm.tool_slice, dual_arm.tool),
+            "workpiece": (dual_arm.workpiece_slice, dual_arm.workpiece),
+            "part": (dual_arm.workpiece_slice, dual_arm.workpiece),
+        }
+        self._datas = threading.local()
+
+    # --- building ---------------------------------------------------------------------------
+
+    def _add_arm(self, owner: str, arm: Any) -> None:
+        kind = self.settings.geometry
+        if arm.urdf_path is None:
+            raise InputError(f"{self.source}: the {owner} arm has no URDF to read geometry from")
+        geometry_type = (
+            pin.GeometryType.COLLISION if kind == "collision" else pin.GeometryType.VISUAL
+        )
+        try:
+            model = pin.buildGeomFromUrdf(
+                arm.model, str(arm.urdf_path), geometry_type, None, list(arm.package_dirs)
+            )
+        except Exception as exc:  # missing meshes, unknown package:// paths
+            raise InputError(f"{arm.urdf_path}: cannot load the {kind} geometry: {exc}") from None
+        if kind == "collision" and not len(model.geometryObjects):
+            logger.warning(
+                "%s: no <collision> elements; the %s arm's <visual> geometry is checked instead",
+                arm.urdf_path,
+                owner,
+            )
+            model = pin.buildGeomFromUrdf(
+                arm.model, str(arm.urdf_path), pin.GeometryType.VISUAL, None, list(arm.package_dirs)
+            )
+        links = []
+        for obj in model.geometryObjects:
+            link = arm.model.frames[obj.parentFrame].name
+            geom = _convex(obj.geometry)
+            self.bodies.append(
+                Body(
+                    f"{owner}/{link}",
+                    owner,
+                    int(obj.parentJoint),
+                    pin.SE3(obj.placement),
+                    geom,
+                    covering_spheres(geom),
+                )
+            )
+            links.append((link, int(obj.parentJoint), len(self.bodies) - 1))
+        self._arm_links[owner] = links
+
+    def body_names(self) -> list[str]:
+        """Every body name, once each (a link with several geometries is one body)."""
+        return list(dict.fromkeys(b.name for b in self.bodies))
+
+    def _pairs(self) -> tuple[np.ndarray, list[tuple[str, str, str]], list[tuple[int, int]]]:
+        """(checked pairs (P, 2) of body indices, allowed name pairs with the reason, static
+        pairs (never changing: reported, not constraints))."""
+        names = set(self.body_names())
+        allowed: dict[frozenset[str], str] = {}
+        for pair in self.settings.allowed:
+            for name in pair:
+                if name not in names:
+                    raise InputError(
+                        f"{self.source}: collision.allowed: unknown body {name!r}; bodies: "
+                        f"{sorted(names)}"
+                    )
+            allowed[frozenset(pair)] = "allowed in the scene"
+        dual = self.dual_arm
+        tool_tcp = int(dual.tool.model.frames[dual.tool.tcp_frame_id].parentJoint)
+        work_tcp = int(dual.workpiece.model.frames[dual.workpiece.tcp_frame_id].parentJoint)
+        for body in self.bodies:
+            if body.owner == "tool" and body.joint == tool_tcp and self.settings.part:
+                allowed.setdefault(frozenset((body.name, "part")), "the tool works on the part")
+            if body.owner == "workpiece" and body.joint == work_tcp and self.settings.part:
+                allowed.setdefault(frozenset((body.name, "part")), "it holds the part")
+        checked, static = [], []
+        for i, first in enumerate(self.bodies):
+            for j in range(i + 1, len(self.bodies)):
+                a, b = first, self.bodies[j]
+                if a.name == b.name or not self._considered(a, b):
+                    continue
+                if frozenset((a.name, b.name)) in allowed:
+                    continue
+                if a.static and b.static:
+                    static.append((i, j))
+                    continue
+                checked.append((i, j))
+        listed = [(min(k), max(k), why) for k, why in allowed.items()]
+        return np.array(checked, dtype=int).reshape(-1, 2), sorted(listed), static
+
+    def _considered(self, a: Body, b: Body) -> bool:
+        """Whether the pair is checked by default (before ``allowed``)."""
+        if a.owner == b.owner:
+            if a.owner in ("part", "world"):
+                return False
+            if not self.settings.self_collision:
+                return False
+            return not self._adjacent(a, b)
+        return True  # arm-arm, arm-part, arm-obstacle, part-obstacle
+
+    def _adjacent(self, a: Body, b: Body) -> bool:
+        """Links of one arm on the same joint or on joints that one joint connects."""
+        arm = getattr(self.dual_arm, a.owner)
+        parents = arm.model.parents
+        return a.joint == b.joint or parents[a.joint] == b.joint or parents[b.joint] == a.joint
+
+    # --- placements ---------------------------------------------------------------------------
+
+    def _data(self, owner: str) -> Any:
+        """This thread's Pinocchio data of an arm (the SCP pool solves starts in threads)."""
+        datas = self._datas.__dict__
+        if owner not in datas:
+            datas[owner] = getattr(self.dual_arm, owner).model.createData()
+        return datas[owner]
+
+    def joint_placements(self, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """World rotations (M, J, 3, 3) and positions (M, J, 3) of every joint of both arms at
+        configurations ``q`` (M, n_joints) of the dual arm (joint 0: the base)."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        out = {}
+        for owner in ("tool", "workpiece"):
+            sl, arm = self._owner_joint[owner]
+            data = self._data(owner)
+            nj = arm.model.njoints
+            rot = np.empty((len(q), nj, 3, 3))
+            pos = np.empty((len(q), nj, 3))
+            base_r, base_p = arm.base.rotation, arm.base.translation
+            for k, qk in enumerate(q[:, sl]):
+                pin.forwardKinematics(arm.model, data, qk)
+                for j in range(nj):
+                    m = data.oMi[j]
+                    rot[k, j] = m.rotation
+                    pos[k, j] = m.translation
+            out[owner] = (base_r @ rot, pos @ base_r.T + base_p)
+        return out
+
+    def body_placements(
+        self, joints: dict[str, tuple[np.ndarray, np.ndarray]]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """World rotations (M, B, 3, 3) and positions (M, B, 3) of every body, from
+        :meth:`joint_placements`."""
+        m = len(next(iter(joints.values()))[0])
+        rot = np.empty((m, len(self.bodies), 3, 3))
+        pos = np.empty((m, len(self.bodies), 3))
+        for b, body in enumerate(self.bodies):
+            lr, lp = body.local.rotation, body.local.translation
+            if body.owner == "world":
+                rot[:, b], pos[:, b] = lr, lp
+                continue
+            owner = "workpiece" if body.owner == "part" else body.owner
+            jr, jp = joints[owner][0][:, body.joint], joints[owner][1][:, body.joint]
+            rot[:, b] = jr @ lr
+            pos[:, b] = np.einsum("mij,j->mi", jr, lp) + jp
+        return rot, pos
+
+    # --- distances ----------------------------------------------------------------------------
+
+    def _sphere_tables(self) -> None:
+        """Index tables of the covering spheres: every sphere's body, every pair's sphere
+        pairs (sorted by pair, with the start of each pair's run)."""
+        owner: list[int] = []
+        centres, radii, first = [], [], []
+        for b, body in enumerate(self.bodies):
+            first.append(len(owner))
+            owner += [b] * len(body.spheres)
+            centres.append(body.spheres[:, :3])
+            radii.append(body.spheres[:, 3])
+        self._sphere_body = np.array(owner, dtype=int)
+        self._sphere_centres = np.concatenate(centres) if centres else np.zeros((0, 3))
+        self._sphere_radii = np.concatenate(radii) if radii else np.zeros(0)
+        sa: list[int] = []
+        sb: list[int] = []
+        starts = []
+        for i, j in self.pairs:
+            starts.append(len(sa))
+            ka, kb = len(self.bodies[i].spheres), len(self.bodies[j].spheres)
+            sa += [first[i] + u for u in range(ka) for _ in range(kb)]
+            sb += [first[j] + v for _ in range(ka) for v in range(kb)]
+        self._pair_spheres = (np.array(sa, dtype=int), np.array(sb, dtype=int))
+        self._pair_starts = np.array(starts, dtype=int)
+
+    def lower_bounds(self, rot: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """Covering-sphere lower bounds of every checked pair's distance, (M, P), m: the
+        smallest gap between a sphere of one body and a sphere of the other."""
+        body = self._sphere_body
+        world = np.einsum("mbij,bj->mbi", rot[:, body], self._sphere_centres) + pos[:, body]
+        a, b = self._pair_spheres
+        gap = np.linalg.norm(world[:, a] - world[:, b], axis=-1)
+        gap -= self._sphere_radii[a] + self._sphere_radii[b]
+        return np.minimum.reduceat(gap, self._pair_starts, axis=1)
+
+    def pair_distance(
+        self, pair: int, rot: np.ndarray, pos: np.ndarray, witness: bool = False
+    ) -> Any:
+        """coal's signed distance of checked pair ``pair`` at one configuration's body
+        placements ``rot`` (B, 3, 3), ``pos`` (B, 3); with ``witness``, also the nearest points
+        on both bodies (world, m) and the unit normal from the first to the second."""
+        import coal
+
+        i, j = self.pairs[pair]
+        request = coal.DistanceRequest()
+        request.enable_signed_distance = True
+        result = coal.DistanceResult()
+        d = coal.distance(
+            self.bodies[i].geometry,
+            coal.Transform3s(rot[i], pos[i]),
+            self.bodies[j].geometry,
+            coal.Transform3s(rot[j], pos[j]),
+            request,
+            result,
+        )
+        if not witness:
+            return float(d)
+        p1 = np.array(result.getNearestPoint1())
+        p2 = np.array(result.getNearestPoint2())
+        normal = np.array(result.normal)
+        return float(d), p1, p2, normal
+
+    def profile(self, q: np.ndarray) -> Clearance:
+        """The smallest checked-pair distance at each configuration of ``q`` (M, n_joints):
+        exact hull distances, computed in increasing order of their sphere bounds until the
+        next bound is above the smallest distance found."""
+        q = np.atleast_2d(q)
+        if not len(self.pairs):
+            return Clearance(np.full(len(q), np.inf), np.full(len(q), -1))
+        rot, pos = self.body_placements(self.joint_placements(q))
+        bounds = self.lower_bounds(rot, pos)
+        order = np.argsort(bounds, axis=1)
+        best = np.full(len(q), np.inf)
+        which = np.full(len(q), -1)
+        for k in range(len(q)):
+            for p in order[k]:
+                if bounds[k, p] >= best[k]:
+                    break
+                d = self.pair_distance(p, rot[k], pos[k])
+                if d < best[k]:
+                    best[k], which[k] = d, p
+        return Clearance(best, which)
+
+    def near(self, q: np.ndarray, band: float) -> list[tuple[int, int, float, np.ndarray]]:
+        """Every (configuration, pair) of ``q`` (M, n_joints) whose distance is below
+        ``clearance + band``, as ``(configuration, pair, distance, gradient)``: the gradient
+        (n_joints,) of the distance in the dual arm's joints, from the witness points and the
+        normal (``d(d)/dq = n . (J_2(p_2) - J_1(p_1))``), m/rad."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        out: list[tuple[int, int, float, np.ndarray]] = []
+        if not len(self.pairs):
+            return out
+        rot, pos = self.body_placements(self.joint_placements(q))
+        bounds = self.lower_bounds(rot, pos)
+        limit = self.clearance + band
+        for k, p in zip(*np.nonzero(bounds < limit), strict=True):
+            d, p1, p2, normal = self.pair_distance(p, rot[k], pos[k], witness=True)
+            if d >= limit:
+                continue
+            i, j = self.pairs[p]
+            grad = self._point_jacobian(self.bodies[j], q[k], p2) - self._point_jacobian(
+                self.bodies[i], q[k], p1
+            )
+            out.append((int(k), int(p), d, normal @ grad))
+        return out
+
+    def _point_jacobian(self, body: Body, q: np.ndarray, point: np.ndarray) -> np.ndarray:
+        """World velocity Jacobian (3, n_joints of the dual arm) of the body point ``point``."""
+        jac = np.zeros((3, self.dual_arm.n_joints))
+        if body.owner == "world" or body.joint == 0:
+            return jac
+        sl, arm = self._owner_joint[body.owner]
+        data = self._data("workpiece" if body.owner == "part" else body.owner)
+        qa = q[sl]
+        pin.computeJointJacobians(arm.model, data, qa)
+        j6 = pin.getJointJacobian(
+            arm.model, data, body.joint, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        base = arm.base
+        origin = base.rotation @ data.oMi[body.joint].translation + base.translation
+        lin = base.rotation @ j6[:3]
+        ang = base.rotation @ j6[3:]
+        jac[:, sl] = lin - np.cross(point - origin, ang.T).T
+        return jac
+
+    def pair_names(self, pair: int) -> tuple[str, str]:
+        i, j = self.pairs[pair]
+        return self.bodies[i].name, self.bodies[j].name
+
+    def describe(self) -> dict[str, Any]:
+        """Bodies, checked pairs (by name), allowed pairs with the reason, static pairs."""
+        checked = list(dict.fromkeys(self.pair_names(p) for p in range(len(self.pairs))))
+        static = list(
+            dict.fromkeys((self.bodies[i].name, self.bodies[j].name) for i, j in self.static_pairs)
+        )
+        return {
+            "clearance": self.clearance,
+            "bodies": self.body_names(),
+            "checked": checked,
+            "allowed": self.allowed,
+            "static": static,
+        }
+
+
+def pair_minimum(model: CollisionModel, q: np.ndarray) -> dict[tuple[str, str], float]:
+    """The smallest distance of every checked body pair (by name) over configurations ``q``
+    (M, n_joints), m: the ``collisions`` command's table."""
+    q = np.atleast_2d(q)
+    rot, pos = model.body_placements(model.joint_placements(q))
+    out: dict[tuple[str, str], float] = {}
+    for p in range(len(model.pairs)):
+        name = model.pair_names(p)
+        d = min(model.pair_distance(p, rot[k], pos[k]) for k in range(len(q)))
+        out[name] = min(out.get(name, np.inf), d)
+    return out

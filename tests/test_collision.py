@@ -1,0 +1,400 @@
+"""Collision checking: bodies and pairs from the scene, distances against closed forms, coal and
+Pinocchio, the covering spheres' bound, the linearised distance, the solvers and the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from conftest import FANBLADE, ROOT, fanblade_copy
+from redundant_mbd import Scene
+from redundant_mbd.cli import main
+from redundant_mbd.collision import CollisionModel, CollisionSettings, Shape, covering_spheres
+from redundant_mbd.exceptions import InputError
+
+#: coal's GJK stops within this fraction of the distance (its default tolerance, a relative
+#: criterion; metres below 1 m) of the exact distance between two convex bodies; sphere-sphere and
+#: sphere-box have closed forms in coal (no tolerance).
+GJK_TOL = 1e-6
+
+
+def gjk_atol(distance: float) -> float:
+    """How far two GJK answers for one pair may differ: each within the tolerance of the truth."""
+    return 2 * GJK_TOL * max(1.0, abs(distance))
+
+
+#: A post in the plane of the fan-blade arms where the fastest plan without collision checking
+#: swings the workpiece arm's first link through it, and theta0 of start 0 stays 0.3 m away.
+#: The workpiece arm stands 0.2 m higher than the tool arm: the planar links are 8 cm thick boxes,
+#: so arms in one plane would overlap wherever their links cross in the drawing.
+POST_SCENE = """
+[collision]
+clearance = 0.02
+geometry = "visual"
+
+[[collision.obstacle]]
+name = "post"
+shape = "cylinder"
+radius = 0.1
+length = 0.5
+xyz = [-0.45, 3.1, 0.1]
+"""
+RAISED = {"base_xyz = [0.0, 4.0, 0.0]": "base_xyz = [0.0, 4.0, 0.2]"}
+
+
+@pytest.fixture(scope="module")
+def post_scene(tmp_path_factory) -> Scene:
+    folder = tmp_path_factory.mktemp("post")
+    return Scene.load(fanblade_copy(folder, replace=RAISED, append=POST_SCENE))
+
+
+def _model(scene: Scene, **settings) -> CollisionModel:
+    return CollisionModel(scene.dual_arm, CollisionSettings(geometry="visual", **settings), "test")
+
+
+def _placements(model: CollisionModel, q: np.ndarray):
+    rot, pos = model.body_placements(model.joint_placements(q))
+    return rot[0], pos[0]
+
+
+def _index(model: CollisionModel, a: str, b: str) -> int:
+    for p in range(len(model.pairs)):
+        if set(model.pair_names(p)) == {a, b}:
+            return p
+    raise AssertionError(f"pair {a} - {b} not checked")
+
+
+# --- distances against closed forms ---------------------------------------------------------
+
+
+def test_sphere_part_against_sphere_and_box_obstacles_closed_forms(scene, rng):
+    """A sphere held at the workpiece TCP against a sphere and a box in the world: the signed
+    distance is the closed form (centre distance minus radii; point-to-box distance minus the
+    radius), separated and penetrating."""
+    model = _model(
+        scene,
+        part=(Shape("sphere", radius=0.05, xyz=(0.1, 0.0, 0.0)),),
+        obstacles=(
+            ("ball", Shape("sphere", radius=0.2, xyz=(0.0, 2.0, 0.0))),
+            ("block", Shape("box", size=(0.4, 0.2, 0.6), xyz=(0.3, 2.2, 0.0))),
+        ),
+    )
+    work = scene.dual_arm.workpiece
+    box_lo, box_hi = np.array([0.1, 2.1, -0.3]), np.array([0.5, 2.3, 0.3])
+    for _ in range(20):
+        q = rng.uniform(scene.dual_arm.lower, scene.dual_arm.upper)
+        centre = np.asarray(work.tcp_placement(q[:3]) * np.array([0.1, 0.0, 0.0]))
+        rot, pos = _placements(model, q)
+        ball = model.pair_distance(_index(model, "part", "obstacle/ball"), rot, pos)
+        assert ball == pytest.approx(np.linalg.norm(centre - [0, 2, 0]) - 0.25, abs=1e-12)
+        outside = np.linalg.norm(np.maximum(0, np.maximum(box_lo - centre, centre - box_hi)))
+        if outside > 0:
+            block = model.pair_distance(_index(model, "part", "obstacle/block"), rot, pos)
+            assert block == pytest.approx(outside - 0.05, abs=gjk_atol(outside))
+
+
+def test_a_placed_penetration_is_negative(scene):
+    """The part sphere placed 3 cm into the ball obstacle: distance -0.03 m."""
+    q = np.zeros(6)
+    work = scene.dual_arm.workpiece
+    centre = np.asarray(work.tcp_placement(q[:3]).translation)
+    model = _model(
+        scene,
+        part=(Shape("sphere", radius=0.05),),
+        obstacles=(
+            ("ball", Shape("sphere", radius=0.2, xyz=tuple(centre + np.array([0.22, 0.0, 0.0])))),
+        ),
+    )
+    rot, pos = _placements(model, q)
+    d = model.pair_distance(_index(model, "part", "obstacle/ball"), rot, pos)
+    assert d == pytest.approx(-0.03, abs=1e-12)
+
+
+# --- against Pinocchio --------------------------------------------------------------------
+
+
+def test_self_collision_distances_match_pinocchio_compute_distances(scene, rng):
+    """Non-adjacent links of one arm (self_collision): the model's distances equal Pinocchio's
+    ``computeDistances`` on the same URDF geometry at random configurations (placements from
+    Pinocchio's own forward kinematics and geometry update; the base at the origin)."""
+    model = _model(scene, self_collision=True)
+    arm = scene.dual_arm.tool
+    geometry = pin.buildGeomFromUrdf(arm.model, str(arm.urdf_path), pin.GeometryType.VISUAL)
+    names = [f"tool/{arm.model.frames[o.parentFrame].name}" for o in geometry.geometryObjects]
+    pairs = [
+        p
+        for p in range(len(model.pairs))
+        if all(n.startswith("tool/") for n in model.pair_names(p))
+    ]
+    assert pairs, "a 3R arm has a non-adjacent link pair"
+    for p in pairs:
+        a, b = model.pair_names(p)
+        geometry.addCollisionPair(pin.CollisionPair(names.index(a), names.index(b)))
+    data = geometry.createData()
+    for _ in range(20):
+        q = rng.uniform(scene.dual_arm.lower, scene.dual_arm.upper)
+        pin.computeDistances(arm.model, arm.model.createData(), geometry, data, q[3:])
+        rot, pos = _placements(model, q)
+        for k, p in enumerate(pairs):
+            expected = data.distanceResults[k].min_distance
+            assert model.pair_distance(p, rot, pos) == pytest.approx(
+                expected, abs=gjk_atol(expected)
+            )
+
+
+def test_covering_spheres_are_a_lower_bound_on_random_configurations(scene, rng):
+    """The covering-sphere bound of every checked pair never exceeds the exact distance."""
+    model = _model(
+        scene,
+        part=(Shape("box", size=(0.3, 0.2, 0.1)),),
+        obstacles=(("post", Shape("capsule", radius=0.1, length=0.4, xyz=(-0.4, 3.0, 0.0))),),
+    )
+    q = rng.uniform(scene.dual_arm.lower, scene.dual_arm.upper, (200, 6))
+    rot, pos = model.body_placements(model.joint_placements(q))
+    bounds = model.lower_bounds(rot, pos)
+    for k in range(len(q)):
+        exact = [model.pair_distance(p, rot[k], pos[k]) for p in range(len(model.pairs))]
+        assert np.all(bounds[k] <= np.array(exact) + 1e-12)
+
+
+def test_covering_spheres_contain_a_meshs_hull():
+    """Every vertex of a long mesh's hull lies inside one of its covering spheres."""
+    coal = pytest.importorskip("coal")
+    from scipy.spatial import ConvexHull
+
+    points = np.random.default_rng(0).normal(size=(300, 3)) * [0.5, 0.05, 0.08]
+    mesh = coal.BVHModelOBBRSS()
+    triangles = ConvexHull(points).simplices
+    mesh.beginModel(len(triangles), len(points))
+    for a, b, c in triangles:
+        mesh.addTriangle(points[a], points[b], points[c])
+    mesh.endModel()
+    mesh.buildConvexRepresentation(False)
+    spheres = covering_spheres(mesh.convex)
+    assert len(spheres) > 1
+    gaps = np.linalg.norm(points[:, None] - spheres[None, :, :3], axis=-1) - spheres[:, 3]
+    assert np.all(gaps.min(axis=1) <= 1e-12)
+
+
+def test_profile_is_the_minimum_over_every_pair(post_scene, rng):
+    """The screened profile equals the brute-force minimum over all checked pairs."""
+    model = post_scene.problem.collision
+    q = rng.uniform(post_scene.dual_arm.lower, post_scene.dual_arm.upper, (60, 6))
+    profile = model.profile(q)
+    rot, pos = model.body_placements(model.joint_placements(q))
+    for k in range(len(q)):
+        exact = [model.pair_distance(p, rot[k], pos[k]) for p in range(len(model.pairs))]
+        assert profile.distance[k] == min(exact)
+        assert exact[profile.pair[k]] == profile.distance[k]
+
+
+def test_linearised_distance_matches_finite_differences(scene, rng):
+    """``near``'s gradient from the witness points and normal against central differences of
+    the distance, for pairs with one unique nearest point (a sphere held as the part and a
+    sphere obstacle against the box links; two parallel box faces have no unique witness points
+    and no derivative). Step 1e-5 rad: the check's 1e-4 relative room is far above the
+    difference's truncation error and the closed forms' rounding."""
+    model = _model(
+        scene,
+        part=(Shape("sphere", radius=0.1, xyz=(0.2, 0.0, 0.0)),),
+        obstacles=(("ball", Shape("sphere", radius=0.3, xyz=(-0.4, 2.5, 0.0))),),
+    )
+    checked = 0
+    while checked < 30:
+        q = rng.uniform(scene.dual_arm.lower, scene.dual_arm.upper)
+        for _, p, d, grad in model.near(q[None], band=1.0):
+            if not any(n in ("part", "obstacle/ball") for n in model.pair_names(p)) or d <= 0:
+                continue
+            direction = rng.normal(size=6)
+            h = 1e-5
+            plus = model.pair_distance(p, *_placements(model, q + h * direction))
+            minus = model.pair_distance(p, *_placements(model, q - h * direction))
+            fd = (plus - minus) / (2 * h)
+            assert grad @ direction == pytest.approx(fd, rel=1e-4, abs=1e-7)
+            checked += 1
+
+
+# --- pairs ----------------------------------------------------------------------------------
+
+
+def test_default_pairs_and_allowed_ones(scene):
+    """Tool links against workpiece links, arms against the part (not the links on the TCP
+    joints), static pairs left out; an allowed pair is dropped; adjacent links never checked."""
+    model = _model(
+        scene,
+        part=(Shape("box", size=(0.2, 0.2, 0.2)),),
+        obstacles=(("post", Shape("sphere", radius=0.1, xyz=(3.0, 0.0, 0.0))),),
+        allowed=(("tool/link1", "workpiece/link1"),),
+    )
+    names = {frozenset(model.pair_names(p)) for p in range(len(model.pairs))}
+    assert frozenset(("tool/link1", "workpiece/link1")) not in names
+    assert frozenset(("tool/link2", "workpiece/link1")) in names
+    assert frozenset(("part", "workpiece/link3")) not in names  # it holds the part
+    assert frozenset(("part", "tool/link3")) not in names  # the tool works on it
+    assert frozenset(("part", "tool/link2")) in names
+    assert frozenset(("part", "obstacle/post")) in names
+    assert frozenset(("tool/base_link", "obstacle/post")) not in names  # neither moves
+    assert not any(len({n.split("/")[0] for n in pair}) == 1 for pair in names)
+    info = model.describe()
+    assert ("tool/base_link", "workpiece/base_link") in info["static"]
+    reasons = {(a, b): why for a, b, why in info["allowed"]}
+    assert reasons[("tool/link1", "workpiece/link1")] == "allowed in the scene"
+    self_model = _model(scene, self_collision=True)
+    own = [
+        self_model.pair_names(p)
+        for p in range(len(self_model.pairs))
+        if all(n.startswith("tool/") for n in self_model.pair_names(p))
+    ]
+    # The chain base_link - link1 - link2 - link3: the pairs two or more joints apart.
+    assert sorted(own) == [
+        ("tool/base_link", "tool/link2"),
+        ("tool/base_link", "tool/link3"),
+        ("tool/link1", "tool/link3"),
+    ]
+
+
+# --- verification and solvers ---------------------------------------------------------------
+
+
+def test_verification_catches_a_colliding_trajectory(post_scene):
+    """The fastest plan without collision checking drives a link through the post: its
+    re-verification with the post reports the penetration and not feasible, while the same
+    plan meets every other constraint."""
+    from redundant_mbd.solvers.scp import solve_scp
+
+    problem = post_scene.problem
+    theta0 = post_scene.initial_guess(post_scene.starts[0]).theta0
+    free = solve_scp(problem.without_collision(), theta0)
+    assert free.feasible
+    ver = problem.verify(free.theta)
+    assert ver.min_clearance < 0 and not ver.feasible
+    assert "obstacle/post" in ver.clearance_pair
+    assert ver.max_error <= problem.tolerance
+
+
+def test_scp_keeps_the_clearance_and_the_json_says_so(post_scene, tmp_path):
+    """``scp`` with the post: feasible in the dense re-verification (clearance on ten times the
+    path points), within 15 % of the fastest plan without the post, and the result file carries
+    the clearance that ``verify`` recomputes."""
+    from redundant_mbd.results import result_to_dict, write_json_atomic
+    from redundant_mbd.solvers.scp import solve_scp
+
+    problem = post_scene.problem
+    theta0 = post_scene.initial_guess(post_scene.starts[0]).theta0
+    result = solve_scp(problem, theta0)
+    free = solve_scp(problem.without_collision(), theta0)
+    ver = result.verification
+    assert result.feasible and ver.min_clearance >= problem.collision.clearance
+    assert result.duration <= 1.15 * free.duration
+    np.testing.assert_allclose(problem.dense_clearance(result.theta)[0], ver.min_clearance)
+    doc = result_to_dict(result, problem, str(post_scene.file), 5.12, 0, method="scp")
+    assert doc["clearance"] == 0.02 and doc["min_clearance"] == ver.min_clearance
+    assert doc["clearance_pair"] == list(ver.clearance_pair)
+    out = write_json_atomic(doc, tmp_path / "r.json")
+    assert main(["verify", str(out), "--scene", str(post_scene.file)]) == 0
+
+
+def test_verify_with_the_collision_table_reports_the_penetration(post_scene, tmp_path, capsys):
+    """A plan solved without the post (same arms and path, no [collision]) re-verified with
+    the post's scene: a negative clearance between the post and a link, ``feasible False``, and
+    exit code 1; the recorded ``feasible: true`` of the plan does not survive."""
+    free_scene = fanblade_copy(tmp_path, "free.toml", replace=RAISED)
+    out = tmp_path / "free.json"
+    assert main(["solve", str(free_scene), "--output", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["verify", str(out), "--scene", str(post_scene.file)]) == 1
+    printed = capsys.readouterr().out
+    clearance = float(printed.split("smallest clearance ")[1].split(" mm")[0])
+    assert clearance < 0 and "obstacle/post" in printed and "feasible False" in printed
+
+
+def test_methods_that_do_not_avoid_collisions_say_so(post_scene, capsys, tmp_path):
+    """mbd on a scene with [collision]: a note on stderr, the clearance columns in the table,
+    and the JSON's feasibility is the collision-aware re-verification's."""
+    out = tmp_path / "mbd.json"
+    main(["solve", str(post_scene.file), "--method", "mbd", "--steps", "3", "--output", str(out)])
+    captured = capsys.readouterr()
+    assert "mbd does not avoid collisions" in captured.err
+    assert "clearance (mm)" in captured.out
+    doc = json.loads(out.read_text())
+    theta = np.asarray(doc["theta"])
+    assert doc["feasible"] == post_scene.problem.verify(theta).feasible
+    assert doc["min_clearance"] == post_scene.problem.dense_clearance(theta)[0]
+
+
+# --- CLI and bad input ----------------------------------------------------------------------
+
+
+def test_collisions_command_lists_pairs_and_theta0_clearances(post_scene, capsys):
+    assert main(["collisions", str(post_scene.file), "--all"]) == 0
+    out = capsys.readouterr().out
+    assert "obstacle/post" in out and "checked pairs, clearance 20 mm" in out
+    assert "not checked: tool/base_link - workpiece/base_link (neither moves)" in out
+    rows = [line for line in out.splitlines() if line.strip().endswith("mm")]
+    assert len(rows) == len(post_scene.problem.collision.pairs)
+
+
+def test_collisions_command_without_a_collision_table(capsys):
+    assert main(["collisions", str(FANBLADE)]) == 2
+    assert "no [collision] table" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("append", "message"),
+    [
+        ("[collision]\nclearance = -0.01\n", "clearance must be a number >= 0"),
+        ("[collision]\ngeometry = 'mesh'\n", "geometry must be one of collision, visual"),
+        ("[collision]\ncolour = 1\n", "[collision] unknown key 'colour'"),
+        ("[collision]\nallowed = [['tool/link9', 'part']]\n", "unknown body 'tool/link9'"),
+        ("[collision]\nallowed = ['tool/link1']\n", "collision.allowed must be a list"),
+        ("[[collision.part]]\nshape = 'cone'\n", "shape 'cone': choose one of"),
+        ("[[collision.part]]\nshape = 'box'\n", "a box needs 'size'"),
+        ("[[collision.part]]\nshape = 'box'\nsize = [0.1, 0.0, 0.1]\n", "size must be > 0"),
+        ("[[collision.part]]\nshape = 'sphere'\nradius = -1.0\n", "radius must be > 0"),
+        ("[[collision.part]]\nshape = 'mesh'\nfile = 'nowhere.stl'\n", "nowhere.stl' not found"),
+        ("[[collision.obstacle]]\nshape = 'sphere'\nradius = 0.1\n", "missing key 'name'"),
+        ("[[collision.part]]\nradius = 0.1\n", "collision.part[0] missing key 'shape'"),
+        (
+            "[[collision.obstacle]]\nname = 'a'\nshape = 'sphere'\nradius = 0.1\n"
+            "[[collision.obstacle]]\nname = 'a'\nshape = 'sphere'\nradius = 0.2\n",
+            "obstacle name 'a' must be unique",
+        ),
+    ],
+)
+def test_bad_collision_tables_are_one_line_errors(append, message, tmp_path, capsys):
+    if not append.startswith("[collision]"):
+        append = "[collision]\ngeometry = 'visual'\n" + append
+    scene = fanblade_copy(tmp_path, append=append)
+    assert main(["collisions", str(scene)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and str(scene) in err and len(err.strip().splitlines()) == 1
+
+
+def test_urdf_without_collision_elements_uses_visuals_with_a_warning(tmp_path, caplog):
+    scene = Scene.load(fanblade_copy(tmp_path, append="[collision]\n"))
+    with caplog.at_level("WARNING"):
+        model = scene.problem.collision
+    assert any("no <collision> elements" in r.getMessage() for r in caplog.records)
+    assert "tool/link2" in model.body_names()
+
+
+def test_shape_checks_its_own_values():
+    with pytest.raises(InputError, match="length"):
+        Shape("cylinder", radius=0.1)
+    assert Shape("capsule", radius=0.1, length=0.2).geometry().radius == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("name", ["two_ur5_helix", "two_ur5_helix_post"])
+def test_shipped_spatial_collision_scenes_load(name):
+    """The UR5 scenes' collision meshes resolve through example-robot-data's package dirs."""
+    from redundant_mbd.robot import example_robot_data_dir
+
+    try:
+        example_robot_data_dir()
+    except Exception:
+        pytest.skip("needs example-robot-data: pip install '.[robots]'")
+    model = Scene.load(ROOT / "robots" / f"{name}.toml").problem.collision
+    assert "tool/upper_arm_link" in model.body_names() and "part" in model.body_names()
