@@ -275,26 +275,72 @@ def test_verification_catches_a_colliding_trajectory(post_scene):
     assert ver.max_error <= problem.tolerance
 
 
-def test_scp_keeps_the_clearance_and_the_json_says_so(post_scene, tmp_path):
-    """``scp`` with the post: feasible in the dense re-verification (clearance on ten times the
-    path points), within 15 % of the fastest plan without the post, and the result file carries
-    the clearance that ``verify`` recomputes."""
+@pytest.fixture(scope="module")
+def post_result(post_scene, tmp_path_factory):
+    """``scp`` on start 0 of the post scene, and its result file."""
     from redundant_mbd.results import result_to_dict, write_json_atomic
     from redundant_mbd.solvers.scp import solve_scp
 
     problem = post_scene.problem
-    theta0 = post_scene.initial_guess(post_scene.starts[0]).theta0
-    result = solve_scp(problem, theta0)
-    free = solve_scp(problem.without_collision(), theta0)
+    result = solve_scp(problem, post_scene.initial_guess(post_scene.starts[0]).theta0)
+    doc = result_to_dict(result, problem, str(post_scene.file), 5.12, 0, method="scp")
+    return result, write_json_atomic(doc, tmp_path_factory.mktemp("result") / "post.json")
+
+
+def test_scp_keeps_the_clearance_and_the_json_says_so(post_scene, post_result):
+    """``scp`` with the post: feasible in the dense re-verification (clearance on ten times the
+    path points), within 15 % of the fastest plan without the post, and the result file carries
+    the clearance that ``verify`` recomputes."""
+    from redundant_mbd.solvers.scp import solve_scp
+
+    problem = post_scene.problem
+    result, out = post_result
+    free = solve_scp(problem.without_collision(), result.theta0)
     ver = result.verification
     assert result.feasible and ver.min_clearance >= problem.collision.clearance
     assert result.duration <= 1.15 * free.duration
     np.testing.assert_allclose(problem.dense_clearance(result.theta)[0], ver.min_clearance)
-    doc = result_to_dict(result, problem, str(post_scene.file), 5.12, 0, method="scp")
+    doc = json.loads(out.read_text())
     assert doc["clearance"] == 0.02 and doc["min_clearance"] == ver.min_clearance
     assert doc["clearance_pair"] == list(ver.clearance_pair)
-    out = write_json_atomic(doc, tmp_path / "r.json")
     assert main(["verify", str(out), "--scene", str(post_scene.file)]) == 0
+
+
+def test_plot_adds_the_clearance_along_the_path(post_scene, post_result, tmp_path):
+    pytest.importorskip("matplotlib", reason="needs matplotlib: pip install '.[plots]'")
+    import matplotlib.image as mpimg
+
+    out = tmp_path / "plots"
+    assert (
+        main(["plot", str(post_result[1]), "--scene", str(post_scene.file), "--out", str(out)]) == 0
+    )
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["clearance.png", "error.png", "history.png", "joints.png", "path.png"]
+    img = mpimg.imread(out / "clearance.png")
+    assert len(np.unique(img.reshape(-1, img.shape[-1]), axis=0)) > 50
+
+
+def test_replay_draws_the_obstacle_and_the_closest_pair(post_scene, post_result):
+    """The post is in the page, and the closest pair's line has per-frame visibility: green at
+    or above the clearance (this plan keeps it: the red line never shows)."""
+    from redundant_mbd.trajectory import Trajectory
+    from redundant_mbd.viz import MeshcatServer, build_replay, static_html
+
+    result = post_result[0]
+    trajectory = Trajectory(result.theta, result.duration, post_scene.dual_arm.joints)
+    with MeshcatServer.start() as server:
+        replay = build_replay(post_scene.problem, trajectory, server.visualizer())
+        assert len(static_html(replay)) > 1000
+    assert any("collision/obstacle/post/" in path for path in replay.collision)
+    clips = replay.animation.clips
+    low = [c for path, c in clips.items() if path.lower().endswith("closest/low")]
+    ok = [c for path, c in clips.items() if path.lower().endswith("closest/ok")]
+    assert low and ok
+    shown = [v for track in ok[0].tracks.values() if track.name == "visible" for v in track.values]
+    hidden = [
+        v for track in low[0].tracks.values() if track.name == "visible" for v in track.values
+    ]
+    assert shown and all(shown) and not any(hidden)
 
 
 def test_verify_with_the_collision_table_reports_the_penetration(post_scene, tmp_path, capsys):

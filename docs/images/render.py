@@ -2,8 +2,8 @@
 with the default method, build its meshcat replay and screenshot the static page in headless
 Chromium (Debian: ``apt-get install chromium``).
 
-Run from the repository root: ``python docs/images/render.py`` (about a minute per spatial
-scene on two cores; needs ``pip install '.[robots]'``).
+Run from the repository root: ``python docs/images/render.py [IMAGE ...]`` (about a minute per
+spatial scene on two cores; needs ``pip install '.[robots]'``).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ SHOTS = [
     ("two_ur5_helix", "replay_two_ur5_helix", {}),
     ("two_ur5_helix", "replay_two_ur5_helix_path", {"frame": "path", "colours": "mesh"}),
     ("panda_ur5_helix", "replay_panda_ur5_helix", {}),
+    ("two_ur5_helix_post", "replay_two_ur5_helix_post", {"colours": "mesh"}),
 ]
 #: Chromium flags of the browser test (tests/test_viz_export.py): software GL, no sandbox.
 FLAGS = [
@@ -70,5 +71,9 @@ def render(scene_name: str, image: str, options: dict, size=(1000, 700)) -> Path
 
 
 if __name__ == "__main__":
+    import sys
+
+    wanted = set(sys.argv[1:])  # image names; none: all
     for name, image, options in SHOTS:
-        render(name, image, options)
+        if not wanted or image in wanted:
+            render(name, image, options)

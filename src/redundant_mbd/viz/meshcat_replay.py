@@ -20,7 +20,7 @@ from __future__ import annotations
 import colorsys
 import logging
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -60,6 +60,8 @@ class ReplayScene:
         duration: The trajectory's t_f, seconds.
         links: Meshcat paths of every drawn body, with the colour (RGB in [0, 1]) it got.
         server: The server :func:`build_replay` started, if it started one.
+        collision: Meshcat paths of the part's and obstacles' bodies (scenes with collision
+            checking).
     """
 
     viewer: Any
@@ -67,6 +69,7 @@ class ReplayScene:
     duration: float
     links: dict[str, tuple[float, float, float]]
     server: MeshcatServer | None = None
+    collision: list[str] = field(default_factory=list)
 
     def close(self) -> None:
         """Stop the server that :func:`build_replay` started (a viewer passed in is left alone)."""
@@ -248,6 +251,97 @@ def _load_arm(
     return _ArmView(arm, visual, paths, list(colours), corners)
 
 
+#: Meshcat paths of the collision drawing: the part's and obstacles' bodies, the closest pair.
+COLLISION_ROOT = f"{ROOT}/collision"
+
+
+def collision_mesh(geometry: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3) and faces (F, 3) of a coal part or obstacle geometry (primitives
+    tessellated, convex hulls triangulated), in its own frame."""
+    import coal
+    import trimesh
+
+    if isinstance(geometry, coal.Box):
+        mesh = trimesh.creation.box(extents=2 * np.asarray(geometry.halfSide))
+    elif isinstance(geometry, coal.Sphere):
+        mesh = trimesh.creation.icosphere(subdivisions=3, radius=geometry.radius)
+    elif isinstance(geometry, coal.Capsule):
+        mesh = trimesh.creation.capsule(height=2 * geometry.halfLength, radius=geometry.radius)
+    elif isinstance(geometry, coal.Cylinder):
+        mesh = trimesh.creation.cylinder(radius=geometry.radius, height=2 * geometry.halfLength)
+    else:
+        mesh = trimesh.convex.convex_hull(np.asarray(geometry.points()))
+    return np.asarray(mesh.vertices, dtype=np.float32), np.asarray(mesh.faces, dtype=np.uint32)
+
+
+def _segment(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
+    """The placement (4 x 4) of a unit cylinder along y that spans ``a`` to ``b`` once its y
+    scale is the returned length."""
+    axis = b - a
+    length = float(np.linalg.norm(axis))
+    y = axis / length if length > 1e-12 else np.array([0.0, 1.0, 0.0])
+    helper = np.array([1.0, 0.0, 0.0]) if abs(y[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    x = np.cross(y, helper)
+    x /= np.linalg.norm(x)
+    placement = np.eye(4)
+    placement[:3, :3] = np.column_stack([x, y, np.cross(x, y)])
+    placement[:3, 3] = 0.5 * (a + b)
+    return placement, max(length, 1e-6)
+
+
+def _draw_collision(
+    viewer: Any, animation: Any, model: Any, q_t: np.ndarray, radius: float
+) -> list[str]:
+    """The part's and the obstacles' bodies, and per frame the closest checked pair: a line
+    between its witness points, green at or above the clearance, red (with a marker) below.
+    Returns the bodies' meshcat paths."""
+    import meshcat.geometry as g
+
+    rot, pos = model.body_placements(model.joint_placements(q_t))
+    placed = np.zeros((len(q_t), len(model.bodies), 4, 4))
+    placed[:, :, :3, :3], placed[:, :, :3, 3], placed[:, :, 3, 3] = rot, pos, 1.0
+    moving, drawn = [], []
+    for b, body in enumerate(model.bodies):
+        if body.owner not in ("part", "world"):
+            continue
+        path = f"{COLLISION_ROOT}/{body.name}/{b}"
+        colour = 0x99A3AD if body.owner == "part" else 0x6B5B4B
+        material = g.MeshLambertMaterial(color=colour, transparent=True, opacity=0.6)
+        viewer[path].set_object(g.TriangularMeshGeometry(*collision_mesh(body.geometry)), material)
+        viewer[path].set_transform(placed[0, b])
+        drawn.append(path)
+        if body.owner == "part":
+            moving.append((path, b))
+    closest = model.profile(q_t)
+    line = f"{COLLISION_ROOT}/closest"
+    viewer[f"{line}/ok"].set_object(
+        g.Cylinder(1.0, 0.5 * radius), g.MeshLambertMaterial(color=0x22AA44)
+    )
+    viewer[f"{line}/low"].set_object(
+        g.Cylinder(1.0, 0.8 * radius), g.MeshLambertMaterial(color=0xDD1111)
+    )
+    viewer[f"{line}/marker"].set_object(
+        g.Sphere(4.0 * radius), g.MeshLambertMaterial(color=0xDD1111, transparent=True, opacity=0.7)
+    )
+    for k in range(len(q_t)):
+        with animation.at_frame(viewer, k) as f:
+            for path, b in moving:
+                f[path].set_transform(placed[k, b])
+            pair = int(closest.pair[k])
+            if pair < 0:
+                continue
+            _, a, b2, _ = model.pair_distance(pair, rot[k], pos[k], witness=True)
+            placement, length = _segment(a, b2)
+            low = bool(closest.distance[k] < model.clearance)
+            for name, shown in (("ok", not low), ("low", low)):
+                f[f"{line}/{name}"].set_transform(placement)
+                f[f"{line}/{name}"].set_property("scale", "vector3", [1.0, length, 1.0])
+                f[f"{line}/{name}"].set_property("visible", "boolean", shown)
+            f[f"{line}/marker"].set_transform(placement)
+            f[f"{line}/marker"].set_property("visible", "boolean", low)
+    return drawn
+
+
 def _tube(points: np.ndarray, radius: float, sides: int = 10) -> tuple[np.ndarray, np.ndarray]:
     """A closed-ring tube mesh along a polyline ``points`` (N, 3): vertices and faces."""
     points = np.asarray(points, dtype=float)
@@ -293,7 +387,8 @@ def build_replay(
         tube: Also draw the tolerance tube around the desired path (transparent).
         colours: ``"arms"``: one shaded colour per arm (:data:`ARM_COLOURS`); ``"mesh"``: the
             meshes' own material colours; ``"links"``: a distinct flat colour per body
-            (:func:`distinct_colours`), so that every link can be counted in a screenshot.
+            (:func:`distinct_colours`), so that every link can be counted in a screenshot (the
+            part and the obstacles are then not drawn).
         axis_every: With an orientation task, draw the path's direction at every k-th point.
         frame: What the camera frames: ``"scene"`` (both arms over the whole trajectory) or
             ``"path"`` (the path where the part is at the start, and its surroundings).
@@ -405,6 +500,11 @@ def _build(
                     f[path].set_transform(placement)
             f[f"{ROOT}/part"].set_transform(snapshot["part"])
             f[f"{ROOT}/tool_tcp"].set_transform(snapshot["tool_tcp"])
+    drawn = []
+    # With flat link colours (for counting each link's pixels) the translucent part and obstacles
+    # would blend over the links: they are left out.
+    if problem.collision is not None and colours != "links":
+        drawn = _draw_collision(viewer, animation, problem.collision, q_t, PATH_RADIUS * size)
     for name in ("workpiece", "tool"):  # the first frame until the animation starts
         for path, placement in zip(views[name].paths, frames[0][name], strict=True):
             viewer[path].set_transform(placement)
@@ -421,7 +521,11 @@ def _build(
     viewer.set_animation(animation, play=True, repetitions=0)
     links = {p: c for view in views.values() for p, c in zip(view.paths, view.colours, strict=True)}
     return ReplayScene(
-        viewer=viewer, animation=animation, duration=trajectory.duration, links=links
+        viewer=viewer,
+        animation=animation,
+        duration=trajectory.duration,
+        links=links,
+        collision=drawn,
     )
 
 

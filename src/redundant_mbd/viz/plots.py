@@ -25,7 +25,8 @@ def _pyplot():
 
 
 def plot_result(doc: dict[str, Any], problem: MinTimeProblem, out_dir: str | Path) -> list[Path]:
-    """Write ``joints.png``, ``error.png``, ``path.png`` and ``history.png`` to ``out_dir``.
+    """Write ``joints.png``, ``error.png``, ``path.png``, ``history.png`` and, with collision
+    checking, ``clearance.png`` to ``out_dir``.
 
     Args:
         doc: A result document (:func:`redundant_mbd.results.read_result`).
@@ -108,22 +109,72 @@ def plot_result(doc: dict[str, Any], problem: MinTimeProblem, out_dir: str | Pat
     plt.close(fig)
 
     # Solver history.
-    hist = doc.get("history") or {}
+    hist = {k: np.asarray(v, dtype=float) for k, v in (doc.get("history") or {}).items() if v}
+    # MBD records its penalty weight per step, SCP its trust radius per subproblem.
+    third, third_label = (
+        ("penalty_weight", "λ")
+        if "penalty_weight" in hist
+        else (
+            "trust_radius",
+            "trust radius (rad)",
+        )
+    )
     fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
-    if hist.get("duration"):
+    if "duration" in hist:
         steps = np.arange(1, len(hist["duration"]) + 1)
         axes[0].plot(steps, hist["duration"], label="iterate")
-        axes[0].plot(steps, hist["best_duration"], label="best feasible")
+        if "best_duration" in hist:
+            axes[0].plot(steps, hist["best_duration"], label="best feasible")
         axes[0].legend()
-        axes[1].plot(steps, 1e3 * np.asarray(hist["max_error"]))
+        if "max_error" in hist:
+            axes[1].plot(steps, 1e3 * hist["max_error"])
         axes[1].axhline(1e3 * problem.tolerance, color="C3", ls="--")
-        axes[2].plot(steps, hist["penalty_weight"])
+        if third in hist:
+            axes[2].plot(steps, hist[third])
+            if third == "trust_radius":
+                axes[2].set_yscale("log")
     axes[0].set_ylabel("t_f (s)")
     axes[1].set_ylabel("E (mm)")
-    axes[2].set_ylabel("λ")
-    axes[2].set_xlabel("reverse diffusion step")
+    axes[2].set_ylabel(third_label)
+    axes[2].set_xlabel("MBD step" if third == "penalty_weight" else "iteration")
     fig.tight_layout()
     files.append(out / "history.png")
     fig.savefig(files[-1], dpi=90)
     plt.close(fig)
+
+    if problem.collision is not None:
+        files.append(_plot_clearance(plt, problem, traj.theta, out / "clearance.png"))
     return files
+
+
+def _plot_clearance(plt: Any, problem: MinTimeProblem, theta: np.ndarray, file: Path) -> Path:
+    """The distance of the closest checked pairs along s (ten times the path points), with the
+    required clearance."""
+    from ..constants import DENSE_CHECK_FACTOR
+
+    model = problem.collision
+    assert model is not None
+    s = np.linspace(0.0, 1.0, DENSE_CHECK_FACTOR * (problem.n_points - 1) + 1)
+    q = (theta @ problem.basis.evaluate(s, 0).T).T
+    rot, pos = model.body_placements(model.joint_placements(q))
+    floor = model.lower_bounds(rot, pos).min(axis=0)  # (P,): no pair comes closer
+    curves: dict[int, np.ndarray] = {}
+    for p in np.argsort(floor):  # the five closest pairs, exactly: stop when no other can be
+        fifth = sorted(c.min() for c in curves.values())[4] if len(curves) >= 5 else np.inf
+        if floor[p] > fifth:
+            break
+        curves[p] = np.array([model.pair_distance(p, rot[k], pos[k]) for k in range(len(s))])
+    closest = sorted(curves, key=lambda p: curves[p].min())[:5]
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for p in closest:
+        ax.plot(s, 1e3 * curves[p], label=" - ".join(model.pair_names(p)), lw=1.2)
+    ax.axhline(1e3 * model.clearance, color="C3", ls="--", label="clearance")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("path parameter s")
+    ax.set_ylabel("distance (mm)")
+    ax.set_title("the closest pairs of bodies (convex hulls)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(file, dpi=90)
+    plt.close(fig)
+    return file
