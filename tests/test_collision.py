@@ -191,6 +191,15 @@ def test_profile_is_the_minimum_over_every_pair(post_scene, rng):
         assert exact[profile.pair[k]] == profile.distance[k]
 
 
+def test_capped_profile_is_the_minimum_or_the_cap(post_scene, rng):
+    """With a cap, the profile is min(exact minimum, cap), configuration by configuration."""
+    model = post_scene.problem.collision
+    q = rng.uniform(post_scene.dual_arm.lower, post_scene.dual_arm.upper, (80, 6))
+    exact = model.profile(q).distance
+    for cap in (0.0, 0.05, 0.3):
+        np.testing.assert_array_equal(model.profile(q, cap=cap).distance, np.minimum(exact, cap))
+
+
 def test_linearised_distance_matches_finite_differences(scene, rng):
     """``near``'s gradient from the witness points and normal against central differences of
     the distance, for pairs with one unique nearest point (a sphere held as the part and a

@@ -503,19 +503,21 @@ class CollisionModel:
         normal = np.array(result.normal)
         return float(d), p1, p2, normal
 
-    def profile(self, q: np.ndarray) -> Clearance:
-        """The smallest checked-pair distance at each configuration of ``q`` (M, n_joints):
-        exact hull distances, computed in increasing order of their sphere bounds until the
-        next bound is above the smallest distance found."""
+    def profile(self, q: np.ndarray, cap: float = np.inf) -> Clearance:
+        """The smallest checked-pair distance at each configuration of ``q`` (M, n_joints), or
+        ``cap`` where it is at least ``cap``: exact hull distances, computed in increasing
+        order of their covering-sphere bounds until the next bound is above the smallest
+        distance found (or above ``cap``). ``pair`` is -1 where nothing below ``cap`` was
+        computed."""
         q = np.atleast_2d(q)
         if not len(self.pairs):
-            return Clearance(np.full(len(q), np.inf), np.full(len(q), -1))
+            return Clearance(np.full(len(q), min(np.inf, cap)), np.full(len(q), -1))
         rot, pos = self.body_placements(self.joint_placements(q))
         bounds = self.lower_bounds(rot, pos)
         order = np.argsort(bounds, axis=1)
-        best = np.full(len(q), np.inf)
+        best = np.full(len(q), float(cap))
         which = np.full(len(q), -1)
-        for k in range(len(q)):
+        for k in np.flatnonzero(bounds.min(axis=1) < best):
             for p in order[k]:
                 if bounds[k, p] >= best[k]:
                     break

@@ -591,16 +591,18 @@ class MinTimeProblem:
             raise InputError("this problem has no collision checking")
         theta = self._check_theta(theta)
         key = np.ascontiguousarray(theta).tobytes() + bytes([factor % 256])
-        if key not in self._clearances:
+        found = self._clearances.get(key)
+        if found is None:
             s_dense = np.linspace(0.0, 1.0, factor * (self.n_points - 1) + 1)
             q = (theta @ self.basis.evaluate(s_dense, 0).T).T
             profile = self.collision.profile(q)
             k = profile.worst
             pair = None if profile.pair[k] < 0 else self.collision.pair_names(profile.pair[k])
-            if len(self._clearances) > 64:
-                self._clearances.clear()
-            self._clearances[key] = (float(profile.distance[k]), pair, float(s_dense[k]))
-        return self._clearances[key]
+            found = (float(profile.distance[k]), pair, float(s_dense[k]))
+            if len(self._clearances) > 64:  # (threads may share the problem: no read after this)
+                self._clearances = {}
+            self._clearances[key] = found
+        return found
 
 
 def _axis(axis: str | Sequence[float]) -> np.ndarray:

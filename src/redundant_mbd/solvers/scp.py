@@ -340,7 +340,8 @@ class _Model:
         idx = np.unique((f * low[:, None] + np.arange(-f + 1, f)[None, :]).ravel())
         idx = idx[(idx >= 0) & (idx < len(self.dense_s))]
         s_check = self.dense_s[idx]
-        distance = self.collision.profile(self._bern.evaluate(s_check, 0) @ c.T).distance
+        rows = self._bern.evaluate(s_check, 0)
+        distance = self.collision.profile(rows @ c.T, cap=self.clearance + DENSE_WINDOW).distance
         gap = self.clearance + CLEARANCE_MARGIN - distance
         bad = (gap > 0) & _local_min(-gap)
         return float(distance.min()), s_check[bad]
@@ -377,7 +378,9 @@ class _Model:
         clear = contacts = None
         too_close = np.zeros(0)
         if self.collision is not None:
-            distance = self.collision.profile(q_cm.T).distance
+            # Values from the clearance plus the dense window up only say "far enough".
+            cap = self.clearance + DENSE_WINDOW + CLEARANCE_MARGIN
+            distance = self.collision.profile(q_cm.T, cap=cap).distance
             ok = ok and float(distance.min()) >= self.clearance + CLEARANCE_MARGIN
             clear = distance / self.clear_unit
             if ok:  # between the path points too, where the re-verification looks
