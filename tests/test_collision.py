@@ -453,3 +453,23 @@ def test_shipped_spatial_collision_scenes_load(name):
         pytest.skip("needs example-robot-data: pip install '.[robots]'")
     model = Scene.load(ROOT / "robots" / f"{name}.toml").problem.collision
     assert "tool/upper_arm_link" in model.body_names() and "part" in model.body_names()
+
+
+def test_a_mesh_part_is_its_convex_hull(scene, tmp_path, rng):
+    """A part given as an STL file of a box (scaled by 2) has the distances of the same box as a
+    primitive: the mesh is read with its scale and checked as its hull."""
+    trimesh = pytest.importorskip("trimesh")
+    stl = tmp_path / "cube.stl"
+    trimesh.creation.box(extents=(0.1, 0.15, 0.05)).export(stl)
+    meshed = _model(scene, part=(Shape("mesh", file=stl, scale=(2.0, 2.0, 2.0)),))
+    boxed = _model(scene, part=(Shape("box", size=(0.2, 0.3, 0.1)),))
+    q = rng.uniform(scene.dual_arm.lower, scene.dual_arm.upper, (30, 6))
+    a, b = meshed.profile(q).distance, boxed.profile(q).distance
+    np.testing.assert_allclose(a, b, atol=2 * GJK_TOL)
+
+
+def test_collisions_command_on_a_result_and_a_bad_start(post_scene, post_result, capsys):
+    assert main(["collisions", str(post_scene.file), "--result", str(post_result[1])]) == 0
+    assert f"over {post_result[1]}" in capsys.readouterr().out
+    assert main(["collisions", str(post_scene.file), "--start", "9"]) == 2
+    assert "--start 9" in capsys.readouterr().err
