@@ -329,9 +329,17 @@ def test_plot_adds_the_clearance_along_the_path(post_scene, post_result, tmp_pat
     assert len(np.unique(img.reshape(-1, img.shape[-1]), axis=0)) > 50
 
 
+def _marker_positions(replay, name: str) -> np.ndarray:
+    """Per frame, the animated position (3,) of the closest-pair marker ``name``."""
+    for path, clip in replay.animation.clips.items():
+        if path.lower().endswith(f"closest/{name}"):
+            return np.array(clip.tracks["position"].values, dtype=float)
+    raise AssertionError(f"no animation of the marker {name}")
+
+
 def test_replay_draws_the_obstacle_and_the_closest_pair(post_scene, post_result):
-    """The post is in the page, and the closest pair's line has per-frame visibility: green at
-    or above the clearance (this plan keeps it: the red line never shows)."""
+    """The post is drawn, and the closest pair's witness points carry the green markers at
+    every frame (the plan keeps the clearance), the red ones stay parked out of view."""
     from redundant_mbd.trajectory import Trajectory
     from redundant_mbd.viz import MeshcatServer, build_replay, static_html
 
@@ -341,15 +349,34 @@ def test_replay_draws_the_obstacle_and_the_closest_pair(post_scene, post_result)
         replay = build_replay(post_scene.problem, trajectory, server.visualizer())
         assert len(static_html(replay)) > 1000
     assert any("collision/obstacle/post/" in path for path in replay.collision)
-    clips = replay.animation.clips
-    low = [c for path, c in clips.items() if path.lower().endswith("closest/low")]
-    ok = [c for path, c in clips.items() if path.lower().endswith("closest/ok")]
-    assert low and ok
-    shown = [v for track in ok[0].tracks.values() if track.name == "visible" for v in track.values]
-    hidden = [
-        v for track in low[0].tracks.values() if track.name == "visible" for v in track.values
-    ]
-    assert shown and all(shown) and not any(hidden)
+    ok, low = _marker_positions(replay, "ok_a"), _marker_positions(replay, "low_a")
+    assert np.all(np.abs(ok).max(axis=1) < 10) and np.all(low[:, 2] < -1e3)
+
+
+def test_a_collision_shows_red_markers_in_the_browser(post_scene, tmp_path):
+    """A plan held still where a link is inside the post: the red markers sit on the witness
+    points and show in headless Chromium's rendering (the green ones stay parked)."""
+    pytest.importorskip("matplotlib", reason="needs matplotlib: pip install '.[plots]'")
+    from redundant_mbd.trajectory import Trajectory
+    from redundant_mbd.viz import MeshcatServer, build_replay, static_html
+    from test_viz_export import screenshot
+
+    problem = post_scene.problem
+    q = np.array([-2.03, -0.6, -1.74, 1.77, 0.86, 1.28])  # workpiece link1 across the post
+    theta = np.zeros(problem.theta_shape)
+    theta[:, -1] = q
+    distance, pair, _ = problem.dense_clearance(theta)
+    assert distance < 0 and "obstacle/post" in pair
+    trajectory = Trajectory(theta, 0.5, post_scene.dual_arm.joints)
+    with MeshcatServer.start() as server:
+        replay = build_replay(problem, trajectory, server.visualizer())
+        html = tmp_path / "collide.html"
+        html.write_text(static_html(replay))
+    low, ok = _marker_positions(replay, "low_a"), _marker_positions(replay, "ok_a")
+    assert np.all(np.abs(low).max(axis=1) < 10) and np.all(ok[:, 2] < -1e3)
+    img = screenshot(html, tmp_path / "collide.png", tmp_path / "profile")
+    red = (img[..., 0] > 150) & (img[..., 1] < 70) & (img[..., 2] < 70)
+    assert red.sum() >= 20
 
 
 def test_verify_with_the_collision_table_reports_the_penetration(post_scene, tmp_path, capsys):

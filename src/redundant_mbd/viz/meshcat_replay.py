@@ -253,6 +253,8 @@ def _load_arm(
 
 #: Meshcat paths of the collision drawing: the part's and obstacles' bodies, the closest pair.
 COLLISION_ROOT = f"{ROOT}/collision"
+#: The colour (RGB in [0, 1]) of the closest pair's markers while it is below the clearance.
+TOO_CLOSE = (0.9, 0.05, 0.05)
 
 
 def collision_mesh(geometry: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -274,27 +276,12 @@ def collision_mesh(geometry: Any) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(mesh.vertices, dtype=np.float32), np.asarray(mesh.faces, dtype=np.uint32)
 
 
-def _segment(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
-    """The placement (4 x 4) of a unit cylinder along y that spans ``a`` to ``b`` once its y
-    scale is the returned length."""
-    axis = b - a
-    length = float(np.linalg.norm(axis))
-    y = axis / length if length > 1e-12 else np.array([0.0, 1.0, 0.0])
-    helper = np.array([1.0, 0.0, 0.0]) if abs(y[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
-    x = np.cross(y, helper)
-    x /= np.linalg.norm(x)
-    placement = np.eye(4)
-    placement[:3, :3] = np.column_stack([x, y, np.cross(x, y)])
-    placement[:3, 3] = 0.5 * (a + b)
-    return placement, max(length, 1e-6)
-
-
 def _draw_collision(
     viewer: Any, animation: Any, model: Any, q_t: np.ndarray, radius: float
 ) -> list[str]:
-    """The part's and the obstacles' bodies, and per frame the closest checked pair: a line
-    between its witness points, green at or above the clearance, red (with a marker) below.
-    Returns the bodies' meshcat paths."""
+    """The part's and the obstacles' bodies, and per frame the closest checked pair: a sphere
+    on each of its two witness points, green at or above the clearance, red below. Returns the
+    bodies' meshcat paths."""
     import meshcat.geometry as g
 
     rot, pos = model.body_placements(model.joint_placements(q_t))
@@ -314,32 +301,42 @@ def _draw_collision(
             moving.append((path, b))
     closest = model.profile(q_t)
     line = f"{COLLISION_ROOT}/closest"
-    viewer[f"{line}/ok"].set_object(
-        g.Cylinder(1.0, 0.5 * radius), g.MeshLambertMaterial(color=0x22AA44)
-    )
-    viewer[f"{line}/low"].set_object(
-        g.Cylinder(1.0, 0.8 * radius), g.MeshLambertMaterial(color=0xDD1111)
-    )
-    viewer[f"{line}/marker"].set_object(
-        g.Sphere(4.0 * radius), g.MeshLambertMaterial(color=0xDD1111, transparent=True, opacity=0.7)
-    )
+    markers = {
+        "ok": g.MeshLambertMaterial(color=0x22AA44),
+        "low": g.MeshLambertMaterial(color=_hex(TOO_CLOSE)),
+    }
+    for name, material in markers.items():
+        for end in ("a", "b"):
+            viewer[f"{line}/{name}_{end}"].set_object(g.Sphere(2.0 * radius), material)
+            viewer[f"{line}/{name}_{end}"].set_transform(_parked())
     for k in range(len(q_t)):
         with animation.at_frame(viewer, k) as f:
             for path, b in moving:
                 f[path].set_transform(placed[k, b])
             pair = int(closest.pair[k])
-            if pair < 0:
-                continue
-            _, a, b2, _ = model.pair_distance(pair, rot[k], pos[k], witness=True)
-            placement, length = _segment(a, b2)
+            witness = None
+            if pair >= 0:
+                witness = model.pair_distance(pair, rot[k], pos[k], witness=True)[1:3]
             low = bool(closest.distance[k] < model.clearance)
-            for name, shown in (("ok", not low), ("low", low)):
-                f[f"{line}/{name}"].set_transform(placement)
-                f[f"{line}/{name}"].set_property("scale", "vector3", [1.0, length, 1.0])
-                f[f"{line}/{name}"].set_property("visible", "boolean", shown)
-            f[f"{line}/marker"].set_transform(placement)
-            f[f"{line}/marker"].set_property("visible", "boolean", low)
+            for name in markers:
+                for end, point in zip(("a", "b"), witness or (None, None), strict=True):
+                    shown = point is not None and (name == "low") == low
+                    f[f"{line}/{name}_{end}"].set_transform(
+                        _placed_at(point) if shown else _parked()
+                    )
     return drawn
+
+
+def _placed_at(point: np.ndarray) -> np.ndarray:
+    placement = np.eye(4)
+    placement[:3, 3] = point
+    return placement
+
+
+def _parked() -> np.ndarray:
+    """Where a marker that is not shown waits: far below the scene, out of the camera's view
+    (three.js animates placements, not visibility or colours, in meshcat's pages)."""
+    return _placed_at(np.array([0.0, 0.0, -1e4]))
 
 
 def _tube(points: np.ndarray, radius: float, sides: int = 10) -> tuple[np.ndarray, np.ndarray]:
