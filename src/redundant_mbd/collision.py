@@ -11,9 +11,10 @@ penetration) between:
   the clearance keeps it with the meshes too, never the other way round. A concave part (a bowl)
   is conservative: split it into convex pieces (several ``[[collision.part]]`` entries).
 
-A checked pair's distance along a trajectory is screened with one bounding sphere per body (a
-lower bound, vectorised over configurations), and coal is asked only where the bound does not
-already decide: the result is the exact hull distance, as if every pair were computed.
+A checked pair's distance along a trajectory is screened with spheres that cover each body (a
+lower bound, vectorised over configurations: :func:`covering_spheres`), and coal is asked only
+where the bound does not already decide: the result is the exact hull distance, as if every pair
+were computed.
 
 Body names: ``tool/<link>``, ``workpiece/<link>``, ``part``, ``obstacle/<name>``.
 """

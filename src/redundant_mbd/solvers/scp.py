@@ -12,6 +12,11 @@ or m) of the joint trajectories, as a step ``dc`` from the current iterate, and 
   eps s_i``, linearised with the relative Jacobian: one second-order cone per point;
 - with an orientation task, ``n_i . a(q_i) + n_i . (da/dq) dq_i >= cos((1 - margin) tol) - ...``
   with the exact ``da/dq_j = w_j x a`` of the chain (:meth:`DualChain.relative_axis_jacobian_cm`).
+- with collision checking, ``d + n . (J_2(p_2) - J_1(p_1)) dq_i >= clearance + margin * unit``
+  for every checked pair near the clearance at the linearised samples, from coal's witness points
+  ``p_1, p_2`` and normal ``n`` (TrajOpt's linearised signed distance); a step is judged on the
+  exact distances at every path point and on the re-verification's dense grid around close
+  minima; with ``collision_first`` the problem is solved without collisions first.
 
 A box of half-width ``Delta`` on ``dc`` is the trust region (:class:`_Run`). From a feasible
 iterate the subproblem is hard (cones and angle rows at the stage's level ``1 - margin``, objective
