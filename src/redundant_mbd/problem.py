@@ -75,8 +75,9 @@ class Verification:
         tolerance: The tolerance checked against, metres.
         position_violation: Largest excess over a position limit, rad or m (0 if none).
         worst_point: Path index of the largest Cartesian error.
-        feasible: ``E <= tolerance``, no position limit exceeded, a finite ``t_f`` and, with an
-            orientation task, the tool axis within ``angle_tolerance`` of every path direction.
+        feasible: ``E <= tolerance``, no position limit exceeded, a finite ``t_f``, with an
+            orientation task the tool axis within ``angle_tolerance`` of every path direction
+            and, with collision checking, ``min_clearance >= clearance``.
         max_angle_error: Largest tool-axis angle error (rad); 0 without an orientation task.
         angle_tolerance: The angle tolerance checked against (rad), or None.
         dense_max_error: E on ten times the path points against a cubic spline of the path
@@ -371,8 +372,9 @@ class MinTimeProblem:
         """Re-verify one trajectory in float64 at the path points.
 
         ``feasible`` holds when the Cartesian error is within the tolerance at every path point,
-        every joint position limit holds at every path point (up to ``POSITION_LIMIT_SLACK``) and
-        ``t_f`` is finite. Velocity and acceleration limits hold by construction at the reported
+        every joint position limit holds at every path point (up to ``POSITION_LIMIT_SLACK``),
+        ``t_f`` is finite and, with collision checking, every checked pair keeps the clearance on
+        ten times the path points (:meth:`dense_clearance`). Velocity and acceleration limits hold by construction at the reported
         ``t_f`` (it is the smallest time at which they do).
         """
         theta = self._check_theta(theta)
