@@ -353,9 +353,18 @@ def test_replay_draws_the_obstacle_and_the_closest_pair(post_scene, post_result)
     assert np.all(np.abs(ok).max(axis=1) < 10) and np.all(low[:, 2] < -1e3)
 
 
-def test_a_collision_shows_red_markers_in_the_browser(post_scene, tmp_path):
+def _marker_red(img: np.ndarray) -> np.ndarray:
+    """Pixels of the markers' flat (unlit) red, TOO_CLOSE, within 8 of 255 per channel (the
+    triads' pure red and the traced path's shaded 0xDD3311 are further away)."""
+    from redundant_mbd.viz.meshcat_replay import TOO_CLOSE
+
+    rgb = np.round(255 * np.array(TOO_CLOSE)).astype(int)
+    return np.abs(img - rgb).max(axis=-1) <= 8
+
+
+def test_a_collision_shows_red_markers_in_the_browser(post_scene, post_result, tmp_path):
     """A plan held still where a link is inside the post: the red markers sit on the witness
-    points and show in headless Chromium's rendering (the green ones stay parked)."""
+    points and show in headless Chromium's rendering; the collision-free plan shows none."""
     pytest.importorskip("matplotlib", reason="needs matplotlib: pip install '.[plots]'")
     from redundant_mbd.trajectory import Trajectory
     from redundant_mbd.viz import MeshcatServer, build_replay, static_html
@@ -363,20 +372,25 @@ def test_a_collision_shows_red_markers_in_the_browser(post_scene, tmp_path):
 
     problem = post_scene.problem
     q = np.array([-2.03, -0.6, -1.74, 1.77, 0.86, 1.28])  # workpiece link1 across the post
-    theta = np.zeros(problem.theta_shape)
-    theta[:, -1] = q
-    distance, pair, _ = problem.dense_clearance(theta)
+    still = np.zeros(problem.theta_shape)
+    still[:, -1] = q
+    distance, pair, _ = problem.dense_clearance(still)
     assert distance < 0 and "obstacle/post" in pair
-    trajectory = Trajectory(theta, 0.5, post_scene.dual_arm.joints)
-    with MeshcatServer.start() as server:
-        replay = build_replay(problem, trajectory, server.visualizer())
-        html = tmp_path / "collide.html"
-        html.write_text(static_html(replay))
-    low, ok = _marker_positions(replay, "low_a"), _marker_positions(replay, "ok_a")
-    assert np.all(np.abs(low).max(axis=1) < 10) and np.all(ok[:, 2] < -1e3)
-    img = screenshot(html, tmp_path / "collide.png", tmp_path / "profile")
-    red = (img[..., 0] > 150) & (img[..., 1] < 70) & (img[..., 2] < 70)
-    assert red.sum() >= 20
+    counts = []
+    clear = post_result[0]
+    for name, theta, duration in (("collide", still, 0.5), ("clear", clear.theta, clear.duration)):
+        trajectory = Trajectory(theta, duration, post_scene.dual_arm.joints)
+        with MeshcatServer.start() as server:
+            replay = build_replay(problem, trajectory, server.visualizer())
+            html = tmp_path / f"{name}.html"
+            html.write_text(static_html(replay))
+        low, ok = _marker_positions(replay, "low_a"), _marker_positions(replay, "ok_a")
+        colliding = name == "collide"
+        assert np.all((np.abs(low).max(axis=1) < 10) == colliding)
+        assert np.all((ok[:, 2] < -1e3) == colliding)
+        img = screenshot(html, tmp_path / f"{name}.png", tmp_path / f"profile_{name}")
+        counts.append(int(_marker_red(img).sum()))
+    assert counts[0] >= 20 and counts[1] == 0, counts
 
 
 def test_verify_with_the_collision_table_reports_the_penetration(post_scene, tmp_path, capsys):

@@ -301,13 +301,14 @@ def _draw_collision(
             moving.append((path, b))
     closest = model.profile(q_t)
     line = f"{COLLISION_ROOT}/closest"
+    # Drawn over everything (no depth test): a penetration's witness points lie inside bodies.
     markers = {
-        "ok": g.MeshLambertMaterial(color=0x22AA44),
-        "low": g.MeshLambertMaterial(color=_hex(TOO_CLOSE)),
+        "ok": g.MeshBasicMaterial(color=0x22AA44, depthTest=False),
+        "low": g.MeshBasicMaterial(color=_hex(TOO_CLOSE), depthTest=False),
     }
     for name, material in markers.items():
         for end in ("a", "b"):
-            viewer[f"{line}/{name}_{end}"].set_object(g.Sphere(2.0 * radius), material)
+            viewer[f"{line}/{name}_{end}"].set_object(g.Sphere(3.0 * radius), material)
             viewer[f"{line}/{name}_{end}"].set_transform(_parked())
     for k in range(len(q_t)):
         with animation.at_frame(viewer, k) as f:
