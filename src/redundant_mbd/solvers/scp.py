@@ -947,24 +947,25 @@ def solve_scp(
         if callback is not None:
             callback(next(counter), entry)
 
-    def phase(target: MinTimeProblem, start_theta: np.ndarray, name: str) -> None:
+    def phase(target: MinTimeProblem, start_theta: np.ndarray, name: str) -> list:
+        """One solve from ``start_theta``; its candidates (also added to ``candidates``)."""
         run, model = _run(target, start_theta, settings, numbered)
         runs.append(run)
-        candidates.append((f"{name}iterate", model.theta(run.current.c)))
+        found = [(f"{name}iterate", model.theta(run.current.c))]
         if run.best is not None and run.best is not run.current:
-            candidates.append((f"{name}best feasible iterate", model.theta(run.best.c)))
+            found.append((f"{name}best feasible iterate", model.theta(run.best.c)))
+        candidates.extend(found)
+        return found
 
     if problem.collision is not None and settings.collision_first:
-        phase(problem.without_collision(), theta0, "collision-free problem's ")
-        _, free, ver = problem.best_verified(candidates[1:])
-        if not ver.feasible:
-            phase(problem, free, "")
-            if not problem.best_verified(candidates[-2:])[2].feasible:
-                phase(problem, theta0, "from theta0: ")
+        _, free, ver = problem.best_verified(
+            phase(problem.without_collision(), theta0, "collision-free problem's ")
+        )
+        if not ver.feasible and not problem.best_verified(phase(problem, free, ""))[2].feasible:
+            phase(problem, theta0, "from theta0: ")
     else:
         phase(problem, theta0, "")
     source, theta, ver = problem.best_verified(candidates)
-    history = {key: np.concatenate([run.history[key] for run in runs]) for key in HISTORY_KEYS}
     return MBDResult.verified(
         problem,
         theta,
@@ -972,7 +973,10 @@ def solve_scp(
         source,
         time.perf_counter() - start,
         sum(run.evaluations for run in runs),
-        {key: np.asarray(values, dtype=float) for key, values in history.items()},
+        {
+            key: np.concatenate([run.history[key] for run in runs]).astype(float)
+            for key in HISTORY_KEYS
+        },
         settings,
         verification=ver,
     )
