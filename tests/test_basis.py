@@ -63,8 +63,26 @@ def test_bad_degree(bad):
         MonomialBasis(bad)
 
 
+@pytest.mark.parametrize("degree", [2, 3, 9])
+def test_third_derivative_rows(degree):
+    """Third-derivative rows of both bases against central differences of the second
+    derivative, and against each other through the change of basis."""
+    s = np.linspace(0.05, 0.95, 7)
+    h = 1e-5
+    mono, bern = MonomialBasis(degree), BernsteinBasis(degree)
+    for basis in (mono, bern):
+        fd = (basis.evaluate(s + h, 2) - basis.evaluate(s - h, 2)) / (2 * h)
+        np.testing.assert_allclose(basis.evaluate(s, 3), fd, atol=1e-6 * max(1, degree**3))
+    theta = np.random.default_rng(degree).normal(size=degree + 1)
+    np.testing.assert_allclose(
+        bern.evaluate(s, 3) @ (mono.change_to(bern) @ theta),
+        mono.evaluate(s, 3) @ theta,
+        atol=1e-9 * degree**3,
+    )
+
+
 def test_bad_order_and_kind():
     with pytest.raises(InputError, match="order"):
-        MonomialBasis(9).evaluate(np.array([0.5]), 3)
+        MonomialBasis(9).evaluate(np.array([0.5]), 4)
     with pytest.raises(InputError, match="unknown basis 'chebyshev'"):
         make_basis("chebyshev", 9)

@@ -48,7 +48,8 @@ class Basis(ABC):
 
         Args:
             s: Path parameters, shape (N,), in [0, 1].
-            order: 0 for ``p(s)``, 1 for ``p'(s) = dp/ds``, 2 for ``p''(s)``.
+            order: 0 for ``p(s)``, 1 for ``p'(s) = dp/ds``, 2 for ``p''(s)``, 3 for the third
+                derivative.
 
         Returns:
             Array of shape (N, n_coeffs).
@@ -74,8 +75,8 @@ class Basis(ABC):
         return np.linalg.solve(other.evaluate(nodes, 0), self.evaluate(nodes, 0))
 
     def _check(self, s: np.ndarray, order: int) -> np.ndarray:
-        if order not in (0, 1, 2):
-            raise InputError(f"derivative order must be 0, 1 or 2, got {order!r}")
+        if order not in (0, 1, 2, 3):
+            raise InputError(f"derivative order must be 0, 1, 2 or 3, got {order!r}")
         return np.atleast_1d(np.asarray(s, dtype=float))
 
     def __repr__(self) -> str:
@@ -95,12 +96,9 @@ class MonomialBasis(Basis):
     def evaluate(self, s: np.ndarray, order: int = 0) -> np.ndarray:
         s = self._check(s, order)
         k = self.powers
-        if order == 0:
-            factor = np.ones(self.n_coeffs)
-        elif order == 1:
-            factor = k.astype(float)
-        else:
-            factor = (k * (k - 1)).astype(float)
+        factor = np.ones(self.n_coeffs)
+        for r in range(order):  # k (k - 1) ... (k - order + 1)
+            factor = factor * (k - r)
         exponent = np.maximum(k - order, 0)
         return factor[None, :] * s[:, None] ** exponent[None, :]
 
@@ -122,6 +120,8 @@ class BernsteinBasis(Basis):
 
     def evaluate(self, s: np.ndarray, order: int = 0) -> np.ndarray:
         s = self._check(s, order)
+        if order > self.degree:
+            return np.zeros((s.shape[0], self.n_coeffs))
         return _bernstein(self.degree, s, order)
 
     def constant(self) -> np.ndarray:

@@ -22,3 +22,11 @@ FIT_CONDITION_WARNING = 1e12
 
 #: How many times the path points the dense re-check of a result uses.
 DENSE_CHECK_FACTOR = 10
+
+#: Default jerk limit of a joint: its acceleration limit built up in this time, s (so the default
+#: jerk limit is 20 times the acceleration limit per second).
+DEFAULT_JERK_RAMP_TIME = 0.05
+
+#: Relative slack of a velocity, acceleration or jerk ratio to its limit in checks (rounding of
+#: the time scaling: a ratio of 1 + 1e-9 is at the limit).
+RATE_LIMIT_SLACK = 1e-9

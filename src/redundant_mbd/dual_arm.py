@@ -89,6 +89,11 @@ class DualArm:
         """Symmetric acceleration limits, shape (n_joints,), rad/s^2 or m/s^2."""
         return self._stack(self.tool.acceleration_limits, self.workpiece.acceleration_limits)
 
+    @property
+    def jerk_limits(self) -> np.ndarray:
+        """Symmetric jerk limits, shape (n_joints,), rad/s^3 or m/s^3."""
+        return self._stack(self.tool.jerk_limits, self.workpiece.jerk_limits)
+
     def split(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(q_tool, q_workpiece)`` from a stacked configuration of shape (n_joints,)."""
         q = np.asarray(q, dtype=float)

@@ -8,7 +8,11 @@ has the closed form (Fried & Paternain, Theorem 1)::
     V(theta) = max_{i, j} max{ (p'_i theta_j / qd_lim_j)**2, |p''_i theta_j| / qdd_lim_j }
 
 (the limit on the side of the sign of the derivative), so the fastest constant path speed is
-``1 / sqrt(V)`` and the traversal time ``t_f = sqrt(V)``. ``E(theta)`` is the largest Euclidean
+``1 / sqrt(V)`` and the traversal time ``t_f = sqrt(V)``. Two options add terms of the same kind,
+so that the lower level stays closed-form (each derivative scales as a power of the path speed):
+``jerk_limited`` adds ``(|p'''_i theta_j| / jerk_lim_j)**(2/3)`` at every point, and
+``reachable_from_rest`` adds the ends' velocity and acceleration under reduced limits (see
+:class:`MinTimeProblem`). ``E(theta)`` is the largest Euclidean
 distance over the path points between the desired relative position and ``k(q(s_i))``.
 Everything is evaluated batched, at the path points ``s_i``.
 """
@@ -31,6 +35,7 @@ from .constants import (
     FIT_CONDITION_WARNING,
     POSITION_LIMIT_SLACK,
     PROJECTION_DAMPING,
+    RATE_LIMIT_SLACK,
 )
 from .dual_arm import DualArm
 from .exceptions import InputError
@@ -88,6 +93,10 @@ class Verification:
             ``feasible`` needs it at least ``clearance``.
         clearance_pair: The two bodies of that distance.
         clearance_s: The path parameter where it occurs.
+        rest_reachability: With ``reachable_from_rest``, the exact condition's ratio
+            (:meth:`MinTimeProblem.rest_reachability`; ``feasible`` needs it <= 1), else None.
+        max_jerk_ratio: With ``jerk_limited``, the largest ``|jerk| / jerk limit`` at the path
+            points at ``t_f`` (<= 1 by construction), else None.
     """
 
     duration: float
@@ -103,6 +112,8 @@ class Verification:
     min_clearance: float | None = None
     clearance_pair: tuple[str, str] | None = None
     clearance_s: float | None = None
+    rest_reachability: float | None = None
+    max_jerk_ratio: float | None = None
 
 
 class MinTimeProblem:
@@ -127,6 +138,17 @@ class MinTimeProblem:
             point; required exactly when the path has normals.
         collision: Collision checking (:class:`~redundant_mbd.collision.CollisionModel`): every
             checked pair of bodies keeps its clearance along the whole trajectory; None: none.
+        reachable_from_rest: The states at ``s = 0`` and ``s = 1`` must be reachable from rest
+            and stoppable to rest under the jerk limits without passing a velocity limit:
+            ``|qd| + qdd**2 / (2 jerk_lim) <= qd_lim`` per joint. Planned with the conservative
+            pair ``|qd| <= alpha qd_lim``, ``|qdd| <= min(qdd_lim, sqrt(2 jerk_lim (1 - alpha)
+            qd_lim))`` folded into ``V`` (so ``t_f`` is the smallest time at which it holds);
+            :meth:`verify` checks the exact condition.
+        jerk_limited: ``V`` also keeps the jerk limits ``|p''' theta_j| s_dot**3 <= jerk_lim_j``
+            at the path points.
+        rest_velocity_fraction: ``alpha`` above, in (0, 1); None: per joint the largest share
+            that leaves the whole acceleration limit at the ends, ``1 - qdd_lim**2 / (2 jerk_lim
+            qd_lim)``, but at least 0.5.
     """
 
     def __init__(
@@ -140,6 +162,9 @@ class MinTimeProblem:
         tool_axis: str | Sequence[float] = "z",
         angle_tolerance: float | None = None,
         collision: CollisionModel | None = None,
+        reachable_from_rest: bool = False,
+        jerk_limited: bool = False,
+        rest_velocity_fraction: float | None = None,
     ) -> None:
         if not np.isfinite(tolerance) or tolerance <= 0.0:
             raise InputError(f"tolerance must be a finite number > 0 (metres), got {tolerance!r}")
@@ -159,6 +184,31 @@ class MinTimeProblem:
         self.velocity_lower = -dual_arm.velocity_limits
         self.acceleration_upper = dual_arm.acceleration_limits
         self.acceleration_lower = -dual_arm.acceleration_limits
+        #: Jerk limits, shape (n_joints,), rad/s^3 or m/s^3 (V keeps them with ``jerk_limited``).
+        self.jerk_limits = dual_arm.jerk_limits
+        self.jerk_limited = bool(jerk_limited)
+        #: Third-derivative rows at the path points, shape (N, n_coeffs).
+        self.p3 = self.basis.evaluate(s, 3)
+        self.reachable_from_rest = bool(reachable_from_rest)
+        if rest_velocity_fraction is not None and not (
+            isinstance(rest_velocity_fraction, int | float) and 0.0 < rest_velocity_fraction < 1.0
+        ):
+            raise InputError(
+                f"rest_velocity_fraction must be in (0, 1), got {rest_velocity_fraction!r}"
+            )
+        self.rest_velocity_fraction = rest_velocity_fraction
+        v, a, j = self.velocity_upper, self.acceleration_upper, self.jerk_limits
+        alpha = (
+            np.maximum(0.5, 1.0 - a**2 / (2.0 * j * v))
+            if rest_velocity_fraction is None
+            else np.full(len(v), float(rest_velocity_fraction))
+        )
+        #: Velocity and acceleration limits at the ends with ``reachable_from_rest``, (n_joints,).
+        self.rest_velocity = alpha * v
+        self.rest_acceleration = np.minimum(a, np.sqrt(2.0 * j * (1.0 - alpha) * v))
+        #: Rows of p' and p'' at s = 0 and s = 1, shape (2, n_coeffs) each.
+        self.end_p1 = self.basis.evaluate(np.array([0.0, 1.0]), 1)
+        self.end_p2 = self.basis.evaluate(np.array([0.0, 1.0]), 2)
         self.desired = path.points  # (N, m)
         self.normals = path.normals  # (N, 3) or None
         if (path.normals is None) != (angle_tolerance is None):
@@ -268,7 +318,43 @@ class MinTimeProblem:
         au, al = self.acceleration_upper[:, None], self.acceleration_lower[:, None]
         vel = np.maximum(d1 / vu, d1 / vl)  # both limits are > 0 / < 0: this is the ratio >= 0
         acc = np.maximum(d2 / au, d2 / al)
-        return np.maximum((vel**2).max(axis=(-2, -1)), acc.max(axis=(-2, -1)))
+        v = np.maximum((vel**2).max(axis=(-2, -1)), acc.max(axis=(-2, -1)))
+        extra = self.extra_speed_bound(theta)
+        return v if extra is None else np.maximum(v, extra)
+
+    def extra_speed_bound(self, theta: np.ndarray) -> np.ndarray | None:
+        """The terms of ``V`` (s^2) that ``jerk_limited`` and ``reachable_from_rest`` add, shape
+        (...), or None without them (the compiled kernels compute the paper's terms only)."""
+        if not (self.jerk_limited or self.reachable_from_rest):
+            return None
+        theta = self._check_theta(theta)
+        out = np.zeros(theta.shape[:-2])
+        if self.jerk_limited:
+            d3 = np.abs(theta @ self.p3.T) / self.jerk_limits[:, None]
+            out = np.maximum(out, np.cbrt(d3.max(axis=(-2, -1))) ** 2)
+        if self.reachable_from_rest:
+            e1 = np.abs(theta @ self.end_p1.T) / self.rest_velocity[:, None]
+            e2 = np.abs(theta @ self.end_p2.T) / self.rest_acceleration[:, None]
+            out = np.maximum(out, np.maximum((e1**2).max(axis=(-2, -1)), e2.max(axis=(-2, -1))))
+        return out
+
+    def rest_reachability(self, theta: np.ndarray) -> tuple[float, int, int]:
+        """The exact condition of ``reachable_from_rest`` at ``t_f`` for one ``theta``: the
+        largest ratio of the velocity a joint inevitably reaches, coming from rest into the state
+        at ``s = 0`` or going on from the state at ``s = 1`` under its jerk limit
+        (``|qd| + qdd**2 / (2 jerk_lim)`` where ``qdd`` pushes the speed up; ``|qd|`` otherwise),
+        to its velocity limit (<= 1: reachable); the joint and the end (0 or 1) of that ratio."""
+        theta = self._check_theta(theta)
+        t = float(self.duration(theta))
+        qd = (theta @ self.end_p1.T) / t  # (n, 2)
+        qdd = (theta @ self.end_p2.T) / t**2
+        # Into s = 0 the motion arrives: a deceleration there (qd * qdd < 0) means a higher speed
+        # just before; at s = 1 it goes on: an acceleration (qd * qdd > 0) raises the speed.
+        worse = np.stack([qd[:, 0] * qdd[:, 0] < 0, qd[:, 1] * qdd[:, 1] > 0], axis=1)
+        peak = np.abs(qd) + np.where(worse, qdd**2 / (2.0 * self.jerk_limits[:, None]), 0.0)
+        ratio = peak / self.velocity_upper[:, None]
+        j, end = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        return float(ratio[j, end]), int(j), int(end)
 
     def duration(self, theta: np.ndarray) -> np.ndarray:
         """``t_f = sqrt(V(theta))``, seconds, shape (...)."""
@@ -343,6 +429,9 @@ class MinTimeProblem:
             lead = theta.shape[:-2]
             out = kernels.evaluate(theta.reshape(-1, *self.theta_shape))
             v, e, viol, ang = (row.reshape(lead) for row in out)
+            extra = self.extra_speed_bound(theta)
+            if extra is not None:
+                v = np.maximum(v, extra.astype(v.dtype))
             return Evaluation(
                 speed_bound=v, max_error=e, position_violation=viol, max_angle_error=ang
             )
@@ -374,8 +463,10 @@ class MinTimeProblem:
         ``feasible`` holds when the Cartesian error is within the tolerance at every path point,
         every joint position limit holds at every path point (up to ``POSITION_LIMIT_SLACK``),
         ``t_f`` is finite and, with collision checking, every checked pair keeps the clearance on
-        ten times the path points (:meth:`dense_clearance`). Velocity and acceleration limits hold by construction at the reported
-        ``t_f`` (it is the smallest time at which they do).
+        ten times the path points (:meth:`dense_clearance`) and, with ``reachable_from_rest``,
+        the ends are reachable from rest (:meth:`rest_reachability`, the exact condition).
+        Velocity, acceleration and, with ``jerk_limited``, jerk limits hold by construction at
+        the path points at the reported ``t_f`` (it is the smallest time at which they do).
         """
         theta = self._check_theta(theta)
         if theta.ndim != 2:
@@ -400,6 +491,13 @@ class MinTimeProblem:
             required = self.collision.clearance
             distance, pair, where = self.dense_clearance(theta)
             feasible = feasible and bool(distance >= required)
+        reach = jerk = None
+        if self.reachable_from_rest and np.isfinite(v) and v > 0:
+            reach = self.rest_reachability(theta)[0]
+            feasible = feasible and reach <= 1.0 + RATE_LIMIT_SLACK
+        if self.jerk_limited and np.isfinite(v) and v > 0:
+            d3 = np.abs(theta @ self.p3.T) / v**1.5
+            jerk = float((d3 / self.jerk_limits[:, None]).max())
         return Verification(
             duration=float(np.sqrt(v)),
             max_error=e,
@@ -414,6 +512,8 @@ class MinTimeProblem:
             min_clearance=distance,
             clearance_pair=pair,
             clearance_s=where,
+            rest_reachability=reach,
+            max_jerk_ratio=jerk,
         )
 
     def best_verified(
@@ -529,6 +629,9 @@ class MinTimeProblem:
 
         def finish() -> tuple[np.ndarray, Evaluation]:
             projected, (v, e, viol, ang) = wait()
+            extra = self.extra_speed_bound(projected)
+            if extra is not None:
+                v = np.maximum(v, extra.astype(v.dtype))
             return projected, Evaluation(
                 speed_bound=v, max_error=e, position_violation=viol, max_angle_error=ang
             )

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from .constants import DEFAULT_JERK_RAMP_TIME
 from .exceptions import FrameNotFound, LimitsError, UnsupportedModelError, URDFError
 from .urdf import inspect_urdf
 
@@ -114,7 +115,9 @@ class Arm:
 
     The model's root (Pinocchio's ``universe``) is the arm's base frame; ``base`` places it in the
     world. Position and velocity limits default to the model's (the URDF's); acceleration limits
-    have no URDF field and must be given.
+    have no URDF field and must be given. Jerk limits (no URDF field either) default to the
+    acceleration limits over :data:`~redundant_mbd.constants.DEFAULT_JERK_RAMP_TIME` (the full
+    acceleration built up in 50 ms).
 
     Args:
         model: Pinocchio model of a serial chain of 1-DoF revolute or prismatic joints.
@@ -123,6 +126,10 @@ class Arm:
         base: Placement of the base frame in the world (default: identity).
         velocity_limits: Override of the model's velocity limits, shape (n_joints,), > 0.
         position_limits: Override of the model's position limits as ``(lower, upper)``.
+        jerk_limits: Joint jerk limits, shape (n_joints,), rad/s^3 or m/s^3, > 0 (default: see
+            above; they bound programs' run-up and run-out and, for problems that ask, the plan).
+        home: A rest configuration of the arm, shape (n_joints,), rad or m, within the position
+            limits: where a program starts and ends (None: at the path's ends).
         name: A label used in messages (``"tool"``, ``"workpiece"``, ...).
         source: Where the model came from (a file name), used in messages.
 
@@ -142,6 +149,8 @@ class Arm:
         position_limits: tuple[Sequence[float], Sequence[float]] | None = None,
         name: str = "arm",
         source: str = "<model>",
+        jerk_limits: Sequence[float] | np.ndarray | None = None,
+        home: Sequence[float] | np.ndarray | None = None,
     ) -> None:
         self.model = model
         self.data = model.createData()
@@ -210,6 +219,35 @@ class Arm:
         self.acceleration_limits = _limit_vector(
             acceleration_limits, n, "acceleration_limits", source, self.joint_names
         )
+        #: Whether :attr:`jerk_limits` are the default (none were given).
+        self.jerk_limits_default = jerk_limits is None
+        self.jerk_limits = (
+            self.acceleration_limits / DEFAULT_JERK_RAMP_TIME
+            if jerk_limits is None
+            else _limit_vector(jerk_limits, n, "jerk_limits", source, self.joint_names)
+        )
+        self.home = None if home is None else self._home(home, source)
+
+    def _home(self, home: Sequence[float] | np.ndarray, source: str) -> np.ndarray:
+        try:
+            q = np.asarray(home, dtype=float)
+        except (TypeError, ValueError):
+            raise LimitsError(
+                f"{source}: home must be {self.n_joints} numbers, got {home!r}"
+            ) from None
+        if q.shape != (self.n_joints,):
+            raise LimitsError(
+                f"{source}: home needs {self.n_joints} values (joints {list(self.joint_names)}), "
+                f"got {q.tolist()}"
+            )
+        out = ~np.isfinite(q) | (q < self.lower) | (q > self.upper)
+        if out.any():
+            k = int(np.flatnonzero(out)[0])
+            raise LimitsError(
+                f"{source}: home of joint {self.joint_names[k]!r} is {q[k]!r}, outside its "
+                f"position limits [{self.lower[k]:g}, {self.upper[k]:g}]"
+            )
+        return q
 
     @classmethod
     def from_urdf(
@@ -224,6 +262,8 @@ class Arm:
         name: str = "arm",
         package_dirs: Sequence[str | Path] = (),
         locked_joints: dict[str, float] | None = None,
+        jerk_limits: Sequence[float] | np.ndarray | None = None,
+        home: Sequence[float] | np.ndarray | None = None,
     ) -> Arm:
         """Load an arm from a URDF file (validated with yourdfpy first, then parsed by Pinocchio).
 
@@ -239,6 +279,8 @@ class Arm:
             package_dirs: Directories that resolve ``package://`` mesh URIs (unused for kinematics).
             locked_joints: Joints to lock at the given positions (rad or m), removed from the model
                 with Pinocchio's reduced model (e.g. a gripper's fingers).
+            jerk_limits: Optional joint jerk limits, shape (n_joints,), rad/s^3 or m/s^3.
+            home: Optional rest configuration, shape (n_joints,), rad or m.
 
         Raises:
             URDFError: The file is missing or malformed.
@@ -260,6 +302,8 @@ class Arm:
             position_limits=position_limits,
             name=name,
             source=str(path),
+            jerk_limits=jerk_limits,
+            home=home,
         )
         arm.urdf_path = path
         arm.package_dirs = tuple(str(p) for p in package_dirs)

@@ -35,6 +35,8 @@ _ARM_KEYS = {
     "base_rpy": "vec3",
     "acceleration_limits": "floats",
     "velocity_limits": "floats",
+    "jerk_limits": "floats",
+    "home": "floats",
     "position_lower": "floats",
     "position_upper": "floats",
     "locked_joints": "table_floats",
@@ -108,6 +110,8 @@ class ArmSpec:
     position_upper: tuple[float, ...] | None = None
     locked_joints: dict[str, float] | None = None
     package_dirs: tuple[str, ...] = ()
+    jerk_limits: tuple[float, ...] | None = None
+    home: tuple[float, ...] | None = None
 
     def load(self, name: str, scene_file: Path) -> Arm:
         """Build the :class:`~redundant_mbd.robot.Arm` (errors name the scene file and table)."""
@@ -130,6 +134,8 @@ class ArmSpec:
                 name=name,
                 package_dirs=self.package_dirs,
                 locked_joints=self.locked_joints,
+                jerk_limits=self.jerk_limits,
+                home=self.home,
             )
         except InputError as exc:
             raise exc.prefixed(f"{scene_file}: [{name}_arm] ") from exc
@@ -151,6 +157,11 @@ class Scene:
         workpiece_tcp_rpy: B's TCP orientation, roll-pitch-yaw, radians.
         tool_axis: Tool TCP axis that follows the path's normals (orientation task).
         angle_tolerance: Angle tolerance of the orientation task, radians (paths with normals).
+        reachable_from_rest: The plan's end states must be reachable from rest and stoppable
+            under the jerk limits (:class:`~redundant_mbd.problem.MinTimeProblem`).
+        jerk_limited: The plan keeps the jerk limits at the path points.
+        rest_velocity_fraction: Velocity share allowed at the ends with ``reachable_from_rest``
+            (None: per joint, see :class:`~redundant_mbd.problem.MinTimeProblem`).
         tool_angles: Tool TCP angles of the starts (planar 3R arms, analytic IK), radians.
         tool_rpys: Tool TCP orientations of the starts (any arms, numerical IK), roll-pitch-yaw
             in the world frame, radians.
@@ -172,6 +183,9 @@ class Scene:
     workpiece_tcp_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
     tool_axis: str = "z"
     angle_tolerance: float | None = None
+    reachable_from_rest: bool = False
+    jerk_limited: bool = False
+    rest_velocity_fraction: float | None = None
     tool_angles: tuple[float, ...] = ()
     tool_rpys: tuple[tuple[float, float, float], ...] = ()
     ik_seed: int = 0
@@ -234,10 +248,30 @@ class Scene:
         problem = raw.get("problem", {})
         _known(
             problem,
-            ("tolerance", "basis", "degree", "tool_axis", "angle_tolerance"),
+            (
+                "tolerance",
+                "basis",
+                "degree",
+                "tool_axis",
+                "angle_tolerance",
+                "reachable_from_rest",
+                "jerk_limited",
+                "rest_velocity_fraction",
+            ),
             file,
             "problem",
         )
+        rest = _typed(
+            problem.get("reachable_from_rest", False), "bool", file, "problem.reachable_from_rest"
+        )
+        jerk_limited = _typed(
+            problem.get("jerk_limited", False), "bool", file, "problem.jerk_limited"
+        )
+        fraction = None
+        if "rest_velocity_fraction" in problem:
+            fraction = _typed(
+                problem["rest_velocity_fraction"], "float", file, "problem.rest_velocity_fraction"
+            )
         tool_axis = _typed(problem.get("tool_axis", "z"), "str", file, "problem.tool_axis")
         angle_tolerance = None
         if "angle_tolerance" in problem:
@@ -325,6 +359,9 @@ class Scene:
             ),
             tool_axis=tool_axis,
             angle_tolerance=angle_tolerance,
+            reachable_from_rest=rest,
+            jerk_limited=jerk_limited,
+            rest_velocity_fraction=fraction,
             tool_angles=angles,
             tool_rpys=rpys,
             ik_seed=ik_seed,
@@ -369,6 +406,9 @@ class Scene:
                 tool_axis=self.tool_axis,
                 angle_tolerance=self.angle_tolerance,
                 collision=collision,
+                reachable_from_rest=self.reachable_from_rest,
+                jerk_limited=self.jerk_limited,
+                rest_velocity_fraction=self.rest_velocity_fraction,
             )
         except InputError as exc:
             raise exc.prefixed(f"{self.file}: [problem] ") from exc

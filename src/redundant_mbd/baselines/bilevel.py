@@ -66,7 +66,9 @@ class BilevelObjective:
         self.problem = problem
         basis = BernsteinBasis(problem.basis.degree)
         s = problem.path.s
-        self.b0, self.b1, self.b2 = (basis.evaluate(s, k) for k in range(3))  # (N, d)
+        self.b0, self.b1, self.b2, self.b3 = (basis.evaluate(s, k) for k in range(4))  # (N, d)
+        ends = np.array([0.0, 1.0])
+        self.e1, self.e2 = basis.evaluate(ends, 1), basis.evaluate(ends, 2)  # (2, d)
         self.to_monomial = basis.change_to(problem.basis)  # theta = control @ C.T
 
     def theta(self, control: np.ndarray) -> np.ndarray:
@@ -78,16 +80,42 @@ class BilevelObjective:
         d1, d2 = control @ self.b1.T, control @ self.b2.T  # (n, N)
         vlim = np.where(d1 >= 0, p.velocity_upper[:, None], p.velocity_lower[:, None])
         alim = np.where(d2 >= 0, p.acceleration_upper[:, None], p.acceleration_lower[:, None])
-        vel = (d1 / vlim) ** 2
-        acc = d2 / alim
+        # Each term: (values (n, K), gradient of one value with respect to its joint's row).
+        terms = [
+            ((d1 / vlim) ** 2, lambda j, i: 2.0 * d1[j, i] / vlim[j, i] ** 2 * self.b1[i]),
+            (d2 / alim, lambda j, i: self.b2[i] / alim[j, i]),
+        ]
+        if p.jerk_limited:
+            d3 = control @ self.b3.T
+            r3 = np.abs(d3) / p.jerk_limits[:, None]
+            terms.append(
+                (
+                    np.cbrt(r3) ** 2,  # (|d3| / j)^(2/3)
+                    lambda j, i: (
+                        (2.0 / 3.0)
+                        * np.cbrt(r3[j, i]) ** -1
+                        * np.sign(d3[j, i])
+                        / p.jerk_limits[j]
+                        * self.b3[i]
+                    ),
+                )
+            )
+        if p.reachable_from_rest:
+            e1, e2 = control @ self.e1.T, control @ self.e2.T  # (n, 2)
+            rv, ra = p.rest_velocity[:, None], p.rest_acceleration[:, None]
+            terms += [
+                ((e1 / rv) ** 2, lambda j, i: 2.0 * e1[j, i] / rv[j, 0] ** 2 * self.e1[i]),
+                (
+                    np.abs(e2) / ra,
+                    lambda j, i: np.sign(e2[j, i]) / ra[j, 0] * self.e2[i],
+                ),
+            ]
+        best = max(range(len(terms)), key=lambda k: float(terms[k][0].max()))
+        values, gradient = terms[best]
+        j, i = np.unravel_index(np.argmax(values), values.shape)
         grad = np.zeros_like(control)
-        if vel.max() >= acc.max():
-            j, i = np.unravel_index(np.argmax(vel), vel.shape)
-            grad[j] = 2.0 * d1[j, i] / vlim[j, i] ** 2 * self.b1[i]
-            return float(vel[j, i]), grad
-        j, i = np.unravel_index(np.argmax(acc), acc.shape)
-        grad[j] = self.b2[i] / alim[j, i]
-        return float(acc[j, i]), grad
+        grad[j] = gradient(j, i)
+        return float(values[j, i]), grad
 
     def squared_error(self, control: np.ndarray) -> tuple[float, np.ndarray, float]:
         """``S = sum_i ||e_i||^2`` (m^2), its gradient (n, d) and ``E = max_i ||e_i||`` (m)."""

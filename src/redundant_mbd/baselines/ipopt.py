@@ -132,6 +132,44 @@ def _recorder(
     return Recorder()
 
 
+#: The constraint blocks that bound ``V / V0`` (the time scaling's terms).
+RATE_BLOCKS = (
+    "velocity",
+    "acceleration_upper",
+    "acceleration_lower",
+    "jerk",
+    "rest_velocity",
+    "rest_acceleration_upper",
+    "rest_acceleration_lower",
+)
+
+
+def _extra_blocks(
+    ca: Any, problem: MinTimeProblem, bern: BernsteinBasis, c: Any, tau: Any, v0: Any
+) -> list[tuple[str, Any, Any, Any]]:
+    """The rows of ``jerk_limited`` (``(B3 c / j)**2 / V0**3 <= tau**3``: ``|jerk| <= j`` at
+    ``V = tau V0``) and ``reachable_from_rest`` (the velocity and acceleration rows at the ends
+    with the reduced limits)."""
+    blocks: list[tuple[str, Any, Any, Any]] = []
+    npts = problem.n_points
+    if problem.jerk_limited:
+        d3 = c @ ca.DM(bern.evaluate(problem.path.s, 3).T)
+        inv = ca.DM(1.0 / problem.jerk_limits) @ ca.DM.ones(1, npts)
+        blocks.append(("jerk", ca.vec((inv * d3) ** 2 / v0**3 - tau**3), -np.inf, 0.0))
+    if problem.reachable_from_rest:
+        ends = np.array([0.0, 1.0])
+        e1 = c @ ca.DM(bern.evaluate(ends, 1).T)
+        e2 = c @ ca.DM(bern.evaluate(ends, 2).T)
+        inv_v = ca.DM(1.0 / problem.rest_velocity) @ ca.DM.ones(1, 2)
+        inv_a = ca.DM(1.0 / problem.rest_acceleration) @ ca.DM.ones(1, 2)
+        blocks += [
+            ("rest_velocity", ca.vec((inv_v * e1) ** 2 / v0 - tau), -np.inf, 0.0),
+            ("rest_acceleration_upper", ca.vec(inv_a * e2 / v0 - tau), -np.inf, 0.0),
+            ("rest_acceleration_lower", ca.vec(-inv_a * e2 / v0 - tau), -np.inf, 0.0),
+        ]
+    return blocks
+
+
 class IpoptNLP:
     """The NLP of one problem (built once, solved from any start).
 
@@ -178,6 +216,7 @@ class IpoptNLP:
             ("velocity", ca.vec(vel_ratio), -np.inf, 0.0),
             ("acceleration_upper", ca.vec(acc_ratio - tau), -np.inf, 0.0),
             ("acceleration_lower", ca.vec(-acc_ratio - tau), -np.inf, 0.0),
+            *_extra_blocks(ca, problem, bern, c, tau, v0),
             ("error", ca.vec(err), -np.inf, 1.0),
             # vec() of an (n, N) matrix is column-major: point-major, joints fastest.
             ("position", ca.vec(q), np.tile(problem.lower, npts), np.tile(problem.upper, npts)),
@@ -228,8 +267,13 @@ class IpoptNLP:
             ok = ok and bool(rows["angle"].min() >= self.lbg[self.block_slice("angle")][0])
         if not ok:
             return np.inf
-        terms = ("velocity", "acceleration_upper", "acceleration_lower")
-        return float(max(rows[t].max() for t in terms) + x[-1])
+        terms = [t for t in RATE_BLOCKS if t in rows]
+        tau = float(x[-1])
+        # Every rate block is ``ratio - tau``, but the jerk block's ``ratio - tau**3``.
+        values = [rows[t].max() + tau for t in terms if t != "jerk"]
+        if "jerk" in rows:
+            values.append(float(np.cbrt(rows["jerk"].max() + tau**3)))
+        return float(max(values))
 
     def _monitor(self, x: np.ndarray, g: np.ndarray) -> bool:
         """Patience rule of the settings: True asks IPOPT to stop."""

@@ -251,11 +251,14 @@ class _Model:
         bern = BernsteinBasis(problem.basis.degree)
         s = problem.path.s
         # Rows of the Bernstein basis and its derivatives at the path points, (N, d).
-        self.b0, self.b1, self.b2 = (bern.evaluate(s, k) for k in (0, 1, 2))
+        self.b0, self.b1, self.b2, self.b3 = (bern.evaluate(s, k) for k in (0, 1, 2, 3))
         #: The path points whose rows the subproblems may hold.
         self.candidates = np.zeros(len(s), dtype=bool)
         self.candidates[:: settings.stride] = True
         self.candidates[-1] = True
+        #: The two ends (s = 0 and s = 1), where ``reachable_from_rest`` adds rows.
+        self.ends = np.zeros(len(s), dtype=bool)
+        self.ends[[0, -1]] = True
         #: theta = c @ to_theta.T (Bernstein control points to the problem's coefficients).
         self.to_theta = bern.change_to(problem.basis)
         self.to_control = np.linalg.inv(self.to_theta)
@@ -271,6 +274,12 @@ class _Model:
             self.cos_scale = tol * math.sin(tol)
         self.vu, self.vl = problem.velocity_upper, problem.velocity_lower
         self.au, self.al = problem.acceleration_upper, problem.acceleration_lower
+        self.jerk = problem.jerk_limits if problem.jerk_limited else None
+        self.rest = (
+            (problem.rest_velocity, problem.rest_acceleration)
+            if problem.reachable_from_rest
+            else None
+        )
         self.collision = problem.collision
         #: Clearance excesses are counted in this unit (m): the larger of the clearance and the
         #: Cartesian tolerance.
@@ -357,7 +366,9 @@ class _Model:
         d1, d2 = c @ self.b1.T, c @ self.b2.T
         vel = np.maximum(d1 / self.vu[:, None], d1 / self.vl[:, None])
         acc = np.maximum(d2 / self.au[:, None], d2 / self.al[:, None])
-        duration = math.sqrt(max(float((vel**2).max()), float(acc.max())))
+        bound = max(float((vel**2).max()), float(acc.max()))
+        extra = p.extra_speed_bound(self.theta(c))
+        duration = math.sqrt(bound if extra is None else max(bound, float(extra)))
         q_cm = np.ascontiguousarray(q)
         jac = None
         if jacobians:
@@ -432,30 +443,30 @@ class _Subproblem:
         self.n_theta = n * m.d
         # Linear rows a_c . dc_j + a_t t <= b for every (kind, point, joint): kept as dense
         # arrays over (n, N) per kind; only the selected ones become rows of the subproblem.
-        q, d1, d2 = c @ m.b0.T, c @ m.b1.T, c @ m.b2.T  # (n, N)
+        q = c @ m.b0.T  # (n, N)
         lower = np.minimum(m.problem.lower[:, None], q)  # a violated limit is not made worse
         upper = np.maximum(m.problem.upper[:, None], q)
         span = (upper - lower).max(axis=1)  # (n,)
-        self.kinds = [
-            # sign, basis, t coefficient (n,), b (n, N), scale of the row (n,)
-            (1.0, m.b1, -m.vu, -d1, m.vu * t_k),
-            (-1.0, m.b1, m.vl, d1, -m.vl * t_k),
-            (1.0, m.b2, -2.0 * m.au * t_k, -d2 - (m.au * t_k**2)[:, None], m.au * t_k**2),
-            (-1.0, m.b2, 2.0 * m.al * t_k, d2 + (m.al * t_k**2)[:, None], -m.al * t_k**2),
-            (1.0, m.b0, np.zeros(n), upper - q, span),
-            (-1.0, m.b0, np.zeros(n), q - lower, span),
-        ]
         self.t_k = t_k
+        self.kinds = [
+            *_rate_kinds(m, c, t_k),
+            # sign, basis, t coefficient (n,), b (n, N), scale of the row (n,), points (N,)
+            (1.0, m.b0, np.zeros(n), upper - q, span, m.candidates),
+            (-1.0, m.b0, np.zeros(n), q - lower, span, m.candidates),
+        ]
         band = m.settings.screen
         # Rows in from the start: the local maxima along the path of each row kind and joint
         # within ``band`` of their limit (a row's neighbours follow it: the trajectory is a
         # polynomial), and the rows the last subproblem's solution held active (``working``).
-        slack = [b - a_t[:, None] * t_k for _, _, a_t, b, _ in self.kinds]
-        keep = m.candidates
         self.rows = [
-            (sl <= band * scale[:, None]) & _local_min(sl) & keep
-            for sl, (_, _, _, _, scale) in zip(slack, self.kinds, strict=True)
+            (sl <= band * scale[:, None]) & _peaks(sl, where, m.candidates)
+            for sl, (_, _, _, _, scale, where) in zip(
+                (b - a_t[:, None] * t_k for _, _, a_t, b, _, _ in self.kinds),
+                self.kinds,
+                strict=True,
+            )
         ]
+        keep = m.candidates
         self.level = np.full(m.problem.n_points, 1.0 - margin)
         self.clear_level = m.clear_level(margin) if m.collision is not None else 0.0
         #: The contacts (linearised pair distances) in the subproblem: within ``screen`` times
@@ -500,7 +511,7 @@ class _Subproblem:
         nx = col_sc + (n_contacts if elastic else 0)
         rows = _Rows()
         ar = np.arange(d)
-        for (sign, basis, a_t, b, _), mask in zip(self.kinds, self.rows, strict=True):
+        for (sign, basis, a_t, b, _, _), mask in zip(self.kinds, self.rows, strict=True):
             joints, points = np.nonzero(mask)
             if not len(joints):
                 continue
@@ -569,9 +580,9 @@ class _Subproblem:
         m = self.model
         added = 0
         tol = 1e-9
-        for (sign, basis, a_t, b, scale), mask in zip(self.kinds, self.rows, strict=True):
+        for (sign, basis, a_t, b, scale, where), mask in zip(self.kinds, self.rows, strict=True):
             value = sign * (dc @ basis.T) + a_t[:, None] * t  # (n, N)
-            bad = (value > b + tol * scale[:, None]) & ~mask & m.candidates
+            bad = (value > b + tol * scale[:, None]) & ~mask & where
             added += int(bad.sum())
             mask |= bad
         error, cos = self.linearised(dc)
@@ -619,23 +630,16 @@ class _Subproblem:
         """Adds to the working set the rows at any path point (not only the subproblem's) that
         the step's true trajectory ``trial`` violates at the model's ``t``: what made the model
         optimistic between its points."""
-        m, t, tk = self.model, self.t, self.t_k
+        m, t = self.model, self.t
         c = trial.c
-        d1, d2, q = c @ m.b1.T, c @ m.b2.T, c @ m.b0.T
-        tangent = 2.0 * tk * t - tk**2
-        q0 = self.at.c @ m.b0.T
-        # Excess of each row over the model's bound; its local maxima along the path join.
-        excess = [
-            d1 - m.vu[:, None] * t,
-            m.vl[:, None] * t - d1,
-            d2 - m.au[:, None] * tangent,
-            m.al[:, None] * tangent - d2,
-            q - np.maximum(m.problem.upper[:, None], q0),
-            np.minimum(m.problem.lower[:, None], q0) - q,
-        ]
+        # Excess of each row over the model's bound at the trial's control points (the row's
+        # value at the trial, less its right-hand side, at the model's t); its local maxima
+        # along the path join.
         work = self.working
-        for mask, ex in zip(work.rows, excess, strict=True):
-            mask |= (ex > 0) & _local_min(-ex)
+        dc = c - self.at.c
+        for mask, (sign, basis, a_t, b, _, where) in zip(work.rows, self.kinds, strict=True):
+            ex = sign * (dc @ basis.T) + a_t[:, None] * t - b
+            mask |= (ex > 0) & _peaks(-ex, where, m.candidates)
         gap = trial.error / m.eps - self.level
         work.cones |= (gap > 0) & _local_min(-gap)
         if work.angles is not None and trial.cos is not None:
@@ -651,7 +655,7 @@ class _Subproblem:
         """The rows, cones and angle rows that the model's solution holds (nearly) active."""
         m, tol = self.model, 1e-6
         rows = []
-        for (sign, basis, a_t, b, scale), mask in zip(self.kinds, self.rows, strict=True):
+        for (sign, basis, a_t, b, scale, _), mask in zip(self.kinds, self.rows, strict=True):
             value = sign * (dc @ basis.T) + a_t[:, None] * t
             rows.append(mask & (value >= b - tol * scale[:, None]))
         error, cos = self.linearised(dc)
@@ -662,6 +666,45 @@ class _Subproblem:
         return _WorkingSet(rows, cones, angles)
 
 
+def _rate_kinds(m: _Model, c: np.ndarray, t_k: float) -> list[tuple]:
+    """The rows of the time scaling at control points ``c`` and duration ``t_k``, as kinds
+    ``(sign, basis, t coefficient (n,), b (n, N), scale (n,), points (N,))`` of
+    ``sign * basis_i dc_j + a_t_j t <= b_ji``: velocity ``|B1 c| <= v t`` (exact), acceleration
+    ``|B2 c| <= a t**2`` with ``t**2`` replaced by its tangent at ``t_k``, ``2 t_k t - t_k**2``,
+    jerk (``jerk_limited``) ``|B3 c| <= j t**3`` with the tangent ``3 t_k**2 t - 2 t_k**3``
+    (both tangents lie below the convex powers: every solution of the model keeps the true
+    limits), and with ``reachable_from_rest`` the same velocity and acceleration rows at the ends
+    with the reduced limits."""
+    n = m.n
+    d1, d2 = c @ m.b1.T, c @ m.b2.T
+    every = m.candidates
+
+    def velocity(vu: np.ndarray, vl: np.ndarray, where: np.ndarray) -> list[tuple]:
+        return [
+            (1.0, m.b1, -vu, -d1, vu * t_k, where),
+            (-1.0, m.b1, vl, d1, -vl * t_k, where),
+        ]
+
+    def acceleration(au: np.ndarray, al: np.ndarray, where: np.ndarray) -> list[tuple]:
+        return [
+            (1.0, m.b2, -2.0 * au * t_k, -d2 - (au * t_k**2)[:, None], au * t_k**2, where),
+            (-1.0, m.b2, 2.0 * al * t_k, d2 + (al * t_k**2)[:, None], -al * t_k**2, where),
+        ]
+
+    kinds = velocity(m.vu, m.vl, every) + acceleration(m.au, m.al, every)
+    if m.jerk is not None:
+        d3, ju = c @ m.b3.T, m.jerk
+        kinds += [
+            (1.0, m.b3, -3.0 * ju * t_k**2, -d3 - (2.0 * ju * t_k**3)[:, None], ju * t_k**3, every),
+            (-1.0, m.b3, -3.0 * ju * t_k**2, d3 - (2.0 * ju * t_k**3)[:, None], ju * t_k**3, every),
+        ]
+    if m.rest is not None:
+        rv, ra = m.rest
+        kinds += velocity(rv, -rv, m.ends) + acceleration(ra, -ra, m.ends)
+    assert all(len(k[2]) == n for k in kinds)
+    return kinds
+
+
 @dataclass
 class _WorkingSet:
     """Masks of the rows a subproblem's solution held active, carried to the next subproblem."""
@@ -669,6 +712,14 @@ class _WorkingSet:
     rows: list[np.ndarray]
     cones: np.ndarray
     angles: np.ndarray | None
+
+
+def _peaks(values: np.ndarray, where: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+    """The rows of a kind that may join (n, N): its local minima along the path among the
+    candidate points, or every point of a kind held at a few points only (the ends)."""
+    if where is candidates:
+        return _local_min(values) & where
+    return np.broadcast_to(where, values.shape)
 
 
 def _local_min(values: np.ndarray) -> np.ndarray:
