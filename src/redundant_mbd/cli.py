@@ -237,7 +237,53 @@ def build_parser() -> argparse.ArgumentParser:
     _scene_option(export)
     export.add_argument("--rate", type=_finite_float, default=1000.0, help="samples per second")
     export.add_argument("--out", type=Path, required=True, help="CSV file to write")
+
+    program = sub.add_parser(
+        "program",
+        help="write the program a cell runs: run-up from rest, the plan, run-out to rest "
+        "(CSV, ROS 2 JointTrajectory YAML per arm, JSON summary)",
+    )
+    program.add_argument("result", type=Path)
+    _scene_option(program)
+    program.add_argument("--out", type=Path, required=True, help="folder for the files")
+    program.add_argument(
+        "--rate", type=_finite_float, default=250.0, help="samples per second (default 250)"
+    )
+    program.add_argument(
+        "--home-tool",
+        type=_finite_float,
+        nargs="+",
+        default=None,
+        metavar="Q",
+        help="rest configuration of the tool arm (default: the scene's home, else the path's "
+        "start and end configurations)",
+    )
+    program.add_argument(
+        "--home-workpiece",
+        type=_finite_float,
+        nargs="+",
+        default=None,
+        metavar="Q",
+        help="rest configuration of the workpiece arm (as --home-tool)",
+    )
+    program.add_argument(
+        "--speed-scale",
+        type=_speed_scale,
+        default=1.0,
+        metavar="F",
+        help="path-speed factor in (0, 1] (default 1: the plan's speed), or 'auto': the largest "
+        "that the limits allow",
+    )
     return parser
+
+
+def _speed_scale(text: str) -> float | str:
+    if text == "auto":
+        return text
+    value = _finite_float(text)
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1] or 'auto', got {text}")
+    return value
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -258,6 +304,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _plot(args)
         if args.command == "collisions":
             return _collisions(args)
+        if args.command == "program":
+            return _program(args)
         return _inspect(args)
     except RedundantMBDError as exc:
         print(f"redundant-mbd: error: {exc}", file=sys.stderr)
@@ -653,6 +701,43 @@ def _export(args: argparse.Namespace) -> int:
             f"limit by {100 * (max(vel, acc) - 1):.2f} %",
             file=sys.stderr,
         )
+    return EXIT_OK
+
+
+def _program(args: argparse.Namespace) -> int:
+    from .program import build_program, largest_speed_scale
+
+    if args.rate <= 0:
+        raise RedundantMBDError(f"--rate must be > 0 Hz, got {args.rate:g}")
+    doc, scene = _load_result(args)
+    scale = args.speed_scale
+    if scale == "auto":
+        scale = float(f"{largest_speed_scale(doc, scene):.3g}")
+        scale = min(scale, largest_speed_scale(doc, scene))  # the rounding stays below it
+    prog = build_program(doc, scene, args.home_tool, args.home_workpiece, speed_scale=scale)
+    prog.source = str(args.result)
+    args.out.mkdir(parents=True, exist_ok=True)
+    samples = prog.to_csv(args.out / "program.csv", args.rate)
+    yamls = prog.to_ros2_yaml(args.out, args.rate)
+    summary = prog.summary()
+    summary["rate"] = args.rate
+    summary["samples"] = len(samples.t)
+    write_json_atomic(summary, args.out / "program.json")
+    up, proc, out = (summary["durations"][p] for p in ("run-up", "process", "run-out"))
+    print(
+        f"cycle {prog.cycle_time:.4f} s: run-up {up:.4f} s, process {proc:.4f} s (plan t_f "
+        f"{prog.plan_duration:.4f} s, speed scale {prog.speed_scale:g}, stretch "
+        f"{prog.stretch:.7f}), run-out {out:.4f} s; tool on from {prog.tool_on[0]:.4f} s to "
+        f"{prog.tool_on[1]:.4f} s"
+    )
+    for phase, lim in prog.limit_ratios().items():
+        print(
+            f"  {phase:>8}: worst velocity / limit {lim.velocity:.4f} ({lim.velocity_joint}), "
+            f"acceleration {lim.acceleration:.4f} ({lim.acceleration_joint}), jerk "
+            f"{lim.jerk:.4f} ({lim.jerk_joint})"
+        )
+    files = [args.out / "program.csv", *yamls, args.out / "program.json"]
+    print(f"wrote {', '.join(map(str, files))} ({len(samples.t)} samples at {args.rate:g} Hz)")
     return EXIT_OK
 
 
