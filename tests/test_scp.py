@@ -261,3 +261,42 @@ def test_scene_solver_scp_table_reaches_the_cli(tmp_path):
     assert doc["settings"]["iterations"] == 7 and doc["settings"]["margins"] == [0.1, 0.01]
     assert doc["settings"]["solver_options"] == {"max_iter": 80}
     assert len(doc["history"]["duration"]) <= 7
+
+
+def test_jerk_and_rest_rows_match_the_problem(scene, rng):
+    """With ``jerk_limited`` and ``reachable_from_rest``: the jerk rows (tangent of t^3, below
+    it: conservative) and the ends' rows with the reduced limits, against the problem's own
+    derivatives of the stepped trajectory."""
+    problem = dataclasses.replace(scene, jerk_limited=True, reachable_from_rest=True).problem
+    theta = scene.initial_guess(scene.starts[0]).theta0
+    model, point, sub = _subproblem(problem, theta)
+    mats = sub._build()
+    dc = rng.uniform(-0.01, 0.01, size=(model.n, model.d))
+    t = 1.1 * point.duration
+    slack = _rows_at(sub, mats, dc, t)
+    theta_new = (point.c + dc) @ model.to_theta.T
+    d1, d2 = theta_new @ problem.p1.T, theta_new @ problem.p2.T
+    d3 = theta_new @ problem.p3.T
+    tk = point.duration
+    square, cube = 2 * tk * t - tk**2, 3 * tk**2 * t - 2 * tk**3
+    assert cube <= t**3 and square <= t**2
+    j, rv, ra = (
+        problem.jerk_limits[:, None],
+        problem.rest_velocity[:, None],
+        problem.rest_acceleration[:, None],
+    )
+    expected = {
+        4: j * cube - d3,
+        5: d3 + j * cube,
+        6: rv * t - d1,
+        7: d1 + rv * t,
+        8: ra * square - d2,
+        9: d2 + ra * square,
+    }
+    n, big_n = d1.shape
+    for k, want in expected.items():
+        got = slack[k * n * big_n : (k + 1) * n * big_n].reshape(n, big_n)
+        scale = np.abs(want).max()
+        np.testing.assert_allclose(got, want, rtol=0, atol=THETA_RTOL * scale + THETA_ATOL)
+    # The model's duration is the problem's, options included.
+    assert point.duration == pytest.approx(float(problem.duration(theta)), rel=THETA_RTOL)

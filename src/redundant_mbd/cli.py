@@ -220,6 +220,13 @@ def build_parser() -> argparse.ArgumentParser:
         "per link (to see that every link is drawn)",
     )
     replay.add_argument(
+        "--program",
+        action="store_true",
+        help="play the whole program: run-up from rest, the plan (the traced path shows while "
+        "the tool is on), run-out to rest",
+    )
+    _program_options(replay)
+    replay.add_argument(
         "--host",
         default=None,
         metavar="ADDRESS",
@@ -249,7 +256,13 @@ def build_parser() -> argparse.ArgumentParser:
     program.add_argument(
         "--rate", type=_finite_float, default=250.0, help="samples per second (default 250)"
     )
-    program.add_argument(
+    _program_options(program)
+    return parser
+
+
+def _program_options(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("program (run-up, process, run-out)")
+    group.add_argument(
         "--home-tool",
         type=_finite_float,
         nargs="+",
@@ -258,7 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="rest configuration of the tool arm (default: the scene's home, else the path's "
         "start and end configurations)",
     )
-    program.add_argument(
+    group.add_argument(
         "--home-workpiece",
         type=_finite_float,
         nargs="+",
@@ -266,7 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="Q",
         help="rest configuration of the workpiece arm (as --home-tool)",
     )
-    program.add_argument(
+    group.add_argument(
         "--speed-scale",
         type=_speed_scale,
         default=1.0,
@@ -274,7 +287,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="path-speed factor in (0, 1] (default 1: the plan's speed), or 'auto': the largest "
         "that the limits allow",
     )
-    return parser
 
 
 def _speed_scale(text: str) -> float | str:
@@ -480,6 +492,8 @@ class _Column:
     def cell(self, value: Any) -> str:
         if isinstance(value, (bool, np.bool_)):
             return "yes" if value else "NO"
+        if isinstance(value, float) and math.isnan(value):
+            return "-"
         return value if isinstance(value, str) else f"{value:.{self.digits}f}"
 
     def summary(self, which: str) -> str:
@@ -495,8 +509,14 @@ def _table(rows: list[tuple[str, MBDResult, Path]], problem: Any, wall: float) -
     """The solve table: each start's theta0 (its error and whether it met the tolerances) and its
     answer; with several starts, their mean and spread and the t_f reduction over the starts whose
     theta0 was feasible (a reduction from an infeasible start is no reduction)."""
+    from .program import fastest_program
+
     results = [r for _, r, _ in rows]
     initial = [problem.verify(r.theta0) for r in results]  # float64, like every answer
+    programs = [fastest_program(r, problem.dual_arm) for r in results]
+    cycles = [
+        (math.nan, math.nan) if p is None else (p.cycle_time, p.speed_scale) for p in programs
+    ]
     angles = problem.angle_tolerance is not None  # an orientation task
     labels = [label for label, _, _ in rows]
     first = "phi (rad)" if max(map(len, labels)) <= 9 else "tool rpy (rad)"
@@ -532,6 +552,8 @@ def _table(rows: list[tuple[str, MBDResult, Path]], problem: Any, wall: float) -
             else []
         ),
         _Column("feasible", [r.feasible for r in results]),
+        _Column("cycle (s)", [c[0] for c in cycles]),
+        _Column("speed scale", [c[1] for c in cycles]),
         _Column("runtime (s)", [r.runtime_s for r in results], 2),
     ]
     widths = [max(len(c.name), *(len(c.cell(v)) for v in c.values)) for c in columns]
@@ -545,7 +567,7 @@ def _table(rows: list[tuple[str, MBDResult, Path]], problem: Any, wall: float) -
     for k, (_, _, out) in enumerate(rows):
         lines.append(line([c.cell(c.values[k]) for c in columns], str(out)))
     if len(rows) == 1:
-        return "\n".join(lines)
+        return "\n".join([*lines, _CYCLE_NOTE])
     lines.append("-" * len(header))
     lines += [line([c.summary(which) for c in columns]) for which in ("Avg", "Std")]
     tolerances = f"tolerance {1e3 * problem.tolerance:g} mm" + (
@@ -573,7 +595,17 @@ def _table(rows: list[tuple[str, MBDResult, Path]], problem: Any, wall: float) -
         f"all starts solved in {wall:.2f} s of wall time (runtime column: each start's own "
         "solve time, or its share of a batched one)"
     )
+    lines.append(_CYCLE_NOTE)
     return "\n".join(lines)
+
+
+#: What the cycle columns of the solve table mean.
+_CYCLE_NOTE = (
+    "cycle: run-up from rest + process + run-out to rest of `redundant-mbd program` (homes: the "
+    "scene's, else the path's ends), at the largest speed scale <= 1 that keeps every limit "
+    "(1: the plan runs at its own speed; below 1: solve with [problem] reachable_from_rest and "
+    "jerk_limited for a plan that does)"
+)
 
 
 def _clear(ver: Any) -> float:
@@ -613,6 +645,11 @@ def _verify(args: argparse.Namespace) -> int:
             f"{args.result}: smallest clearance {1e3 * _clear(ver):.2f} mm{was} between {pair} at "
             f"s = {ver.clearance_s:.4f} (required {1e3 * ver.clearance:g} mm, on 10x the points)"
         )
+    if ver.rest_reachability is not None:
+        print(
+            f"{args.result}: reachable from rest: a joint passes {ver.rest_reachability:.4f} of its "
+            "velocity limit joining the ends to rest under its jerk limit (required <= 1)"
+        )
     agree = (
         math.isclose(ver.duration, doc["t_f"], rel_tol=1e-9, abs_tol=1e-12)
         and math.isclose(ver.max_error, doc["max_error"], rel_tol=1e-6, abs_tol=1e-12)
@@ -636,10 +673,11 @@ def _replay(args: argparse.Namespace) -> int:
     host = LOOPBACK if args.host is None else args.host
     doc, scene = _load_result(args)
     trajectory = Trajectory.from_result(doc)
+    motion = _build_program(args, doc, scene) if args.program else trajectory
     with MeshcatServer.start(host) as server:
         replay = build_replay(
             scene.problem,
-            trajectory,
+            motion,
             server.visualizer(),
             tube=args.tube,
             colours=args.colours,
@@ -647,7 +685,7 @@ def _replay(args: argparse.Namespace) -> int:
         )
         if args.html is not None:
             write_text_atomic(static_html(replay), args.html)
-            print(f"wrote {args.html} (t_f {trajectory.duration:.3f} s, open it in a browser)")
+            print(f"wrote {args.html} ({_replayed(motion)}, open it in a browser)")
             return EXIT_OK
         if not is_loopback(host):
             print(
@@ -659,7 +697,7 @@ def _replay(args: argparse.Namespace) -> int:
             print(f"port {server.requested_port} is in use: serving on {server.port}")
         try:  # from the moment the URL is out, Ctrl-C is the way to stop: exit 0
             print(
-                f"meshcat replay at {server.web_url} (t_f {trajectory.duration:.3f} s, server "
+                f"meshcat replay at {server.web_url} ({_replayed(motion)}, server "
                 f"pid {server.pid}); Ctrl-C to stop",
                 flush=True,
             )
@@ -671,6 +709,15 @@ def _replay(args: argparse.Namespace) -> int:
         except KeyboardInterrupt:
             pass
     return EXIT_OK
+
+
+def _replayed(motion: Any) -> str:
+    """What a replay shows, for its one-line message."""
+    if hasattr(motion, "cycle_time"):
+        return (
+            f"program, cycle {motion.cycle_time:.3f} s, tool on for {motion.process_duration:.3f} s"
+        )
+    return f"t_f {motion.duration:.3f} s"
 
 
 def _plot(args: argparse.Namespace) -> int:
@@ -704,18 +751,29 @@ def _export(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _program(args: argparse.Namespace) -> int:
+def _build_program(args: argparse.Namespace, doc: dict[str, Any], scene: Scene) -> Any:
+    """The program of the command line's options (homes, speed scale)."""
     from .program import build_program, largest_speed_scale
 
+    scale = args.speed_scale
+    if scale == "auto":
+        largest = largest_speed_scale(doc, scene, args.home_tool, args.home_workpiece)
+        if largest <= 0:
+            raise RedundantMBDError(
+                f"{args.result}: no speed scale gives a program within the limits with these "
+                "homes (the run-up or run-out passes a position limit at any speed)"
+            )
+        scale = min(float(f"{largest:.3g}"), largest)  # three digits, never above the largest
+    prog = build_program(doc, scene, args.home_tool, args.home_workpiece, speed_scale=scale)
+    prog.source = str(args.result)
+    return prog
+
+
+def _program(args: argparse.Namespace) -> int:
     if args.rate <= 0:
         raise RedundantMBDError(f"--rate must be > 0 Hz, got {args.rate:g}")
     doc, scene = _load_result(args)
-    scale = args.speed_scale
-    if scale == "auto":
-        scale = float(f"{largest_speed_scale(doc, scene):.3g}")
-        scale = min(scale, largest_speed_scale(doc, scene))  # the rounding stays below it
-    prog = build_program(doc, scene, args.home_tool, args.home_workpiece, speed_scale=scale)
-    prog.source = str(args.result)
+    prog = _build_program(args, doc, scene)
     args.out.mkdir(parents=True, exist_ok=True)
     samples = prog.to_csv(args.out / "program.csv", args.rate)
     yamls = prog.to_ros2_yaml(args.out, args.rate)

@@ -30,3 +30,7 @@ DEFAULT_JERK_RAMP_TIME = 0.05
 #: Relative slack of a velocity, acceleration or jerk ratio to its limit in checks (rounding of
 #: the time scaling: a ratio of 1 + 1e-9 is at the limit).
 RATE_LIMIT_SLACK = 1e-9
+
+#: Share of its velocity limit a joint may have at the ends of a plan with
+#: ``reachable_from_rest`` (the cycle time of the programs measured best with 0.5: docs/program.md).
+DEFAULT_REST_VELOCITY_FRACTION = 0.5

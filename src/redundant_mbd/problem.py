@@ -30,6 +30,7 @@ import numpy as np
 from .basis import Basis, BernsteinBasis, MonomialBasis
 from .collision import CollisionModel
 from .constants import (
+    DEFAULT_REST_VELOCITY_FRACTION,
     DEFAULT_TOLERANCE,
     DENSE_CHECK_FACTOR,
     FIT_CONDITION_WARNING,
@@ -146,9 +147,9 @@ class MinTimeProblem:
             :meth:`verify` checks the exact condition.
         jerk_limited: ``V`` also keeps the jerk limits ``|p''' theta_j| s_dot**3 <= jerk_lim_j``
             at the path points.
-        rest_velocity_fraction: ``alpha`` above, in (0, 1); None: per joint the largest share
-            that leaves the whole acceleration limit at the ends, ``1 - qdd_lim**2 / (2 jerk_lim
-            qd_lim)``, but at least 0.5.
+        rest_velocity_fraction: ``alpha`` above, in (0, 1) (default
+            :data:`~redundant_mbd.constants.DEFAULT_REST_VELOCITY_FRACTION`). A lower share
+            lengthens ``t_f`` and shortens the run-up and run-out of a program (docs/program.md).
     """
 
     def __init__(
@@ -164,7 +165,7 @@ class MinTimeProblem:
         collision: CollisionModel | None = None,
         reachable_from_rest: bool = False,
         jerk_limited: bool = False,
-        rest_velocity_fraction: float | None = None,
+        rest_velocity_fraction: float = DEFAULT_REST_VELOCITY_FRACTION,
     ) -> None:
         if not np.isfinite(tolerance) or tolerance <= 0.0:
             raise InputError(f"tolerance must be a finite number > 0 (metres), got {tolerance!r}")
@@ -190,7 +191,7 @@ class MinTimeProblem:
         #: Third-derivative rows at the path points, shape (N, n_coeffs).
         self.p3 = self.basis.evaluate(s, 3)
         self.reachable_from_rest = bool(reachable_from_rest)
-        if rest_velocity_fraction is not None and not (
+        if not (
             isinstance(rest_velocity_fraction, int | float) and 0.0 < rest_velocity_fraction < 1.0
         ):
             raise InputError(
@@ -198,11 +199,7 @@ class MinTimeProblem:
             )
         self.rest_velocity_fraction = rest_velocity_fraction
         v, a, j = self.velocity_upper, self.acceleration_upper, self.jerk_limits
-        alpha = (
-            np.maximum(0.5, 1.0 - a**2 / (2.0 * j * v))
-            if rest_velocity_fraction is None
-            else np.full(len(v), float(rest_velocity_fraction))
-        )
+        alpha = np.full(len(v), float(rest_velocity_fraction))
         #: Velocity and acceleration limits at the ends with ``reachable_from_rest``, (n_joints,).
         self.rest_velocity = alpha * v
         self.rest_acceleration = np.minimum(a, np.sqrt(2.0 * j * (1.0 - alpha) * v))

@@ -177,6 +177,11 @@ class Program:
         return float(self.run_out.duration)
 
     @property
+    def duration(self) -> float:
+        """The cycle time, s (a program replays like a trajectory of this duration)."""
+        return self.cycle_time
+
+    @property
     def cycle_time(self) -> float:
         """Run-up + process + run-out, s: what the cell pays per part."""
         return self.run_up_duration + self.process_duration + self.run_out_duration
@@ -464,8 +469,38 @@ def build_program(
     )
     for phase, lim in program.limit_ratios().items():
         if not lim.within:
-            raise ProgramError(_broken(phase, lim))
+            raise ProgramError(_broken(phase, lim, program))
     return program
+
+
+def stroke_homes(program: Program) -> tuple[np.ndarray, np.ndarray]:
+    """Rest configurations from which each joint comes to the path's start, and to which it
+    goes on from the path's end, in one stroke: where the start state, run backwards in time,
+    and the end state, run on, come to rest time-optimally (ruckig's velocity interface).
+    Homes for a program whose run-up or run-out near the path's ends would pass a position
+    limit (ruckig does not keep position limits)."""
+    from ruckig import ControlInterface, InputParameter, Ruckig
+    from ruckig import Trajectory as RuckigTrajectory
+
+    T = program.process_duration
+    q, qd, qdd = program.process.sample(np.array([0.0, T]))
+    n = len(program.joints)
+    out = []
+    for p, v, a in ((q[0], -qd[0], qdd[0]), (q[1], qd[1], qdd[1])):  # time reversed at s = 0
+        inp = InputParameter(n)
+        inp.control_interface = ControlInterface.Velocity
+        inp.current_position = [float(x) for x in p]
+        inp.current_velocity = [float(x) for x in v]
+        inp.current_acceleration = [float(x) for x in a]
+        inp.target_velocity = [0.0] * n
+        inp.target_acceleration = [0.0] * n
+        inp.max_velocity = [float(x) for x in program.velocity_limits]
+        inp.max_acceleration = [float(x) for x in program.acceleration_limits]
+        inp.max_jerk = [float(x) for x in program.jerk_limits]
+        traj = RuckigTrajectory(n)
+        Ruckig(n).calculate(inp, traj)
+        out.append(np.asarray(traj.at_time(traj.duration)[0], dtype=float))
+    return out[0], out[1]
 
 
 def _plan(result: Any, dual: DualArm) -> tuple[Trajectory, str]:
@@ -574,19 +609,40 @@ def _largest_scale(theta: np.ndarray, t_f: float, limits: _Limits, end: str) -> 
     return lo
 
 
-def largest_speed_scale(result: Any, arms: Any) -> float:
-    """The largest speed scale in (0, 1] at which the plan's program keeps the jerk limit in the
-    process phase and its ends are reachable from rest (the run-up and run-out themselves can
-    still fail on position limits: :func:`build_program` checks them)."""
+def largest_speed_scale(
+    result: Any,
+    arms: Any,
+    home_tool: Sequence[float] | None = None,
+    home_workpiece: Sequence[float] | None = None,
+) -> float:
+    """The largest speed scale in (0, 1] whose program (with these homes) keeps every limit, or
+    0 when none does: the closed-form bound of the process's jerk and of the ends' reachability,
+    then, when the run-up or run-out passes a position limit there (ruckig keeps none), the
+    largest scale below it at which :func:`build_program` succeeds (bisection to 0.1 %)."""
     dual: DualArm = getattr(arms, "dual_arm", arms)
     trajectory = _plan(result, dual)[0]
     limits = _Limits(dual)
     theta, t_f = trajectory.theta, trajectory.duration
-    jerk = np.max(np.abs(poly_range(theta, 3)), axis=0) / (t_f**3 * limits.j)
-    scale = min(1.0, float(jerk.max()) ** (-1.0 / 3.0)) if jerk.max() > 0 else 1.0
+    jerk = float((np.max(np.abs(poly_range(theta, 3)), axis=0) / (t_f**3 * limits.j)).max())
+    # Up to PLAN_EXCESS above the limit between the path points, the stretch takes over.
+    scale = 1.0 if jerk <= 1.0 + PLAN_EXCESS else jerk ** (-1.0 / 3.0)
     for end in ("start", "end"):
         scale = min(scale, _largest_scale(theta, t_f, limits, end))
-    return scale
+
+    def works(f: float) -> bool:
+        try:
+            build_program(result, dual, home_tool, home_workpiece, speed_scale=f)
+        except ProgramError:
+            return False
+        return True
+
+    if works(scale):
+        return scale
+    lo, hi = 0.0, scale
+    while hi - lo > 1e-3 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if works(mid) else (lo, mid)
+    return lo
 
 
 def _floor3(x: float) -> str:
@@ -658,7 +714,7 @@ def _ruckig(
     return out
 
 
-def _broken(phase: str, lim: PhaseLimits) -> str:
+def _broken(phase: str, lim: PhaseLimits, program: Program) -> str:
     worst = max(
         ("velocity", lim.velocity, lim.velocity_joint),
         ("acceleration", lim.acceleration, lim.acceleration_joint),
@@ -666,9 +722,23 @@ def _broken(phase: str, lim: PhaseLimits) -> str:
         key=lambda x: x[1],
     )
     if lim.position_excess > POSITION_LIMIT_SLACK:
+        arm = lim.position_joint.split("/", 1)[0]
+        hint = ""
+        try:
+            start, end = stroke_homes(program)
+            home = start if phase == "run-up" else end
+            cols = [k for k, j in enumerate(program.joints) if j.arm == arm]
+            values = home[cols]
+            if np.all(values >= program.lower[cols]) and np.all(values <= program.upper[cols]):
+                hint = f", e.g. --home-{arm} " + " ".join(f"{x:.4f}" for x in values)
+        except Exception:  # a suggestion only: the error stands without it
+            hint = ""
         return (
-            f"the {phase} leaves the position limits of {lim.position_joint} by "
-            f"{lim.position_excess:.4g}: choose a home closer to the path's ends"
+            f"the {phase} passes the position limits of {lim.position_joint} by "
+            f"{lim.position_excess:.4g} (ruckig keeps no position limits): use a lower speed "
+            f"scale (--speed-scale auto finds the largest that works), or give the {arm} arm a "
+            f"home (--home-{arm} or [{arm}_arm] home) from which it comes to the path in one "
+            f"stroke{hint}"
         )
     return (
         f"the {phase} would reach {worst[1]:.6f} x the {worst[0]} limit of {worst[2]}; no program "
@@ -748,3 +818,16 @@ def _ros_time(t: float) -> tuple[int, int]:
     """``(sec, nanosec)`` of a ``builtin_interfaces/Duration``."""
     total = round(t * 1e9)
     return total // 1_000_000_000, total % 1_000_000_000
+
+
+def fastest_program(result: Any, arms: Any) -> Program | None:
+    """The plan's program with the arms' homes at the largest speed scale <= 1 that keeps every
+    limit (:func:`largest_speed_scale`), or None when no scale does."""
+    try:
+        return build_program(result, arms)
+    except ProgramError:
+        pass
+    scale = largest_speed_scale(result, arms)
+    if scale <= 0:
+        return None
+    return build_program(result, arms, speed_scale=scale)

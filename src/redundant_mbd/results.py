@@ -82,6 +82,8 @@ def result_to_dict(
         "dense_max_error": result.verification.dense_max_error,
         "angle_tolerance": problem.angle_tolerance,
         **_clearance_keys(result),
+        "rest_reachability": result.verification.rest_reachability,
+        "max_jerk_ratio": result.verification.max_jerk_ratio,
         "initial": {"t_f": result.initial_duration, "max_error": result.initial_max_error},
         "source": result.source,
         "runtime_s": result.runtime_s,

@@ -18,7 +18,7 @@ import numpy as np
 
 from .basis import make_basis
 from .collision import SHAPES, CollisionModel, CollisionSettings, Shape
-from .constants import DEFAULT_TOLERANCE
+from .constants import DEFAULT_REST_VELOCITY_FRACTION, DEFAULT_TOLERANCE
 from .dual_arm import DualArm
 from .exceptions import InputError, SceneError
 from .initial_guess import InitialGuess, initial_guess, initial_guess_numerical
@@ -160,8 +160,7 @@ class Scene:
         reachable_from_rest: The plan's end states must be reachable from rest and stoppable
             under the jerk limits (:class:`~redundant_mbd.problem.MinTimeProblem`).
         jerk_limited: The plan keeps the jerk limits at the path points.
-        rest_velocity_fraction: Velocity share allowed at the ends with ``reachable_from_rest``
-            (None: per joint, see :class:`~redundant_mbd.problem.MinTimeProblem`).
+        rest_velocity_fraction: Velocity share allowed at the ends with ``reachable_from_rest``.
         tool_angles: Tool TCP angles of the starts (planar 3R arms, analytic IK), radians.
         tool_rpys: Tool TCP orientations of the starts (any arms, numerical IK), roll-pitch-yaw
             in the world frame, radians.
@@ -185,7 +184,7 @@ class Scene:
     angle_tolerance: float | None = None
     reachable_from_rest: bool = False
     jerk_limited: bool = False
-    rest_velocity_fraction: float | None = None
+    rest_velocity_fraction: float = DEFAULT_REST_VELOCITY_FRACTION
     tool_angles: tuple[float, ...] = ()
     tool_rpys: tuple[tuple[float, float, float], ...] = ()
     ik_seed: int = 0
@@ -267,10 +266,15 @@ class Scene:
         jerk_limited = _typed(
             problem.get("jerk_limited", False), "bool", file, "problem.jerk_limited"
         )
-        fraction = None
-        if "rest_velocity_fraction" in problem:
-            fraction = _typed(
-                problem["rest_velocity_fraction"], "float", file, "problem.rest_velocity_fraction"
+        fraction = _typed(
+            problem.get("rest_velocity_fraction", DEFAULT_REST_VELOCITY_FRACTION),
+            "float",
+            file,
+            "problem.rest_velocity_fraction",
+        )
+        if not 0.0 < fraction < 1.0:
+            raise SceneError(
+                f"{file}: problem.rest_velocity_fraction must be in (0, 1), got {fraction}"
             )
         tool_axis = _typed(problem.get("tool_axis", "z"), "str", file, "problem.tool_axis")
         angle_tolerance = None

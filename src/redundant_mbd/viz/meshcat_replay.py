@@ -28,6 +28,7 @@ import pinocchio as pin
 
 from ..exceptions import InputError
 from ..problem import MinTimeProblem
+from ..program import Program
 from ..robot import Arm
 from ..trajectory import Trajectory
 from .server import MeshcatServer
@@ -368,7 +369,7 @@ def _tube(points: np.ndarray, radius: float, sides: int = 10) -> tuple[np.ndarra
 
 def build_replay(
     problem: MinTimeProblem,
-    trajectory: Trajectory,
+    trajectory: Trajectory | Program,
     viewer: Any | None = None,
     tube: bool = False,
     colours: str = "arms",
@@ -379,7 +380,8 @@ def build_replay(
 
     Args:
         problem: The scene's problem (arms and desired path).
-        trajectory: The result's trajectory.
+        trajectory: The result's trajectory, or a :class:`~redundant_mbd.program.Program`
+            (run-up, process, run-out; the traced path shows while the tool is on).
         viewer: A ``meshcat.Visualizer`` to draw into; by default one connected to a new
             :class:`.MeshcatServer` on 127.0.0.1 (stop it with :meth:`ReplayScene.close`).
         tube: Also draw the tolerance tube around the desired path (transparent).
@@ -411,7 +413,7 @@ def build_replay(
 
 def _build(
     problem: MinTimeProblem,
-    trajectory: Trajectory,
+    trajectory: Trajectory | Program,
     viewer: Any,
     tube: bool,
     colours: str,
@@ -436,7 +438,17 @@ def _build(
     times = np.linspace(
         0.0, trajectory.duration, max(2, int(np.ceil(trajectory.duration * FPS)) + 1)
     )
-    q_t = trajectory.sample(times)[0]
+    # A program (run-up, process, run-out) shows the traced path while the tool is on; a plan
+    # alone all the time.
+    tool_on = np.ones(len(times), dtype=bool)
+    if isinstance(trajectory, Program):
+        plan, is_program = trajectory.process, True
+        q_t = trajectory.evaluate(times)[0]
+        start, end = trajectory.tool_on
+        tool_on = (times >= start) & (times <= end)
+    else:
+        plan, is_program = trajectory, False
+        q_t = trajectory.sample(times)[0]
     frames = []
     for q in q_t:
         q_tool, q_work = dual.split(q)
@@ -462,7 +474,7 @@ def _build(
     desired = problem.desired
     if desired.shape[1] == 2:
         desired = np.column_stack([desired, np.zeros(len(desired))])
-    traced = dual.chain.relative_position(problem.joint_positions(trajectory.theta).T)
+    traced = dual.chain.relative_position(problem.joint_positions(plan.theta).T)
     if problem.task_dim == 2:
         traced[:, 2] = 0.0
     radius = PATH_RADIUS * size
@@ -498,6 +510,8 @@ def _build(
                     f[path].set_transform(placement)
             f[f"{ROOT}/part"].set_transform(snapshot["part"])
             f[f"{ROOT}/tool_tcp"].set_transform(snapshot["tool_tcp"])
+            if is_program:  # meshcat animates placements, not visibility: park it
+                f[f"{ROOT}/part/traced"].set_transform(np.eye(4) if tool_on[k] else _parked())
     drawn = []
     # With flat link colours (for counting each link's pixels) the translucent part and obstacles
     # would blend over the links: they are left out.
@@ -508,6 +522,8 @@ def _build(
             viewer[path].set_transform(placement)
     viewer[f"{ROOT}/part"].set_transform(frames[0]["part"])
     viewer[f"{ROOT}/tool_tcp"].set_transform(frames[0]["tool_tcp"])
+    if not tool_on[0]:
+        viewer[f"{ROOT}/part/traced"].set_transform(_parked())
     viewer["/Grid"].set_property("visible", False)  # seen from above, the 10 m grid hides nothing
     if colours == "links":  # a white background: no link colour is also a background colour
         viewer["/Background"].set_property("visible", False)

@@ -1,5 +1,5 @@
 """PNG plots of a result (matplotlib, headless): joint profiles against their limits, the Cartesian
-error along the path, the path itself and the solver history."""
+error along the path, the path itself, the solver history and the program's whole cycle."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import numpy as np
 
 from ..exceptions import InputError
 from ..problem import MinTimeProblem
+from ..program import Program
 from ..trajectory import Trajectory
 
 
@@ -25,8 +26,9 @@ def _pyplot():
 
 
 def plot_result(doc: dict[str, Any], problem: MinTimeProblem, out_dir: str | Path) -> list[Path]:
-    """Write ``joints.png``, ``error.png``, ``path.png``, ``history.png`` and, with collision
-    checking, ``clearance.png`` to ``out_dir``.
+    """Write ``joints.png``, ``error.png``, ``path.png``, ``history.png``, with collision
+    checking ``clearance.png``, and ``program.png`` (:func:`plot_program` of the plan's program
+    at the largest speed scale <= 1 its limits allow) to ``out_dir``.
 
     Args:
         doc: A result document (:func:`redundant_mbd.results.read_result`).
@@ -144,7 +146,61 @@ def plot_result(doc: dict[str, Any], problem: MinTimeProblem, out_dir: str | Pat
 
     if problem.collision is not None:
         files.append(_plot_clearance(plt, problem, traj.theta, out / "clearance.png"))
+    from ..program import fastest_program
+
+    program = fastest_program(doc, dual)
+    if program is not None:
+        files.append(plot_program(program, out / "program.png"))
     return files
+
+
+def plot_program(program: Program, file: str | Path) -> Path:
+    """Each joint's q, qd, qdd and jerk over the whole cycle (run-up, process, run-out), with
+    the phase boundaries and the limits; written to ``file``."""
+    plt = _pyplot()
+    file = Path(file)
+    t = program.times(max(1000.0, 2000.0 / program.cycle_time))
+    q, qd, qdd = program.evaluate(t)
+    jerk = np.diff(qdd, axis=0) / np.diff(t)[:, None]  # mean jerk of each interval
+    t_mid = 0.5 * (t[1:] + t[:-1])
+    names = [f"{j.arm}/{j.name}" for j in program.joints]
+    rows = [
+        (t, q, program.lower, program.upper, "position"),
+        (t, qd, -program.velocity_limits, program.velocity_limits, "velocity"),
+        (t, qdd, -program.acceleration_limits, program.acceleration_limits, "acceleration"),
+        (t_mid, jerk, -program.jerk_limits, program.jerk_limits, "jerk"),
+    ]
+    fig, axes = plt.subplots(
+        4, len(names), figsize=(3.0 * len(names), 9.0), sharex=True, squeeze=False
+    )
+    edges = program.boundaries
+    for r, (x, values, lo, hi, label) in enumerate(rows):
+        for j, name in enumerate(names):
+            ax = axes[r, j]
+            ax.axvspan(edges[1], edges[2], color="C2", alpha=0.12, lw=0)  # the tool is on
+            ax.plot(x, values[:, j], color="C0", lw=1.0)
+            if r > 0 or np.ptp(values[:, j]) > 0.05 * (hi[j] - lo[j]):
+                for bound in (lo[j], hi[j]):
+                    ax.axhline(bound, color="C3", ls="--", lw=0.8)
+            for edge in edges[1:3]:
+                ax.axvline(edge, color="0.4", lw=0.8)
+            if r == 0:
+                ax.set_title(name, fontsize=9)
+            if j == 0:
+                unit = "rad" + ("" if r == 0 else f"/s{'' if r == 1 else '²³'[r - 2]}")
+                ax.set_ylabel(f"{label} ({unit})")
+            if r == 3:
+                ax.set_xlabel("t (s)")
+    up, proc, out = program.run_up_duration, program.process_duration, program.run_out_duration
+    scale = "" if program.speed_scale == 1.0 else f", speed scale {program.speed_scale:.3g}"
+    fig.suptitle(
+        f"program: run-up {up:.3f} s, process {proc:.3f} s (green: tool on{scale}), run-out "
+        f"{out:.3f} s, cycle {program.cycle_time:.3f} s (red dashes: limits)"
+    )
+    fig.tight_layout()
+    fig.savefig(file, dpi=90)
+    plt.close(fig)
+    return file
 
 
 def _plot_clearance(plt: Any, problem: MinTimeProblem, theta: np.ndarray, file: Path) -> Path:
