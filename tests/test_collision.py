@@ -324,7 +324,14 @@ def test_plot_adds_the_clearance_along_the_path(post_scene, post_result, tmp_pat
         main(["plot", str(post_result[1]), "--scene", str(post_scene.file), "--out", str(out)]) == 0
     )
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["clearance.png", "error.png", "history.png", "joints.png", "path.png"]
+    assert names == [
+        "clearance.png",
+        "error.png",
+        "history.png",
+        "joints.png",
+        "path.png",
+        "program.png",
+    ]
     img = mpimg.imread(out / "clearance.png")
     assert len(np.unique(img.reshape(-1, img.shape[-1]), axis=0)) > 50
 

@@ -405,3 +405,95 @@ def _exit_code(argv: list[str]) -> int:
         return main(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
+
+
+def test_replay_plays_the_whole_program(program):
+    """The replay of a program lasts its cycle; the traced path is parked out of view while the
+    tool is off and in place while it is on; the arms start at home."""
+    from redundant_mbd.viz import MeshcatServer, build_replay, static_html
+    from redundant_mbd.viz.meshcat_replay import FPS
+
+    prog, scene = program
+    with MeshcatServer.start() as server:
+        replay = build_replay(scene.problem, prog, server.visualizer())
+        assert len(static_html(replay)) > 1000
+    assert replay.duration == pytest.approx(prog.cycle_time)
+    clip = next(c for p, c in replay.animation.clips.items() if p.lower().endswith("part/traced"))
+    frames = np.array(clip.tracks["position"].frames, dtype=float)
+    z = np.array(clip.tracks["position"].values, dtype=float)[:, 2]
+    t = frames / FPS
+    on = (t >= prog.tool_on[0]) & (t <= prog.tool_on[1])
+    assert on.any() and (~on).any()
+    assert np.all(z[on] == 0.0) and np.all(z[~on] < -1e3)
+
+
+def test_solve_table_has_the_cycle_time(planned, tmp_path, capsys):
+    """The solve table's cycle and speed-scale columns: the program at full speed for a plan
+    made for it, at the largest speed scale for the paper's plan; both as `program` builds."""
+    from test_cli import _table
+
+    scene, _, _ = planned
+    plain_scene = fanblade_copy(tmp_path, name="plain.toml")
+    for file, full_speed in ((scene, True), (plain_scene, False)):
+        out = tmp_path / f"{Path(file).stem}.json"
+        assert main(["solve", str(file), "--start", "0", "--output", str(out)]) == 0
+        printed = capsys.readouterr().out
+        row = _table(printed)[str(out)]
+        doc, arms = read_result(out), Scene.load(file)
+        scale = 1.0 if full_speed else largest_speed_scale(doc, arms)
+        prog = build_program(doc, arms, speed_scale=scale)
+        assert float(row["cycle (s)"]) == pytest.approx(prog.cycle_time, abs=5e-4)
+        assert float(row["speed scale"]) == pytest.approx(scale, abs=5e-4)
+        assert (scale == 1.0) == full_speed
+        assert "cycle: run-up from rest + process + run-out" in printed
+
+
+def test_speed_scale_auto_and_position_limits(planned, tmp_path, capsys):
+    """`--speed-scale auto` runs the paper's plan at the largest scale that works; with position
+    limits that leave no room for the run-up's back-off the error names the joint and the fixes,
+    and the largest speed scale that works is found below it."""
+    scene_file, out, plain = planned
+    folder = tmp_path / "auto"
+    assert (
+        main(
+            [
+                "program",
+                str(plain),
+                "--scene",
+                str(scene_file),
+                "--out",
+                str(folder),
+                "--speed-scale",
+                "auto",
+            ]
+        )
+        == 0
+    )
+    summary = json.loads((folder / "program.json").read_text())
+    assert 0.3 < summary["speed_scale"] < 0.4
+    # Limits shrunk to the plan's own range (plus 1 mrad): the run-up backs off beyond them.
+    doc = read_result(out)
+    scene = Scene.load(scene_file)
+    q = Trajectory.from_result(doc).sample(np.linspace(0, doc["t_f"], 2001))[0]
+    lo, hi = q.min(axis=0) - 1e-3, q.max(axis=0) + 1e-3
+    tight = dataclasses.replace(
+        scene,
+        tool_arm=dataclasses.replace(
+            scene.tool_arm, position_lower=tuple(lo[3:]), position_upper=tuple(hi[3:])
+        ),
+        workpiece_arm=dataclasses.replace(
+            scene.workpiece_arm, position_lower=tuple(lo[:3]), position_upper=tuple(hi[:3])
+        ),
+    )
+    with pytest.raises(
+        ProgramError, match=r"passes the position limits of (tool|workpiece)/joint\d"
+    ) as info:
+        build_program(doc, tight)
+    message = str(info.value)
+    assert "\n" not in message and "--speed-scale auto" in message
+    scale = largest_speed_scale(doc, tight)
+    assert 0 < scale < 1
+    prog = build_program(doc, tight, speed_scale=scale)
+    assert all(lim.within for lim in prog.limit_ratios().values())
+    with pytest.raises(ProgramError, match="position limits"):
+        build_program(doc, tight, speed_scale=min(1.0, scale * 1.01))

@@ -94,7 +94,7 @@ def test_plots_are_written_with_content(result_file, tmp_path, capsys):
     out = tmp_path / "plots"
     assert main(["plot", str(result_file[0]), "--out", str(out)]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["error.png", "history.png", "joints.png", "path.png"]
+    assert names == ["error.png", "history.png", "joints.png", "path.png", "program.png"]
     import matplotlib.image as mpimg
 
     for name in names:

@@ -469,38 +469,8 @@ def build_program(
     )
     for phase, lim in program.limit_ratios().items():
         if not lim.within:
-            raise ProgramError(_broken(phase, lim, program))
+            raise ProgramError(_broken(phase, lim))
     return program
-
-
-def stroke_homes(program: Program) -> tuple[np.ndarray, np.ndarray]:
-    """Rest configurations from which each joint comes to the path's start, and to which it
-    goes on from the path's end, in one stroke: where the start state, run backwards in time,
-    and the end state, run on, come to rest time-optimally (ruckig's velocity interface).
-    Homes for a program whose run-up or run-out near the path's ends would pass a position
-    limit (ruckig does not keep position limits)."""
-    from ruckig import ControlInterface, InputParameter, Ruckig
-    from ruckig import Trajectory as RuckigTrajectory
-
-    T = program.process_duration
-    q, qd, qdd = program.process.sample(np.array([0.0, T]))
-    n = len(program.joints)
-    out = []
-    for p, v, a in ((q[0], -qd[0], qdd[0]), (q[1], qd[1], qdd[1])):  # time reversed at s = 0
-        inp = InputParameter(n)
-        inp.control_interface = ControlInterface.Velocity
-        inp.current_position = [float(x) for x in p]
-        inp.current_velocity = [float(x) for x in v]
-        inp.current_acceleration = [float(x) for x in a]
-        inp.target_velocity = [0.0] * n
-        inp.target_acceleration = [0.0] * n
-        inp.max_velocity = [float(x) for x in program.velocity_limits]
-        inp.max_acceleration = [float(x) for x in program.acceleration_limits]
-        inp.max_jerk = [float(x) for x in program.jerk_limits]
-        traj = RuckigTrajectory(n)
-        Ruckig(n).calculate(inp, traj)
-        out.append(np.asarray(traj.at_time(traj.duration)[0], dtype=float))
-    return out[0], out[1]
 
 
 def _plan(result: Any, dual: DualArm) -> tuple[Trajectory, str]:
@@ -714,7 +684,7 @@ def _ruckig(
     return out
 
 
-def _broken(phase: str, lim: PhaseLimits, program: Program) -> str:
+def _broken(phase: str, lim: PhaseLimits) -> str:
     worst = max(
         ("velocity", lim.velocity, lim.velocity_joint),
         ("acceleration", lim.acceleration, lim.acceleration_joint),
@@ -723,22 +693,12 @@ def _broken(phase: str, lim: PhaseLimits, program: Program) -> str:
     )
     if lim.position_excess > POSITION_LIMIT_SLACK:
         arm = lim.position_joint.split("/", 1)[0]
-        hint = ""
-        try:
-            start, end = stroke_homes(program)
-            home = start if phase == "run-up" else end
-            cols = [k for k, j in enumerate(program.joints) if j.arm == arm]
-            values = home[cols]
-            if np.all(values >= program.lower[cols]) and np.all(values <= program.upper[cols]):
-                hint = f", e.g. --home-{arm} " + " ".join(f"{x:.4f}" for x in values)
-        except Exception:  # a suggestion only: the error stands without it
-            hint = ""
         return (
             f"the {phase} passes the position limits of {lim.position_joint} by "
             f"{lim.position_excess:.4g} (ruckig keeps no position limits): use a lower speed "
             f"scale (--speed-scale auto finds the largest that works), or give the {arm} arm a "
-            f"home (--home-{arm} or [{arm}_arm] home) from which it comes to the path in one "
-            f"stroke{hint}"
+            f"home (--home-{arm} or [{arm}_arm] home) from which it can come to the path "
+            "within them"
         )
     return (
         f"the {phase} would reach {worst[1]:.6f} x the {worst[0]} limit of {worst[2]}; no program "

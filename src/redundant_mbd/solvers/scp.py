@@ -639,7 +639,9 @@ class _Subproblem:
         dc = c - self.at.c
         for mask, (sign, basis, a_t, b, _, where) in zip(work.rows, self.kinds, strict=True):
             ex = sign * (dc @ basis.T) + a_t[:, None] * t - b
-            mask |= (ex > 0) & _peaks(-ex, where, m.candidates)
+            # Any path point's row may join (a kind held at a few points: those points only).
+            peaks = _local_min(-ex) if where is m.candidates else where
+            mask |= (ex > 0) & peaks
         gap = trial.error / m.eps - self.level
         work.cones |= (gap > 0) & _local_min(-gap)
         if work.angles is not None and trial.cos is not None:
