@@ -33,6 +33,7 @@ from redundant_mbd.baselines import (
     solve,
 )
 from redundant_mbd.cli import FAST_PRESET
+from redundant_mbd.program import fastest_program
 from redundant_mbd.solvers import SCPSettings
 
 OUT = ROOT / "benchmarks" / "results"
@@ -118,12 +119,22 @@ def run(quick: bool, only: list[str] | None = None) -> dict:
                     "initial_t_f": r.initial_duration,
                     "source": r.source,
                     "history_t_f": _thin(r.history["duration"]),
+                    **_cycle(r, scene),
                 }
                 for phi, r in zip(angles, results, strict=True)
             ],
         }
         print(f"{name}: {wall:.1f} s", flush=True)
     return report
+
+
+def _cycle(result, scene: Scene) -> dict[str, float | None]:
+    """The cycle time of a feasible answer's program (``redundant-mbd program``, default homes,
+    the largest speed scale <= 1 that keeps every limit) and that scale; None otherwise."""
+    prog = fastest_program(result, scene) if result.feasible else None
+    if prog is None:
+        return {"cycle_time": None, "speed_scale": None}
+    return {"cycle_time": prog.cycle_time, "speed_scale": prog.speed_scale}
 
 
 def _stats(runs: list[dict]) -> dict[str, float]:
@@ -139,7 +150,17 @@ def _stats(runs: list[dict]) -> dict[str, float]:
         "rt": rt.mean(),
         "rt_std": rt.std(),
         "evals": float(np.mean([r["n_evaluations"] for r in runs])),
+        "cycle": _mean_or_nan([r.get("cycle_time") for r in runs]),
     }
+
+
+def _mean_or_nan(values: list) -> float:
+    """The mean of ``values`` when every one is known (a row of every start), else NaN."""
+    return float(np.mean(values)) if values and all(v is not None for v in values) else np.nan
+
+
+def _cell(value: float | None, digits: int = 3) -> str:
+    return "–" if value is None or not np.isfinite(value) else f"{value:.{digits}f}"
 
 
 def goals(report: dict) -> list[str]:
@@ -214,16 +235,25 @@ def markdown(report: dict) -> str:
         "",
         "## Summary",
         "",
-        "| method | mean t_f (s) | mean / max error (mm) | feasible | runtime mean ± std (s) "
-        "| evals | speed-up vs bilevel | speed-up vs ipopt |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| method | mean t_f (s) | mean cycle (s) | mean / max error (mm) | feasible "
+        "| runtime mean ± std (s) | evals | speed-up vs bilevel | speed-up vs ipopt |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for name, st in s.items():
         out.append(
-            f"| {name} | {st['tf']:.3f} | {st['err']:.2f} / {st['err_max']:.2f} | "
-            f"{st['feasible']}/{n} | {st['rt']:.2f} ± {st['rt_std']:.2f} | {st['evals']:.0f} | "
-            f"{s['bilevel']['rt'] / st['rt']:.1f}x | {s['ipopt']['rt'] / st['rt']:.1f}x |"
+            f"| {name} | {st['tf']:.3f} | {_cell(st['cycle'])} | {st['err']:.2f} / "
+            f"{st['err_max']:.2f} | {st['feasible']}/{n} | {st['rt']:.2f} ± {st['rt_std']:.2f} | "
+            f"{st['evals']:.0f} | {s['bilevel']['rt'] / st['rt']:.1f}x | "
+            f"{s['ipopt']['rt'] / st['rt']:.1f}x |"
         )
+    out += [
+        "",
+        "Cycle: run-up from rest + process + run-out to rest of the answer's program "
+        "(`redundant-mbd program`: default homes and jerk limits, at the largest speed scale ≤ 1 "
+        "that keeps every limit, [program](../../docs/program.md)); the mean over the starts when "
+        "every start's answer is feasible and was run with it (– otherwise: rows run before the "
+        "cycle was recorded, or an infeasible answer).",
+    ]
     out += [
         "",
         "The paper's own figures (Tables I and II, on the paper's unpublished geometry and "
@@ -245,18 +275,21 @@ def markdown(report: dict) -> str:
             "",
             f"Settings: `{json.dumps(data['settings'])}`",
             "",
-            "| φ (rad) | optimized t_f (s) | max Cart. err. (mm) | runtime (s) | returned |",
-            "| --- | --- | --- | --- | --- |",
+            "| φ (rad) | optimized t_f (s) | cycle (s) | speed scale | max Cart. err. (mm) "
+            "| runtime (s) | returned |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
         ]
         for r in data["runs"]:
             flag = "" if r["feasible"] else " (over)"
             out.append(
-                f"| {r['tool_angle']:.2f} | {r['t_f']:.3f} | {1e3 * r['max_error']:.2f}{flag} | "
+                f"| {r['tool_angle']:.2f} | {r['t_f']:.3f} | {_cell(r.get('cycle_time'))} | "
+                f"{_cell(r.get('speed_scale'))} | {1e3 * r['max_error']:.2f}{flag} | "
                 f"{r['runtime_s']:.2f} | {r['source']} |"
             )
         out += [
-            f"| Avg | {st['tf']:.3f} | {st['err']:.2f} | {st['rt']:.2f} | |",
-            f"| Std | {st['tf_std']:.3f} | "
+            f"| Avg | {st['tf']:.3f} | {_cell(st['cycle'])} | | {st['err']:.2f} | "
+            f"{st['rt']:.2f} | |",
+            f"| Std | {st['tf_std']:.3f} | | | "
             f"{np.std([1e3 * r['max_error'] for r in data['runs']]):.2f} | {st['rt_std']:.2f} | |",
             "",
         ]

@@ -223,3 +223,33 @@ def test_cli_baseline_overrides_reject_other_methods(tmp_path, capsys):
     assert not out.exists()
     code = main(["solve", str(FANBLADE), "--method", "bilevel", "--max-wall-time", "5"])
     assert code == 2 and "--max-wall-time applies to" in capsys.readouterr().err
+
+
+def test_nlp_jerk_and_rest_blocks(scene, reduced, guesses, rng):
+    """With ``jerk_limited`` and ``reachable_from_rest``: V / V0 from the NLP's rate blocks (the
+    jerk block is ``ratio - tau**3``) is the problem's closed form, and a short IPOPT solve keeps
+    both (re-verified: the exact reachability condition)."""
+    from redundant_mbd.baselines.ipopt import RATE_BLOCKS
+
+    opts = MinTimeProblem(
+        scene.dual_arm, reduced.path, reduced.tolerance, jerk_limited=True, reachable_from_rest=True
+    )
+    nlp = IpoptNLP(opts, IpoptSettings())
+    names = [name for name, _ in nlp.g_blocks]
+    assert {"jerk", "rest_velocity", "rest_acceleration_upper"} <= set(names)
+    theta = guesses[0].theta0 + rng.normal(scale=1e-3, size=guesses[0].theta0.shape)
+    x = nlp.pack(theta)
+    x[-1] = 1.3
+    v0 = 0.7
+    g = nlp.constraints(x, v0)
+    block = {name: g[nlp.block_slice(name)] for name in names}
+    tau = x[-1]
+    values = [block[t].max() + tau for t in RATE_BLOCKS if t in block and t != "jerk"]
+    values.append(np.cbrt(block["jerk"].max() + tau**3))
+    assert max(values) * v0 == pytest.approx(float(opts.speed_bound(theta)), rel=THETA_RTOL)
+    (result,) = solve(
+        "ipopt", opts, guesses[0].theta0[None], method_settings=IpoptSettings(max_iterations=30)
+    )
+    ver = opts.verify(result.theta)
+    assert ver.feasible and ver.rest_reachability <= 1.0 + 1e-9
+    assert ver.duration <= float(opts.duration(guesses[0].theta0)) * (1 + 1e-12)

@@ -357,7 +357,12 @@ class Program:
         files = []
         for arm, message in self.ros2_messages(rate).items():
             file = folder / f"{arm}_trajectory.yaml"
-            text = yaml.safe_dump(message, sort_keys=False, default_flow_style=False)
+            text = yaml.dump(  # libyaml's emitter where PyYAML has it (ten times faster)
+                message,
+                Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper),
+                sort_keys=False,
+                default_flow_style=False,
+            )
             write_text_atomic(text, file)
             files.append(file)
         return files
