@@ -332,16 +332,20 @@ def test_plan_options_are_kept_by_the_time_scaling(scene):
     assert np.all(problem.rest_acceleration <= a)
 
 
-@pytest.mark.parametrize("method", ["scp", "mbd", "bilevel"])
+@pytest.mark.parametrize("method", ["scp", "mbd", "bilevel", "cmaes"])
 def test_every_solver_plans_for_a_program(scene, method):
-    """Plans of the solvers with both options verify the reachability and make a program."""
+    """Plans of the solvers with both options verify the reachability and make a program (ipopt:
+    tests/test_nlp_baselines.py)."""
     from redundant_mbd.mbd import MBDSettings
     from redundant_mbd.solvers.registry import solve
+
+    if method == "cmaes":
+        pytest.importorskip("cma", reason="needs cma: pip install '.[baselines]'")
 
     opts = dataclasses.replace(scene, reachable_from_rest=True, jerk_limited=True)
     problem = opts.problem
     theta0 = opts.initial_guess(opts.starts[0]).theta0[None]
-    settings = {"scp": None, "mbd": None, "bilevel": None}[method]
+    settings = None  # each method's defaults, MBD's budget below
     (result,) = solve(
         method, problem, theta0, MBDSettings(steps=20, samples=32), rng=0, method_settings=settings
     )

@@ -143,6 +143,8 @@ class Program:
         home_start, home_end: Rest configurations at the start and the end, (n_joints,).
         velocity_limits, acceleration_limits, jerk_limits, lower, upper: The limits, (n_joints,).
         prismatic: Which joints are prismatic (units m instead of rad), (n_joints,).
+        run_up, run_out: Ruckig's trajectories of the two phases (``at_time(t)``, ``profiles``).
+        source: The result file it came from, for ``program.json`` (set by the caller).
     """
 
     joints: tuple[JointRef, ...]
@@ -433,7 +435,7 @@ def build_program(
             breaks a limit.
     """
     dual: DualArm = getattr(arms, "dual_arm", arms)
-    trajectory, source = _plan(result, dual)
+    trajectory = _plan(result, dual)
     if not (
         isinstance(speed_scale, int | float)
         and not isinstance(speed_scale, bool)
@@ -470,7 +472,6 @@ def build_program(
         prismatic=np.concatenate([dual.chain.workpiece.prismatic, dual.chain.tool.prismatic]),
         run_up=run_up,
         run_out=run_out,
-        source=source,
     )
     for phase, lim in program.limit_ratios().items():
         if not lim.within:
@@ -478,22 +479,20 @@ def build_program(
     return program
 
 
-def _plan(result: Any, dual: DualArm) -> tuple[Trajectory, str]:
-    """The plan's trajectory (checked against the arms) and where it came from."""
+def _plan(result: Any, dual: DualArm) -> Trajectory:
+    """The plan's trajectory, checked against the arms."""
     if isinstance(result, dict):
         trajectory = Trajectory.from_result(result)
-        source = str(result.get("scene", ""))
     else:
         trajectory = Trajectory(
             np.asarray(result.theta, dtype=float), float(result.duration), dual.joints
         )
-        source = ""
     if trajectory.joints != dual.joints:
         raise InputError(
             f"the plan's joints {[f'{j.arm}/{j.name}' for j in trajectory.joints]} are not the "
             f"arms' {list(dual.joint_names)}"
         )
-    return trajectory, source
+    return trajectory
 
 
 class _Limits:
@@ -504,29 +503,31 @@ class _Limits:
 
 
 def _stretch(theta: np.ndarray, t_f: float, limits: _Limits, scale: float) -> float:
-    """The smallest factor on ``t_f`` with the velocity, acceleration and jerk limits kept on
-    the whole polynomial, given that the plan keeps them at ``speed_scale`` somewhere; a limit
-    the plan breaks by more than rounding at the path points' level is an error."""
+    """The smallest factor (>= 1) on ``t_f / scale`` that keeps the velocity, acceleration and
+    jerk limits on the whole polynomial, not only at the path points. A plan passes its limits
+    between the points by parts per million at most; one that needs more than ``PLAN_EXCESS``
+    (a plan that ignores jerk, or one solved for other limits) is refused with the speed scale
+    that would do."""
     peaks = [np.max(np.abs(poly_range(theta, k)), axis=0) for k in (1, 2, 3)]
-    ratios = [
-        peaks[0] * scale / (t_f * limits.v),
-        peaks[1] * scale**2 / (t_f**2 * limits.a),
-        peaks[2] * scale**3 / (t_f**3 * limits.j),
-    ]
-    powers = (1.0, 2.0, 3.0)
-    # Velocity and acceleration hold at the path points by construction: between them the
-    # polynomial may pass them by parts per million. A jerk many times its limit is the plan's.
-    jerk = float(ratios[2].max())
-    if jerk > 1.0 + PLAN_EXCESS:
-        k = int(np.argmax(ratios[2]))
-        largest = scale / jerk ** (1.0 / 3.0)
-        raise ProgramError(
-            f"the process phase needs {jerk:.3g} x the jerk limit of {limits.names[k]} "
-            f"({peaks[2][k] * scale**3 / t_f**3:.4g} against {limits.j[k]:.4g}): solve the plan "
-            "with [problem] jerk_limited = true, raise jerk_limits, or use a speed scale of "
-            f"{_floor3(largest)} or less"
-        )
-    return max(1.0, *(float(r.max()) ** (1.0 / p) for r, p in zip(ratios, powers, strict=True)))
+    kinds = (("velocity", limits.v), ("acceleration", limits.a), ("jerk", limits.j))
+    factor = 1.0
+    for power, (peak, (kind, limit)) in enumerate(zip(peaks, kinds, strict=True), start=1):
+        value = peak * (scale / t_f) ** power  # at the requested speed
+        ratio = value / limit
+        k = int(np.argmax(ratio))
+        if ratio[k] > 1.0 + PLAN_EXCESS:
+            advice = (
+                "solve the plan with [problem] jerk_limited = true, raise jerk_limits"
+                if kind == "jerk"
+                else "check that the plan was solved for this scene's limits"
+            )
+            raise ProgramError(
+                f"the process phase needs {ratio[k]:.3g} x the {kind} limit of "
+                f"{limits.names[k]} ({value[k]:.4g} against {limit[k]:.4g}): {advice}, or use a "
+                f"speed scale of {_floor3(scale / ratio[k] ** (1.0 / power))} or less"
+            )
+        factor = max(factor, float(ratio[k]) ** (1.0 / power))
+    return factor
 
 
 #: How far (relative) a plan may pass a limit between its path points before the program calls
@@ -595,7 +596,7 @@ def largest_speed_scale(
     then, when the run-up or run-out passes a position limit there (ruckig keeps none), the
     largest scale below it at which :func:`build_program` succeeds (bisection to 0.1 %)."""
     dual: DualArm = getattr(arms, "dual_arm", arms)
-    trajectory = _plan(result, dual)[0]
+    trajectory = _plan(result, dual)
     limits = _Limits(dual)
     theta, t_f = trajectory.theta, trajectory.duration
     jerk = float((np.max(np.abs(poly_range(theta, 3)), axis=0) / (t_f**3 * limits.j)).max())
