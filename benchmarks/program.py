@@ -8,7 +8,9 @@ Per scene and start, the default solver (``scp``) on:
 - ``reachable+jerk``: ``reachable_from_rest`` and ``jerk_limited``, the default
   ``rest_velocity_fraction`` (0.5) and others (``a=...``); program at the largest speed scale
   too (1 unless a run-up near the path's start would pass a position limit).
-Every program is checked against every limit in every phase (exact) before its numbers count
+Every program is checked against every limit in every phase (exact) and, with a ``[collision]``
+table, its run-up and run-out against the clearance (``clear``: their smallest distance) before
+its numbers count
 (``fastest_program``: the largest speed scale <= 1 at which it keeps them); its build time at that
 scale is the median of 5.
 
@@ -55,7 +57,8 @@ def run_scene(name: str, out: list[str]) -> None:
     out.append(f"\n{name}: {len(base.starts)} starts, jerk limits = acceleration limits / 0.05 s")
     out.append(
         f"{'variant':<22} {'start':>5} {'t_f (s)':>8} {'scale':>6} {'run-up':>7} {'process':>8} "
-        f"{'run-out':>8} {'cycle (s)':>9} {'feasible':>8} {'solve (s)':>9} {'program (ms)':>12}"
+        f"{'run-out':>8} {'cycle (s)':>9} {'feasible':>8} {'solve (s)':>9} {'program (ms)':>12} "
+        f"{'clear (mm)':>10}"
     )
     summary = []
     for label, options in variants(name):
@@ -77,6 +80,7 @@ def run_scene(name: str, out: list[str]) -> None:
                 continue
             assert all(lim.within for lim in prog.limit_ratios().values())
             scale = prog.speed_scale
+            clear = "" if prog.clearance is None else f"{1e3 * min(prog.clearance.values()):.1f}"
             build = median_time(
                 lambda r=result, c=scene, s=scale: build_program(r, c, speed_scale=s), 5
             )
@@ -85,7 +89,8 @@ def run_scene(name: str, out: list[str]) -> None:
             out.append(
                 f"{label:<22} {k:>5} {ver.duration:8.4f} {scale:6.3f} {prog.run_up_duration:7.4f} "
                 f"{prog.process_duration:8.4f} {prog.run_out_duration:8.4f} "
-                f"{prog.cycle_time:9.4f} {ver.feasible!s:>8} {wall:9.1f} {1e3 * build:12.1f}"
+                f"{prog.cycle_time:9.4f} {ver.feasible!s:>8} {wall:9.1f} {1e3 * build:12.1f} "
+                f"{clear:>10}"
             )
             print(out[-1], flush=True)
         if cycles:

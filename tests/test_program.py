@@ -501,3 +501,43 @@ def test_speed_scale_auto_and_position_limits(planned, tmp_path, capsys):
     assert all(lim.within for lim in prog.limit_ratios().values())
     with pytest.raises(ProgramError, match="position limits"):
         build_program(doc, tight, speed_scale=min(1.0, scale * 1.01))
+
+
+def test_run_up_that_hits_an_obstacle_is_refused(tmp_path):
+    """Ruckig does not avoid collisions: with a ball where the tool passes during the run-up
+    only (the plan itself stays clear of it), the program is refused in one line naming the
+    bodies; without the ball it builds, with the run-up's and run-out's clearance recorded."""
+    raised = {"base_xyz = [0.0, 4.0, 0.0]": "base_xyz = [0.0, 4.0, 0.2]", PROGRAM_KEYS: FOR_PROGRAM}
+    table = '\n[collision]\nclearance = 0.02\ngeometry = "visual"\n'
+    free = Scene.load(fanblade_copy(tmp_path, name="free.toml", replace=raised))
+    out = tmp_path / "plan.json"
+    assert main(["solve", str(free.file), "--start", "0", "--output", str(out)]) == 0
+    doc = read_result(out)
+    checked = Scene.load(fanblade_copy(tmp_path, name="checked.toml", replace=raised, append=table))
+    # A home away from the path: the run-up comes from there.
+    q0 = Trajectory.from_result(doc).sample(np.array([0.0]))[0][0]
+    home = checked.dual_arm.split(q0)[0] + np.array([0.6, -0.5, 0.4])
+    prog = build_program(doc, checked, home_tool=home)
+    assert prog.clearance is not None and min(prog.clearance.values()) >= 0.02
+    # The tool TCP during the run-up, where it is farthest from its sweep during the process.
+    dual = checked.dual_arm
+    t_up = np.linspace(0.0, prog.run_up_duration, 200)
+    t_proc = np.linspace(*prog.tool_on, 400)
+    tcp = lambda times: np.array(  # noqa: E731
+        [dual.tool.tcp_placement(dual.split(q)[0]).translation for q in prog.evaluate(times)[0]]
+    )
+    up, sweep = tcp(t_up), tcp(t_proc)
+    gap = np.linalg.norm(up[:, None] - sweep[None], axis=-1).min(axis=1)
+    ball = up[int(np.argmax(gap))]
+    assert gap.max() > 0.2  # the run-up passes far from the process's sweep
+    obstacle = (
+        f'{table}\n[[collision.obstacle]]\nname = "ball"\nshape = "sphere"\nradius = 0.05\n'
+        f"xyz = [{float(ball[0])!r}, {float(ball[1])!r}, {float(ball[2])!r}]\n"
+    )
+    blocked = Scene.load(fanblade_copy(tmp_path, name="ball.toml", replace=raised, append=obstacle))
+    assert blocked.problem.dense_clearance(np.asarray(doc["theta"]))[0] >= 0.02  # the plan: clear
+    with pytest.raises(
+        ProgramError, match=r"the run-up brings tool/\S+ [\d.]+ mm into obstacle/ball"
+    ) as info:
+        build_program(doc, blocked, home_tool=home)
+    assert "\n" not in str(info.value) and "ruckig does not avoid collisions" in str(info.value)

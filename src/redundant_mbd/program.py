@@ -163,6 +163,9 @@ class Program:
     run_up: Any = field(repr=False)  # ruckig.Trajectory
     run_out: Any = field(repr=False)
     source: str = ""
+    #: With a scene's ``[collision]`` table: the smallest checked-pair distance (m) in the
+    #: run-up and the run-out (each at least the clearance); None without one.
+    clearance: dict[str, float] | None = None
 
     # --- timing ---------------------------------------------------------------------------------
 
@@ -401,6 +404,7 @@ class Program:
             "home_start": by_arm(self.home_start),
             "home_end": by_arm(self.home_end),
             "jerk_limits": dict(zip(names, map(float, self.jerk_limits), strict=True)),
+            "clearance": self.clearance,
         }
 
 
@@ -431,8 +435,9 @@ def build_program(
     Raises:
         InputError: A bad home (length, non-numeric, outside the position limits) or scale.
         ProgramError: The plan's start or end state cannot be joined to rest within the limits
-            (the message names the joint and the largest speed scale that would do), or a phase
-            breaks a limit.
+            (the message names the joint and the largest speed scale that would do), a phase
+            breaks a limit, or (a scene with ``[collision]``) the run-up or run-out comes closer
+            than the clearance.
     """
     dual: DualArm = getattr(arms, "dual_arm", arms)
     trajectory = _plan(result, dual)
@@ -476,7 +481,45 @@ def build_program(
     for phase, lim in program.limit_ratios().items():
         if not lim.within:
             raise ProgramError(_broken(phase, lim))
+    problem = getattr(arms, "problem", None)  # a Scene: its collision model, if any
+    collision = None if problem is None else problem.collision
+    if collision is not None:
+        program.clearance = {
+            phase: _phase_clearance(program, collision, phase) for phase in ("run-up", "run-out")
+        }
     return program
+
+
+#: Largest joint motion between two configurations of a run-up's or run-out's collision check,
+#: rad (or m): about 2 mm at the tool of a 1 m arm.
+CLEARANCE_STEP = 2e-3
+
+
+def _phase_clearance(program: Program, collision: Any, phase: str) -> float:
+    """The smallest distance of any checked pair over a ruckig phase (the process phase is the
+    plan, checked by its own verification), sampled so that no joint moves more than
+    :data:`CLEARANCE_STEP` between samples; a phase closer than the clearance is an error."""
+    t0, t1 = (0.0, program.run_up_duration) if phase == "run-up" else program.boundaries[2:]
+    count = max(2, math.ceil((t1 - t0) * float(program.velocity_limits.max()) / CLEARANCE_STEP) + 1)
+    times = np.linspace(t0, t1, count)
+    q = program.evaluate(times)[0]
+    profile = collision.profile(q, cap=collision.clearance + 1.0)
+    k = profile.worst
+    distance = float(profile.distance[k])
+    if distance < collision.clearance:
+        a, b = collision.pair_names(int(profile.pair[k]))
+        where = (
+            f"within {1e3 * distance:.1f} mm of"
+            if distance >= 0
+            else f"{-1e3 * distance:.1f} mm into"
+        )
+        raise ProgramError(
+            f"the {phase} brings {a} {where} {b} at t = "
+            f"{times[k]:.3f} s (clearance {1e3 * collision.clearance:g} mm; ruckig does not avoid "
+            "collisions): give the arms homes (--home-tool / --home-workpiece or the arms' home "
+            "keys) from which they come to the path clear of each other"
+        )
+    return distance
 
 
 def _plan(result: Any, dual: DualArm) -> Trajectory:
@@ -593,8 +636,9 @@ def largest_speed_scale(
 ) -> float:
     """The largest speed scale in (0, 1] whose program (with these homes) keeps every limit, or
     0 when none does: the closed-form bound of the process's jerk and of the ends' reachability,
-    then, when the run-up or run-out passes a position limit there (ruckig keeps none), the
-    largest scale below it at which :func:`build_program` succeeds (bisection to 0.1 %)."""
+    then, when the run-up or run-out passes a position limit there (ruckig keeps none) or, for a
+    scene with ``[collision]``, the clearance, the largest scale below it at which
+    :func:`build_program` succeeds (bisection to 0.1 %)."""
     dual: DualArm = getattr(arms, "dual_arm", arms)
     trajectory = _plan(result, dual)
     limits = _Limits(dual)
@@ -607,7 +651,7 @@ def largest_speed_scale(
 
     def works(f: float) -> bool:
         try:
-            build_program(result, dual, home_tool, home_workpiece, speed_scale=f)
+            build_program(result, arms, home_tool, home_workpiece, speed_scale=f)
         except ProgramError:
             return False
         return True
