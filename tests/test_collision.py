@@ -395,9 +395,24 @@ def test_a_collision_shows_red_markers_in_the_browser(post_scene, post_result, t
         colliding = name == "collide"
         assert np.all((np.abs(low).max(axis=1) < 10) == colliding)
         assert np.all((ok[:, 2] < -1e3) == colliding)
-        img = screenshot(html, tmp_path / f"{name}.png", tmp_path / f"profile_{name}")
+        # Software GL in a busy headless Chromium sometimes shows the page before the scene is
+        # drawn (seen once in CI: no marker pixel, and none of anything else): a page that shows
+        # none of the arms is taken again with more virtual time, three times at most.
+        for attempt, budget in enumerate((3000, 6000, 12000)):
+            img = screenshot(
+                html, tmp_path / f"{name}.png", tmp_path / f"profile_{name}_{attempt}", budget
+            )
+            if _drawn(img):
+                break
+        assert _drawn(img), f"{name}: the page shows no arm after three renderings"
         counts.append(int(_marker_red(img).sum()))
     assert counts[0] >= 20 and counts[1] == 0, counts
+
+
+def _drawn(img: np.ndarray) -> bool:
+    """Whether a screenshot shows the scene: the tool arm's orange covers pixels."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((r > 180) & (g > 64) & (g < 166) & (b < 90)).sum()) > 200
 
 
 def test_verify_with_the_collision_table_reports_the_penetration(post_scene, tmp_path, capsys):

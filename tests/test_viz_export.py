@@ -131,15 +131,16 @@ def _chromium() -> str:
     return chromium
 
 
-def screenshot(html, png, profile, size=(800, 600)) -> np.ndarray:
-    """The page ``html`` rendered by headless Chromium: RGB in [0, 255], shape (h, w, 3)."""
+def screenshot(html, png, profile, budget_ms=3000, size=(800, 600)) -> np.ndarray:
+    """The page ``html`` rendered by headless Chromium after ``budget_ms`` of virtual time: RGB
+    in [0, 255], shape (h, w, 3)."""
     subprocess.run(
         [
             _chromium(),
             *CHROMIUM_FLAGS,
             f"--user-data-dir={profile}",
             f"--window-size={size[0]},{size[1]}",
-            "--virtual-time-budget=3000",
+            f"--virtual-time-budget={budget_ms}",
             f"--screenshot={png}",
             html.as_uri(),
         ],
