@@ -188,8 +188,9 @@ def test_cli_writes_the_files_controllers_read(planned, tmp_path, capsys):
     assert [p for k, p in enumerate(phases) if k == 0 or p != phases[k - 1]] == list(PHASES)
     on = summary["tool_on"]
     assert np.all((tool == 1) == ((t >= on[0] - 1e-12) & (t <= on[1] + 1e-12)))
-    assert np.any(np.isclose(t, on[0], rtol=0, atol=1e-15))  # the joins are samples
-    assert np.any(np.isclose(t, on[1], rtol=0, atol=1e-15))
+    # The joins are samples (to the nanosecond of a ROS 2 time stamp).
+    assert np.any(np.isclose(t, on[0], rtol=0, atol=1e-9))
+    assert np.any(np.isclose(t, on[1], rtol=0, atol=1e-9))
     assert np.diff(t).max() <= 1 / 250 + 1e-12
     durations = summary["durations"]
     assert summary["cycle_time"] == pytest.approx(sum(durations.values()), rel=1e-12)

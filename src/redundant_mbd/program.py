@@ -454,8 +454,8 @@ def build_program(
     T = t_f * stretch / speed_scale
     process = Trajectory(theta, T, trajectory.joints)
     q, qd, qdd = process.sample(np.array([0.0, T]))
-    starts = _home(dual, home_tool, home_workpiece, q[0], "start")
-    ends = _home(dual, home_tool, home_workpiece, q[1], "end")
+    starts = _home(dual, home_tool, home_workpiece, q[0])
+    ends = _home(dual, home_tool, home_workpiece, q[1])
     _check_reachable(qd[0], qdd[0], limits, theta, t_f * stretch, "start")
     _check_reachable(qd[1], qdd[1], limits, theta, t_f * stretch, "end")
     zero = np.zeros(len(q[0]))
@@ -678,9 +678,9 @@ def _home(
     home_tool: Sequence[float] | None,
     home_workpiece: Sequence[float] | None,
     default: np.ndarray,
-    end: str,
 ) -> np.ndarray:
-    """The stacked rest configuration at the program's ``end`` (start or end)."""
+    """The stacked rest configuration: the given homes, else the arms' own, else ``default``
+    (the plan's configuration at that end of the program)."""
     default_tool, default_work = dual.split(default)
     parts = {}
     for arm, given, fallback in (
@@ -688,10 +688,7 @@ def _home(
         (dual.workpiece, home_workpiece, default_work),
     ):
         if given is not None:
-            try:
-                parts[arm.name] = arm._home(given, f"home of the {arm.name} arm")
-            except InputError as exc:
-                raise InputError(str(exc)) from None
+            parts[arm.name] = arm.check_home(given, f"home of the {arm.name} arm")
         elif arm.home is not None:
             parts[arm.name] = arm.home
         else:

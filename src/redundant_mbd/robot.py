@@ -219,16 +219,16 @@ class Arm:
         self.acceleration_limits = _limit_vector(
             acceleration_limits, n, "acceleration_limits", source, self.joint_names
         )
-        #: Whether :attr:`jerk_limits` are the default (none were given).
-        self.jerk_limits_default = jerk_limits is None
         self.jerk_limits = (
             self.acceleration_limits / DEFAULT_JERK_RAMP_TIME
             if jerk_limits is None
             else _limit_vector(jerk_limits, n, "jerk_limits", source, self.joint_names)
         )
-        self.home = None if home is None else self._home(home, source)
+        self.home = None if home is None else self.check_home(home, source)
 
-    def _home(self, home: Sequence[float] | np.ndarray, source: str) -> np.ndarray:
+    def check_home(self, home: Sequence[float] | np.ndarray, source: str) -> np.ndarray:
+        """``home`` as a configuration, shape (n_joints,), rad or m, checked: as many numbers as
+        joints, each within its position limits (``LimitsError`` naming ``source`` otherwise)."""
         try:
             q = np.asarray(home, dtype=float)
         except (TypeError, ValueError):
