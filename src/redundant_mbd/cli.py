@@ -1,8 +1,10 @@
-"""Command-line interface of redundant-mbd: solve, verify, collisions, replay, plot, export, inspect.
+"""Command-line interface of redundant-mbd: solve, verify, collisions, replay, plot, export, program,
+sweep, inspect.
 
-The only module that prints. Exit codes: 0 success (every solve met the tolerance), 1 a solve ran
-but missed the tolerance (results are still written), 2 invalid input (one-line error, no
-traceback).
+The only module that prints. Exit codes: 0 success (every solve met the tolerance; a sweep: every
+job has a record of a run), 1 a solve ran but missed the tolerance (results are still written; a
+sweep: some jobs failed, their reasons recorded), 2 invalid input (one-line error, no traceback),
+130 interrupted.
 """
 
 from __future__ import annotations
@@ -257,6 +259,36 @@ def build_parser() -> argparse.ArgumentParser:
         "--rate", type=_finite_float, default=250.0, help="samples per second (default 250)"
     )
     _program_options(program)
+
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a layout or batch study: every job of a sweep file, locally or on Ray",
+    )
+    sweep.add_argument("sweep", type=Path, help="sweep file (TOML, docs/sweeps.md)")
+    sweep.add_argument("--out", type=Path, required=True, help="folder of the study")
+    sweep.add_argument(
+        "--engine",
+        choices=("local", "ray"),
+        default="local",
+        help="local worker processes (default) or Ray tasks (the 'cluster' extra)",
+    )
+    sweep.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster address (auto, ray://host:10001); default: a local Ray",
+    )
+    sweep.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        help="worker processes / CPUs of a local Ray (default: the CPU count)",
+    )
+    sweep.add_argument(
+        "--retries",
+        type=int,
+        default=None,
+        help="runs of a job whose worker died, beyond the first (default 3)",
+    )
     return parser
 
 
@@ -318,6 +350,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _collisions(args)
         if args.command == "program":
             return _program(args)
+        if args.command == "sweep":
+            return _sweep(args)
         return _inspect(args)
     except RedundantMBDError as exc:
         print(f"redundant-mbd: error: {exc}", file=sys.stderr)
@@ -767,6 +801,84 @@ def _build_program(args: argparse.Namespace, doc: dict[str, Any], scene: Scene) 
     prog = build_program(doc, scene, args.home_tool, args.home_workpiece, speed_scale=scale)
     prog.source = str(args.result)
     return prog
+
+
+class _SweepProgress:
+    """A one-line progress bar of a sweep on stderr, shown only when stderr is a terminal."""
+
+    def __init__(self) -> None:
+        self.enabled = sys.stderr.isatty()
+
+    def __call__(self, state: Any) -> None:
+        if not self.enabled:
+            return
+        done = int(30 * state.done / max(state.total, 1))
+        eta = "?" if not math.isfinite(state.eta_s) else f"{state.eta_s:.0f} s"
+        sys.stderr.write(
+            f"\rsweep [{'#' * done}{'.' * (30 - done)}] {state.done}/{state.total} done, "
+            f"{state.failed} failed, {state.running} running, {state.rate:.1f} jobs/min, "
+            f"ETA {eta}\033[K"
+        )
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\r\033[K")
+            sys.stderr.flush()
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from .sweep import (
+        DEFAULT_RETRIES,
+        LocalEngine,
+        RayEngine,
+        best_per_job,
+        load_sweep,
+        run_sweep,
+        table_rows,
+    )
+
+    if args.address is not None and args.engine != "ray":
+        raise RedundantMBDError("--address names a Ray cluster: use it with --engine ray")
+    retries = DEFAULT_RETRIES if args.retries is None else args.retries
+    if retries < 0:
+        raise RedundantMBDError(f"--retries must be >= 0, got {retries}")
+    sweep = load_sweep(args.sweep)
+    if args.out.exists() and not args.out.is_dir():
+        raise RedundantMBDError(f"--out {args.out}: exists and is not a folder")
+    engine: LocalEngine | RayEngine
+    if args.engine == "ray":
+        engine = RayEngine(address=args.address, workers=args.workers, max_retries=retries)
+    else:
+        engine = LocalEngine(workers=args.workers, max_retries=retries)
+    bar = _SweepProgress()
+    try:
+        report = run_sweep(sweep, args.out, engine, progress=bar)
+    finally:
+        bar.close()
+    rows = table_rows(sweep, args.out)
+    best = best_per_job(rows)
+    feasible = sum(1 for v in best.values() if not math.isnan(v))
+    print(
+        f"sweep {sweep.file.name}: {report.total} jobs ({args.engine}), {report.ran} ran, "
+        f"{report.skipped} done before, {report.failed} failed, {feasible} with a feasible start"
+    )
+    ranked = sorted((r for r in rows if r.get("feasible")), key=lambda r: r["t_f"])
+    if ranked:
+        top = ranked[0]
+        where = ", ".join(f"{k} = {top[k]}" for k in sweep.keys)
+        print(f"best t_f {top['t_f']:.4f} s (job {top['job']}, start {top['start']}): {where}")
+    print("wrote " + ", ".join(str(f) for f in report.files))
+    rate = f", {60.0 * report.ran / report.wall_s:.1f} jobs/min" if report.ran else ""
+    print(f"wall {report.wall_s:.1f} s{rate}")
+    if report.interrupted:
+        print(
+            f"redundant-mbd: interrupted: {report.total - len(best)} jobs left; run the same "
+            "command again to resume",
+            file=sys.stderr,
+        )
+        return 130
+    return EXIT_OK if report.failed == 0 else EXIT_MISSED
 
 
 def _program(args: argparse.Namespace) -> int:

@@ -52,6 +52,10 @@ class ResultError(InputError):
     """A result file is missing, malformed or does not match its scene."""
 
 
+class SweepError(InputError):
+    """A sweep file is missing, malformed, names an unknown scene key or a wrong type."""
+
+
 class IKError(RedundantMBDError):
     """Inverse kinematics failed; ``index`` is the path index (or ``None`` for a single pose)."""
 

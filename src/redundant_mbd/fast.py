@@ -31,8 +31,9 @@ import pickle
 import subprocess
 import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -158,18 +159,40 @@ class Kernels:
         sig_e = tuple(typeof(a) for a in evaluate_args)
         if (sig_p, sig_e) in self.compiled:
             return
-        helper = None
-        if self.new and sig_p not in self.project.signatures:
-            helper = _compile_helper(self.path, "project_block", sig_p)
-        self.evaluate.compile(sig_e)
-        if helper is not None:
-            try:
-                helper.wait(timeout=HELPER_TIMEOUT)
-            except subprocess.TimeoutExpired:
-                helper.kill()
-                helper.wait()
-        self.project.compile(sig_p)
+        with _exclusive(self.path.with_suffix(".lock")):
+            helper = None
+            if self.new and sig_p not in self.project.signatures:
+                helper = _compile_helper(self.path, "project_block", sig_p)
+            self.evaluate.compile(sig_e)
+            if helper is not None:
+                try:
+                    helper.wait(timeout=HELPER_TIMEOUT)
+                except subprocess.TimeoutExpired:
+                    helper.kill()
+                    helper.wait()
+            self.project.compile(sig_p)
         self.compiled.add((sig_p, sig_e))
+
+
+@contextmanager
+def _exclusive(lock_file: Path) -> Iterator[None]:
+    """Hold an exclusive advisory lock on ``lock_file`` (POSIX ``flock``; where that is missing
+    or the file cannot be opened, no lock)."""
+    try:
+        import fcntl
+
+        fh = open(lock_file, "a")
+    except (ImportError, OSError):
+        fh = None
+    if fh is None:
+        yield
+        return
+    with fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 #: Seconds to wait for a helper process compiling a kernel (then this process compiles it).

@@ -72,6 +72,24 @@ _SHAPE_TYPES = {
     "rpy": "vec3",
 }
 _SOLVER_TYPES = {f.name: f.type for f in fields(MBDSettings)}
+#: Keys of ``[problem]`` and ``[initial_guess]`` with their TOML types.
+_PROBLEM_TYPES = {
+    "tolerance": "float",
+    "basis": "str",
+    "degree": "int",
+    "tool_axis": "str",
+    "angle_tolerance": "float",
+    "reachable_from_rest": "bool",
+    "jerk_limited": "bool",
+    "rest_velocity_fraction": "float",
+}
+_GUESS_TYPES = {
+    "workpiece_tcp_xyz": "vec3",
+    "workpiece_tcp_rpy": "vec3",
+    "tool_angles": "floats",
+    "tool_rpys": "vec3s",
+    "ik_seed": "int",
+}
 #: Keys of the ``[solver.scp]`` table and their TOML types.
 _SCP_TYPES = {
     "iterations": "int",
@@ -245,21 +263,7 @@ class Scene:
         path_file = (base / _typed(path_table["file"], "str", file, "path.file")).resolve()
 
         problem = raw.get("problem", {})
-        _known(
-            problem,
-            (
-                "tolerance",
-                "basis",
-                "degree",
-                "tool_axis",
-                "angle_tolerance",
-                "reachable_from_rest",
-                "jerk_limited",
-                "rest_velocity_fraction",
-            ),
-            file,
-            "problem",
-        )
+        _known(problem, tuple(_PROBLEM_TYPES), file, "problem")
         rest = _typed(
             problem.get("reachable_from_rest", False), "bool", file, "problem.reachable_from_rest"
         )
@@ -300,12 +304,7 @@ class Scene:
             )
 
         guess = raw["initial_guess"]
-        _known(
-            guess,
-            ("workpiece_tcp_xyz", "workpiece_tcp_rpy", "tool_angles", "tool_rpys", "ik_seed"),
-            file,
-            "initial_guess",
-        )
+        _known(guess, tuple(_GUESS_TYPES), file, "initial_guess")
         if "workpiece_tcp_xyz" not in guess:
             raise SceneError(f"{file}: [initial_guess] missing key 'workpiece_tcp_xyz'")
         if ("tool_angles" in guess) == ("tool_rpys" in guess):
@@ -336,9 +335,7 @@ class Scene:
         scp = _scp_settings(solver_table.pop("scp", {}), file)
         solver_values = {}
         for key, value in solver_table.items():
-            kind = _SOLVER_TYPES[key]
-            kind_name = {"int": "int", "float": "float", "bool": "bool"}.get(str(kind), "str")
-            solver_values[key] = _typed(value, kind_name, file, f"solver.{key}")
+            solver_values[key] = _typed(value, _solver_kind(key), file, f"solver.{key}")
         try:
             settings = MBDSettings(**solver_values)
         except InputError as exc:
@@ -509,6 +506,66 @@ def _scp_settings(table: Any, file: Path) -> SCPSettings:
         return SCPSettings(**values)
     except InputError as exc:
         raise SceneError(f"{file}: [solver.scp] {exc}") from None
+
+
+def _solver_kind(key: str) -> str:
+    if key == "seed":
+        return "int"
+    return {"int": "int", "float": "float", "bool": "bool"}.get(str(_SOLVER_TYPES[key]), "str")
+
+
+def _key_tables() -> dict[str, dict[str, str]]:
+    """Every scene key a value can be given to, by table, with its TOML type."""
+    solver = {k: _solver_kind(k) for k in (*_SOLVER_TYPES, "seed")}
+    return {
+        "tool_arm": _ARM_KEYS,
+        "workpiece_arm": _ARM_KEYS,
+        "path": {"file": "str"},
+        "problem": _PROBLEM_TYPES,
+        "initial_guess": _GUESS_TYPES,
+        "solver": solver,
+        "solver.scp": _SCP_TYPES,
+        "collision": _COLLISION_TYPES,
+    }
+
+
+def check_scene_value(key: str, value: Any, file: Path) -> None:
+    """Check that ``key`` (a dotted scene key path such as ``workpiece_arm.base_xyz`` or
+    ``solver.scp.stride``) names a scene key and that ``value`` has its TOML type; the rules of
+    a value's range are the scene's own (checked when the scene is read).
+
+    Raises:
+        SceneError: An unknown table or key (the message lists the valid ones), or a value of
+            the wrong type; the message names ``file`` and ``key``.
+    """
+    tables = _key_tables()
+    table, _, name = key.rpartition(".")
+    if table not in tables:
+        raise SceneError(
+            f"{file}: {key!r} is not a scene key: tables are {sorted(tables)} "
+            "(write table.key)"
+        )
+    if name not in tables[table]:
+        raise SceneError(
+            f"{file}: {key!r} is not a scene key; valid keys of [{table}]: "
+            f"{sorted(tables[table])}"
+        )
+    kind = tables[table][name]
+    if kind in _TYPED_KINDS:
+        _typed(value, kind, file, key)
+    elif kind == "vec3s":
+        if not isinstance(value, list) or not value:
+            raise SceneError(f"{file}: {key} must be a list of [x, y, z], got {value!r}")
+        for k, v in enumerate(value):
+            _typed(v, "vec3", file, f"{key}[{k}]")
+    elif kind == "table" and not isinstance(value, dict):
+        raise SceneError(f"{file}: {key} must be a table, got {value!r}")
+    elif kind in ("pairs", "shapes") and not isinstance(value, list):
+        raise SceneError(f"{file}: {key} must be a list, got {value!r}")
+
+
+#: The kinds :func:`_typed` checks.
+_TYPED_KINDS = ("str", "int", "bool", "float", "floats", "vec3", "table_floats")
 
 
 def _known(table: dict[str, Any], keys: tuple[str, ...], file: Path, section: str) -> None:
