@@ -49,7 +49,8 @@ WORKER_ENV = {
     "MKL_NUM_THREADS": "1",
 }
 #: Test hook: a worker that finds this variable set creates the file it names and kills itself
-#: in the middle of its job (once: the file's existence is the claim), as a lost worker would.
+#: in the middle of its job (once: the file's existence is the claim), as a lost worker would;
+#: ``always``: every worker kills itself.
 FAULT_ENV = "REDUNDANT_MBD_SWEEP_FAULT"
 #: Attempts of a job whose worker died, beyond the first.
 DEFAULT_RETRIES = 3
@@ -422,7 +423,25 @@ def run_job(job: Job) -> dict[str, Any]:
     except Exception as exc:
         record.update(status="failed", reason=_one_line(exc, type(exc).__name__ + ": "))
     record["runtime_s"] = time.perf_counter() - began
+    record["worker"] = _worker()
     return record
+
+
+def _worker() -> dict[str, Any]:
+    """Where a job ran: host, process and its thread counts (the library's own; numba's, or
+    None where the job did not use numba)."""
+    import platform
+    import sys
+
+    from .fast import THREADS
+
+    numba = sys.modules.get("numba")
+    return {
+        "host": platform.node(),
+        "pid": os.getpid(),
+        "threads": THREADS,
+        "numba_threads": numba.config.NUMBA_NUM_THREADS if numba is not None else None,
+    }
 
 
 def _one_line(exc: BaseException, prefix: str = "") -> str:
@@ -434,6 +453,8 @@ def _fault_hook() -> None:
     marker = os.environ.get(FAULT_ENV)
     if not marker:
         return
+    if marker == "always":
+        os.kill(os.getpid(), signal.SIGKILL)
     try:
         fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
     except FileExistsError:
@@ -467,6 +488,7 @@ def _lost(job: Job, attempts: int, what: str) -> dict[str, Any]:
         "status": "failed",
         "reason": f"{what} ({attempts} attempts)",
         "starts": [],
+        "worker": None,
         "runtime_s": None,
     }
 
@@ -582,9 +604,13 @@ class RayEngine:
         task = ray.remote(num_cpus=1, max_retries=self.max_retries, retry_exceptions=False)(run_job)
         try:
             pending = {task.options(runtime_env={"env_vars": env}).remote(job): job for job in jobs}
-            while pending:
-                on_running(min(len(pending), int(ray.available_resources().get("CPU", 0)) or 1))
-                ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
+            refs = list(pending)
+            while refs:
+                # In flight: at most one task per CPU of the cluster.
+                cpus = int(ray.cluster_resources().get("CPU", 1))
+                on_running(min(len(refs), max(1, cpus)))
+                # Up to 100 results per call (one call costs O(refs): 10 000 jobs stay cheap).
+                ready, refs = ray.wait(refs, num_returns=min(len(refs), 100), timeout=1.0)
                 for ref in ready:
                     job = pending.pop(ref)
                     try:
@@ -680,17 +706,15 @@ def run_sweep(
     engine = engine or LocalEngine()
     (out / "jobs").mkdir(parents=True, exist_ok=True)
     began = time.perf_counter()
-    pending = [j for j in sweep.jobs if read_record(job_file(out, j.id), j.id) is None]
+    records = read_records(sweep, out)
+    pending = [j for j in sweep.jobs if j.id not in records]
     state = Progress(total=len(sweep.jobs))
-    state.done = state.skipped = len(sweep.jobs) - len(pending)
-    state.failed = sum(
-        1
-        for j in sweep.jobs
-        if (r := read_record(job_file(out, j.id), j.id)) is not None and r["status"] != "ok"
-    )
+    state.done = state.skipped = len(records)
+    state.failed = sum(1 for r in records.values() if r["status"] != "ok")
 
     def on_record(record: dict[str, Any]) -> None:
         write_json_atomic(record, job_file(out, record["job"]))
+        records[record["job"]] = record
         state.done += 1
         state.failed += record["status"] != "ok"
         if progress is not None:
@@ -709,7 +733,7 @@ def run_sweep(
         except KeyboardInterrupt:
             interrupted = True
     state.running = 0
-    files = write_outputs(sweep, out)
+    files = write_outputs(sweep, out, records)
     return SweepReport(
         total=len(sweep.jobs),
         skipped=state.skipped,
@@ -759,12 +783,25 @@ RESULT_COLUMNS = (
 )
 
 
-def table_rows(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
-    """One row per job and start (one row for a failed job), in the sweep's job order; jobs
-    without a record are left out."""
-    rows = []
+def read_records(sweep: Sweep, out: Path) -> dict[str, dict[str, Any]]:
+    """The records of the sweep's jobs under ``out`` (damaged or missing ones left out)."""
+    found = {}
     for job in sweep.jobs:
         record = read_record(job_file(out, job.id), job.id)
+        if record is not None:
+            found[job.id] = record
+    return found
+
+
+def table_rows(
+    sweep: Sweep, out: Path, records: dict[str, dict[str, Any]] | None = None
+) -> list[dict[str, Any]]:
+    """One row per job and start (one row for a failed job), in the sweep's job order; jobs
+    without a record are left out. ``records``: read from ``out`` when None."""
+    records = read_records(sweep, out) if records is None else records
+    rows = []
+    for job in sweep.jobs:
+        record = records.get(job.id)
         if record is None:
             continue
         base: dict[str, Any] = {"job": job.id}
@@ -800,10 +837,12 @@ def table_rows(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
     return rows
 
 
-def write_outputs(sweep: Sweep, out: Path) -> list[Path]:
+def write_outputs(
+    sweep: Sweep, out: Path, records: dict[str, dict[str, Any]] | None = None
+) -> list[Path]:
     """``results.csv``, ``results.parquet`` (with pyarrow), ``summary.md``, ``sweep.png``
-    (with matplotlib) from the records under ``out``; the files written."""
-    rows = table_rows(sweep, out)
+    (with matplotlib) from the records under ``out`` (or ``records``); the files written."""
+    rows = table_rows(sweep, out, records)
     columns = ["job", "start", *sweep.keys, *RESULT_COLUMNS]
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, columns, lineterminator="\n")
@@ -872,7 +911,7 @@ def summary(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
         lines.append("| t_f (s) | error (mm) | " + " | ".join(sweep.keys) + " | start | job |")
         lines.append("| --- | --- | " + " | ".join("---" for _ in sweep.keys) + " | --- | --- |")
         for r in ranked[:10]:
-            cells = [str(r.get(k)) for k in sweep.keys]
+            cells = [_short(r.get(k)) for k in sweep.keys]
             lines.append(
                 f"| {r['t_f']:.4f} | {r['max_error_mm']:.2f} | "
                 + " | ".join(cells)
@@ -898,6 +937,20 @@ def summary(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
     if not reasons and not infeasible:
         lines.append("None.")
     return "\n".join(lines) + "\n"
+
+
+def _short(value: Any) -> str:
+    """A table cell of the summary: numbers to 4 decimals (the CSV keeps every digit), a path
+    file by its name."""
+    if isinstance(value, str) and value.startswith("["):
+        value = json.loads(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(_short(v) for v in value) + "]"
+    if isinstance(value, float):
+        return f"{value:.4f}".rstrip("0").rstrip(".") if abs(value) >= 1e-4 else f"{value:.2g}"
+    if isinstance(value, str) and os.sep in value:
+        return Path(value).name
+    return str(value)
 
 
 def components(sweep: Sweep) -> list[tuple[str, list[float]]]:
@@ -957,7 +1010,15 @@ def write_plot(sweep: Sweep, rows: list[dict[str, Any]], file: Path) -> Path | N
         for i, k in zip(*np.nonzero(miss & np.isnan(grid)), strict=True):
             ax.text(k, i, "x", ha="center", va="center", color="red", fontsize=14)
         for i, k in zip(*np.nonzero(~np.isnan(grid)), strict=True):
-            ax.text(k, i, f"{grid[i, k]:.3f}", ha="center", va="center", color="w", fontsize=8)
+            ax.text(
+                k,
+                i,
+                f"{grid[i, k]:.3f}",
+                ha="center",
+                va="center",
+                fontsize=8,
+                bbox={"facecolor": "white", "alpha": 0.7, "linewidth": 0},
+            )
         ax.set_xticks(range(len(xs)), [f"{v:.3g}" for v in xs])
         ax.set_yticks(range(len(ys)), [f"{v:.3g}" for v in ys])
         fig.colorbar(image, ax=ax, label="best feasible t_f (s)")
@@ -971,7 +1032,11 @@ def write_plot(sweep: Sweep, rows: list[dict[str, Any]], file: Path) -> Path | N
             ax.legend(loc="best", fontsize=8)
     ax.set_xlabel(nx)
     ax.set_ylabel(ny)
-    ax.set_title(f"{sweep.file.name}: {int(done.sum())}/{len(sweep.jobs)} jobs")
+    title = f"{sweep.file.name}: {int(done.sum())}/{len(sweep.jobs)} jobs"
+    others = [name for name, _ in axes[2:]]
+    if others and sweep.kind == "grid":
+        title += "\ncells: the best over " + ", ".join(others)
+    ax.set_title(title, fontsize=10)
     fig.tight_layout()
     tmp = file.with_name(f".{file.name}.tmp.png")
     fig.savefig(tmp)
