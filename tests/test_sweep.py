@@ -135,6 +135,11 @@ files = ["blade_*.csv"]
     assert {Path(j.path).name for j in sweep.jobs} == {"blade_0.csv", "blade_1.csv"}
     assert all(j.scene["path"]["file"] == j.path for j in sweep.jobs)
     assert len({j.id for j in sweep.jobs}) == len(sweep.jobs)
+    # Plot axes: the tool angle (3 values) first; the path file (a category, 0 and 1) before
+    # the two sampled base x values (a spread below 0.2); base y and z do not vary.
+    axes = dict(components(sweep))
+    assert list(axes) == ["initial_guess.tool_angles", "path", "workpiece_arm.base_xyz[0]"]
+    assert sorted(set(axes["path"])) == [0.0, 1.0]
 
 
 BAD = [
@@ -194,6 +199,9 @@ def test_cli_option_errors(tmp_path, capsys):
     assert "--engine ray" in capsys.readouterr().err
     assert main(["sweep", str(file), "--out", str(tmp_path / "o"), "--retries", "-1"]) == 2
     assert "--retries" in capsys.readouterr().err
+    command = ["sweep", str(file), "--out", str(tmp_path / "o"), "--engine", "ray"]
+    assert main([*command, "--address", "auto", "--workers", "2"]) == 2
+    assert "a cluster at --address has its own" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 
@@ -273,16 +281,25 @@ def test_local_sweep_records_what_a_direct_solve_gives(tiny, tmp_path):
     assert (out / "sweep.png").stat().st_size > 1000
 
 
-def test_parquet_table_equals_the_csv(tiny, tmp_path):
+def test_parquet_table_equals_the_csv(tmp_path):
     pq = pytest.importorskip("pyarrow.parquet", reason="pip install '.[parquet]'")
+    # Integers and floats in one grid column, and a job that fails (its t_f missing).
+    text = TINY.replace(
+        '"initial_guess.tool_angles" = [[5.12], [0.0]]',
+        '"initial_guess.tool_angles" = [[5.12]]\n"problem.tolerance" = [0.005, 1, -1]',
+    )
     out = tmp_path / "out"
-    run_sweep(tiny, out, LocalEngine(workers=2))
+    run_sweep(load_sweep(_write(tmp_path, text)), out, LocalEngine(workers=2))
     table = pq.read_table(out / "results.parquet").to_pylist()
     with open(out / "results.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert [r["job"] for r in table] == [r["job"] for r in rows]
-    assert [r["t_f"] for r in table] == [float(r["t_f"]) for r in rows]
-    assert [r["feasible"] for r in table] == [r["feasible"] == "True" for r in rows]
+    assert len(table) == 6 and [r["job"] for r in table] == [r["job"] for r in rows]
+    assert [r["problem.tolerance"] for r in table] == [float(r["problem.tolerance"]) for r in rows]
+    assert [r["t_f"] for r in table] == [float(r["t_f"]) if r["t_f"] else None for r in rows]
+    assert [r["status"] for r in table].count("failed") == 2
+    assert [r["feasible"] for r in table] == [
+        {"True": True, "False": False, "": None}[r["feasible"]] for r in rows
+    ]
 
 
 def test_a_rerun_resumes_and_does_no_work(tiny, tmp_path):
@@ -459,3 +476,18 @@ def test_plot_axes_are_the_most_varied_components(tmp_path):
     ]
     file = write_plot(sweep, rows, tmp_path / "sweep.png")
     assert file is not None and file.stat().st_size > 1000
+
+
+def test_an_unreachable_ray_cluster_is_a_one_line_error(tmp_path, capsys):
+    pytest.importorskip("ray", reason="pip install '.[cluster]'")
+    import socket
+
+    with socket.socket() as probe:  # a port nobody listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    out = tmp_path / "out"
+    command = ["sweep", str(_write(tmp_path, TINY)), "--out", str(out), "--engine", "ray"]
+    assert main([*command, "--address", f"127.0.0.1:{port}"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no Ray cluster reachable there" in err
+    assert not out.exists()

@@ -840,6 +840,10 @@ def _sweep(args: argparse.Namespace) -> int:
 
     if args.address is not None and args.engine != "ray":
         raise RedundantMBDError("--address names a Ray cluster: use it with --engine ray")
+    if args.address is not None and args.workers is not None:
+        raise RedundantMBDError(
+            "--workers sets the CPUs of a local Ray; a cluster at --address has its own"
+        )
     retries = DEFAULT_RETRIES if args.retries is None else args.retries
     if retries < 0:
         raise RedundantMBDError(f"--retries must be >= 0, got {retries}")

@@ -542,13 +542,11 @@ def check_scene_value(key: str, value: Any, file: Path) -> None:
     table, _, name = key.rpartition(".")
     if table not in tables:
         raise SceneError(
-            f"{file}: {key!r} is not a scene key: tables are {sorted(tables)} "
-            "(write table.key)"
+            f"{file}: {key!r} is not a scene key: tables are {sorted(tables)} (write table.key)"
         )
     if name not in tables[table]:
         raise SceneError(
-            f"{file}: {key!r} is not a scene key; valid keys of [{table}]: "
-            f"{sorted(tables[table])}"
+            f"{file}: {key!r} is not a scene key; valid keys of [{table}]: {sorted(tables[table])}"
         )
     kind = tables[table][name]
     if kind in _TYPED_KINDS:

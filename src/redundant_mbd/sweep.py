@@ -594,6 +594,7 @@ class RayEngine:
                 "include_dashboard": False,
             }
             if self.address is not None:
+                _check_reachable(self.address)
                 options["address"] = self.address
             else:
                 options["num_cpus"] = self.workers or os.cpu_count() or 1
@@ -624,6 +625,23 @@ class RayEngine:
         finally:
             if started:
                 ray.shutdown()
+
+
+def _check_reachable(address: str, timeout: float = 5.0) -> None:
+    """Fail fast on a ``host:port`` or ``ray://host:port`` nobody listens on (Ray itself keeps
+    trying to connect for minutes); ``auto`` and other forms are left to Ray."""
+    import socket
+
+    target = address.removeprefix("ray://")
+    host, sep, port = target.rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise SweepError(
+            f"--address {address}: no Ray cluster reachable there ({exc.strerror or exc})"
+        ) from None
 
 
 # --- the driver -----------------------------------------------------------------------------
@@ -704,7 +722,6 @@ def run_sweep(
     outputs of what finished are still written and the report says ``interrupted``."""
     out = Path(out)
     engine = engine or LocalEngine()
-    (out / "jobs").mkdir(parents=True, exist_ok=True)
     began = time.perf_counter()
     records = read_records(sweep, out)
     pending = [j for j in sweep.jobs if j.id not in records]
@@ -856,9 +873,7 @@ def write_outputs(
     except ImportError:
         pass
     else:
-        table = pa.Table.from_pylist([{k: r.get(k) for k in columns} for r in rows])
-        if not rows:
-            table = pa.table({k: pa.array([], pa.string()) for k in columns})
+        table = pa.table({k: _arrow_column(pa, [r.get(k) for r in rows]) for k in columns})
         tmp = out / ".results.parquet.tmp"
         pq.write_table(table, tmp)
         os.replace(tmp, out / "results.parquet")
@@ -868,6 +883,17 @@ def write_outputs(
     if plot is not None:
         files.append(plot)
     return files
+
+
+def _arrow_column(pa: Any, values: list[Any]) -> Any:
+    """A Parquet column: its values' own type, or text when they mix types (a grid of ints and
+    floats stays numeric) or are all missing."""
+    kinds = {type(v) for v in values if v is not None}
+    if kinds <= {int, float} and float in kinds:
+        values = [None if v is None else float(v) for v in values]
+    elif len(kinds) != 1:
+        return pa.array([None if v is None else str(v) for v in values], pa.string())
+    return pa.array(values)
 
 
 def _csv_cell(value: Any) -> Any:
@@ -955,14 +981,21 @@ def _short(value: Any) -> str:
 
 def components(sweep: Sweep) -> list[tuple[str, list[float]]]:
     """The varied scalar components of the overrides (``key`` or ``key[i]``), each with its
-    value per job, the most varied first (by distinct values, then spread)."""
+    value per job, the most varied first (by distinct values, then spread). Values that are not
+    numbers (path files, URDF names, flags) count as categories 0, 1, ... in sorted order."""
     out = []
     for key in sweep.keys:
-        if key == "path":
-            names = sorted({str(j.path) for j in sweep.jobs})
-            out.append(("path", [float(names.index(str(j.path))) for j in sweep.jobs]))
+        raw = [j.path if key == "path" else j.overrides.get(key) for j in sweep.jobs]
+        try:
+            values = [np.atleast_1d(np.asarray(v, dtype=float)) for v in raw]
+        except (TypeError, ValueError):
+            names = sorted({json.dumps(v) for v in raw})
+            out.append((key, [float(names.index(json.dumps(v))) for v in raw]))
             continue
-        values = [np.atleast_1d(np.asarray(j.overrides.get(key), dtype=float)) for j in sweep.jobs]
+        if any(v.ndim != 1 for v in values):  # lists of lists (tool_rpys)
+            names = sorted({json.dumps(v) for v in raw})
+            out.append((key, [float(names.index(json.dumps(v))) for v in raw]))
+            continue
         width = min(len(v) for v in values)
         for i in range(width):
             column = [float(v[i]) for v in values]
@@ -975,7 +1008,7 @@ def components(sweep: Sweep) -> list[tuple[str, list[float]]]:
 def write_plot(sweep: Sweep, rows: list[dict[str, Any]], file: Path) -> Path | None:
     """t_f over the two most varied components: a heatmap (smallest t_f over the other axes)
     for a grid, a scatter for random samples; jobs without a feasible start marked x. None
-    without matplotlib or without a numeric varied component."""
+    without matplotlib or without a varied component."""
     try:
         import matplotlib
 
@@ -983,10 +1016,7 @@ def write_plot(sweep: Sweep, rows: list[dict[str, Any]], file: Path) -> Path | N
         import matplotlib.pyplot as plt
     except ImportError:
         return None
-    try:
-        axes = components(sweep)
-    except (TypeError, ValueError):
-        return None
+    axes = components(sweep)
     if not axes:
         return None
     best = best_per_job(rows)
