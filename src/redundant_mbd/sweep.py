@@ -535,10 +535,17 @@ class LocalEngine:
                 broken = False
                 while (queue or running) and not broken:
                     while queue and len(running) < workers:
+                        try:
+                            with _environment(WORKER_ENV):
+                                future = pool.submit(run_job, queue[0])
+                        except BrokenProcessPool:  # a worker died since the last wait
+                            broken = True
+                            break
                         job = queue.pop(0)
                         attempts[job.id] += 1
-                        with _environment(WORKER_ENV):
-                            running[pool.submit(run_job, job)] = job
+                        running[future] = job
+                    if broken:
+                        break
                     on_running(len(running))
                     done, _ = wait(running, return_when=FIRST_COMPLETED)
                     for future in done:
@@ -548,9 +555,12 @@ class LocalEngine:
                         except BrokenProcessPool:
                             broken = True
                             running[future] = job
-                # A dead worker breaks the pool: every job in flight runs again in a new one.
-                for job in running.values():
-                    if attempts[job.id] > self.max_retries:
+                # A dead worker breaks the pool: every job in flight whose result did not come
+                # back runs again in a new one.
+                for future, job in running.items():
+                    if future.done() and not future.cancelled() and future.exception() is None:
+                        on_record(future.result())
+                    elif attempts[job.id] > self.max_retries:
                         on_record(_lost(job, attempts[job.id], "its worker process died"))
                     else:
                         queue.insert(0, job)
