@@ -145,7 +145,7 @@ ALL_ANGLES = "tool_angles = [5.12, 0.00, 1.04, 0.56, 4.76, 1.22, 4.98, 6.01]"
 
 
 def assert_reverified(result, problem) -> None:
-    """``result`` (an ``MBDResult``) carries the float64 verification of its own ``theta``."""
+    """``result`` (a ``Solution``) carries the float64 verification of its own ``theta``."""
     ver = problem.verify(result.theta)
     assert result.feasible == ver.feasible
     assert result.duration == pytest.approx(ver.duration, rel=REVERIFY_RTOL)

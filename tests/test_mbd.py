@@ -183,3 +183,25 @@ def test_precisions_agree_and_verify_in_float64(problem, guesses, precision):
         result, problem
     )  # the NumPy float64 reference, whatever the kernels' precision
     assert result.feasible and result.duration < guesses[0].duration
+
+
+def test_penalty_cost_is_the_papers_cost_plus_the_angle_term(spatial_urdf, problem):
+    from conftest import make_orientation_problem
+    from redundant_mbd.solvers import penalty_cost
+
+    v, e, a = np.array([0.5, 2.0]), np.array([0.004, 0.007]), np.array([0.05, 0.2])
+    # Without an orientation task: R = V / V0 + lambda (E / tol - 1), the angle ignored.
+    got = penalty_cost(problem, v, e, a, 2.0, 3.0, 5.0)
+    np.testing.assert_allclose(got, v / 2.0 + 3.0 * (e / problem.tolerance - 1.0), rtol=1e-15)
+    oriented, _ = make_orientation_problem(spatial_urdf, tol=0.1)
+    got = penalty_cost(oriented, v, e, a, 2.0, 3.0, 5.0)
+    expected = v / 2.0 + 3.0 * (e / oriented.tolerance - 1.0) + 5.0 * (a / 0.1 - 1.0)
+    np.testing.assert_allclose(got, expected, rtol=1e-15)
+
+
+def test_the_former_module_and_result_name_still_import():
+    import redundant_mbd
+    from redundant_mbd import mbd, solvers
+
+    assert mbd.MBDResult is solvers.Solution is redundant_mbd.MBDResult
+    assert mbd.solve_mbd_batch is solvers.solve_mbd_batch

@@ -337,7 +337,7 @@ def test_plan_options_are_kept_by_the_time_scaling(scene):
 def test_every_solver_plans_for_a_program(scene, method):
     """Plans of the solvers with both options verify the reachability and make a program (ipopt:
     tests/test_nlp_baselines.py)."""
-    from redundant_mbd.mbd import MBDSettings
+    from redundant_mbd.solvers.mbd import MBDSettings
     from redundant_mbd.solvers.registry import solve
 
     if method == "cmaes":

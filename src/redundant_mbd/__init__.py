@@ -27,12 +27,14 @@ from .exceptions import (
 )
 from .initial_guess import InitialGuess, PlanarArmIK, hold_workpiece, initial_guess
 from .kinematics import DualChain, SerialChain
-from .mbd import MBDResult, MBDSettings, solve_mbd, solve_mbd_batch
 from .path import CartesianPath
 from .problem import Evaluation, MinTimeProblem, Verification
 from .results import read_result, result_to_dict, write_json_atomic
 from .robot import Arm, placement_from_xyz_rpy
 from .scene import Scene
+from .solvers.mbd import MBDSettings, solve_mbd, solve_mbd_batch
+from .solvers.solution import Solution
+from .solvers.solution import Solution as MBDResult  # the former name
 from .urdf import URDFInfo, inspect_urdf
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
@@ -62,6 +64,7 @@ __all__ = [
     "Scene",
     "SceneError",
     "SerialChain",
+    "Solution",
     "URDFError",
     "URDFInfo",
     "UnsupportedModelError",

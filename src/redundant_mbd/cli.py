@@ -23,7 +23,6 @@ import numpy as np
 
 from . import __version__
 from .exceptions import RedundantMBDError
-from .mbd import MBDResult, MBDSettings
 from .results import (
     check_against_problem,
     read_result,
@@ -32,8 +31,10 @@ from .results import (
     write_text_atomic,
 )
 from .scene import Scene
+from .solvers.mbd import MBDSettings
 from .solvers.registry import DEFAULT_METHOD, METHODS
 from .solvers.registry import solve as solve_method
+from .solvers.solution import Solution
 
 EXIT_OK, EXIT_MISSED, EXIT_INPUT = 0, 1, 2
 #: The methods that keep a scene's clearance while they optimise (the others are checked only).
@@ -482,7 +483,7 @@ def _solve(args: argparse.Namespace) -> int:
         method_settings=_method_settings(args, method, scene),
         callback=_Progress(label, settings.steps),
     )
-    rows: list[tuple[str, MBDResult, Path]] = []
+    rows: list[tuple[str, Solution, Path]] = []
     for (k, phi, guess), result in zip(guesses, results, strict=True):
         if args.output is not None:
             out = args.output
@@ -539,7 +540,7 @@ class _Column:
         return self.cell(float(stat(np.asarray(self.values, dtype=float))))
 
 
-def _table(rows: list[tuple[str, MBDResult, Path]], problem: Any, wall: float) -> str:
+def _table(rows: list[tuple[str, Solution, Path]], problem: Any, wall: float) -> str:
     """The solve table: each start's theta0 (its error and whether it met the tolerances) and its
     answer; with several starts, their mean and spread and the t_f reduction over the starts whose
     theta0 was feasible (a reduction from an infeasible start is no reduction)."""

@@ -19,8 +19,8 @@ import numpy as np
 
 from .constants import RESULT_SCHEMA
 from .exceptions import ResultError
-from .mbd import MBDResult
 from .problem import MinTimeProblem
+from .solvers.solution import Solution
 
 #: Keys every result file has.
 REQUIRED_KEYS = (
@@ -54,7 +54,7 @@ def versions() -> dict[str, str]:
 
 
 def result_to_dict(
-    result: MBDResult,
+    result: Solution,
     problem: MinTimeProblem,
     scene: str,
     tool_angle: float | None,
@@ -99,7 +99,7 @@ def result_to_dict(
     }
 
 
-def _clearance_keys(result: MBDResult) -> dict[str, Any]:
+def _clearance_keys(result: Solution) -> dict[str, Any]:
     """``clearance`` (required, m, or null), ``min_clearance`` (m; negative: penetration; null
     without checked pairs), ``clearance_pair``, ``clearance_s``."""
     ver = result.verification

@@ -22,10 +22,10 @@ from .constants import DEFAULT_REST_VELOCITY_FRACTION, DEFAULT_TOLERANCE
 from .dual_arm import DualArm
 from .exceptions import InputError, SceneError
 from .initial_guess import InitialGuess, initial_guess, initial_guess_numerical
-from .mbd import MBDSettings
 from .path import CartesianPath
 from .problem import MinTimeProblem
 from .robot import Arm, resolve_urdf
+from .solvers.mbd import MBDSettings
 from .solvers.scp import SCPSettings
 
 _ARM_KEYS = {

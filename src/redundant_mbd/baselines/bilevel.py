@@ -19,8 +19,8 @@ import numpy as np
 
 from ..basis import BernsteinBasis
 from ..exceptions import InputError
-from ..mbd import MBDResult
 from ..problem import MinTimeProblem
+from ..solvers.solution import Solution
 
 
 @dataclass(frozen=True)
@@ -131,10 +131,10 @@ class BilevelObjective:
 
 def solve_bilevel(
     problem: MinTimeProblem, theta0: np.ndarray, settings: BilevelSettings | None = None
-) -> MBDResult:
+) -> Solution:
     """Run the bi-level primal-dual method from ``theta0`` (shape (n_joints, n_coeffs)).
 
-    Returns an :class:`~redundant_mbd.mbd.MBDResult` (``settings`` holds the bilevel settings) so
+    Returns an :class:`~redundant_mbd.solvers.solution.Solution` (``settings`` holds the bilevel settings) so
     that reports treat every method alike. Deterministic: no random numbers.
     """
     settings = settings or BilevelSettings()
@@ -171,7 +171,7 @@ def solve_bilevel(
         best_theta = objective.theta(best_control)
         if problem.verify(best_theta).feasible:
             theta, source = best_theta, "best"
-    return MBDResult.verified(
+    return Solution.verified(
         problem,
         theta,
         theta0,

@@ -21,14 +21,15 @@ import numpy as np
 
 from ..constants import POSITION_LIMIT_SLACK
 from ..exceptions import InputError
-from ..mbd import (
+from ..problem import Evaluation, MinTimeProblem
+from ..solvers.mbd import (
     FLOAT32_ANGLE_MARGIN,
     FLOAT32_MARGIN,
-    MBDResult,
     MBDSettings,
+    penalty_cost,
     sampling_map,
 )
-from ..problem import Evaluation, MinTimeProblem
+from ..solvers.solution import Solution
 from ._optional import require
 
 
@@ -89,10 +90,10 @@ class CMAESSettings:
 
 def solve_cmaes(
     problem: MinTimeProblem, theta0: np.ndarray, settings: CMAESSettings | None = None
-) -> MBDResult:
+) -> Solution:
     """Run CMA-ES from ``theta0`` (shape (n_joints, n_coeffs)); the returned trajectory (the
     projected final mean, the best feasible candidate or theta0, whichever is fastest and feasible
-    in the float64 re-verification) is an :class:`~redundant_mbd.mbd.MBDResult`."""
+    in the float64 re-verification) is an :class:`~redundant_mbd.solvers.solution.Solution`."""
     cma = require("cma", "cmaes")
     settings = settings or CMAESSettings()
     start = time.perf_counter()
@@ -142,9 +143,7 @@ def solve_cmaes(
         n_invalid += int((~finite).sum())
         valid = finite & (np.asarray(ev.position_violation) <= POSITION_LIMIT_SLACK)
         cost = np.full(len(ys), np.inf)
-        cost[valid] = v[valid] / v_scale + lam * (e[valid] / tol - 1.0)
-        if angle_tol is not None:
-            cost[valid] += mu * (ang[valid] / angle_tol - 1.0)
+        cost[valid] = penalty_cost(problem, v[valid], e[valid], ang[valid], v_scale, lam, mu)
         worst = cost[valid].max() if valid.any() else 0.0
         cost[~valid] = worst + 1.0 + np.arange((~valid).sum())  # rank last, distinctly
         es.tell(list(ys), cost.tolist())
@@ -172,7 +171,7 @@ def solve_cmaes(
     )
     if np.array_equal(theta, theta0):
         source = "initial"
-    return MBDResult.verified(
+    return Solution.verified(
         problem,
         theta,
         theta0,

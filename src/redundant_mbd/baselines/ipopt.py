@@ -32,8 +32,8 @@ from ..basis import BernsteinBasis
 from ..constants import POSITION_LIMIT_SLACK
 from ..exceptions import InputError
 from ..kinematics import SerialChain
-from ..mbd import MBDResult
 from ..problem import MinTimeProblem
+from ..solvers.solution import Solution
 from ._optional import require
 
 
@@ -320,11 +320,11 @@ def solve_ipopt(
     theta0: np.ndarray,
     settings: IpoptSettings | None = None,
     nlp: IpoptNLP | None = None,
-) -> MBDResult:
+) -> Solution:
     """Solve the NLP with IPOPT from ``theta0`` (shape (n_joints, n_coeffs)).
 
     ``nlp``: a prebuilt :class:`IpoptNLP` of ``problem`` (reused across starts; its settings win).
-    Returns an :class:`~redundant_mbd.mbd.MBDResult` (``settings`` holds the IPOPT settings),
+    Returns an :class:`~redundant_mbd.solvers.solution.Solution` (``settings`` holds the IPOPT settings),
     re-verified in float64 like every other method; ``source`` is IPOPT's return status and
     ``history`` holds, per iteration, the iterate's ``duration`` and ``max_error`` and IPOPT's
     ``constraint_violation`` and ``dual_infeasibility`` of the scaled NLP. The returned trajectory
@@ -361,7 +361,7 @@ def solve_ipopt(
         "constraint_violation": np.asarray(its.get("inf_pr", []), dtype=float),
         "dual_infeasibility": np.asarray(its.get("inf_du", []), dtype=float),
     }
-    return MBDResult.verified(
+    return Solution.verified(
         problem,
         theta,
         theta0,

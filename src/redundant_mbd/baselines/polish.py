@@ -10,8 +10,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..mbd import MBDResult, MBDSettings, RngLike, solve_mbd_batch
 from ..problem import MinTimeProblem
+from ..solvers.mbd import MBDSettings, RngLike, solve_mbd_batch
+from ..solvers.solution import Solution
 from .bilevel import BilevelSettings, solve_bilevel
 from .ipopt import IpoptNLP, IpoptSettings, solve_ipopt
 
@@ -37,7 +38,7 @@ def solve_mbd_polish(
     settings: MBDSettings | None = None,
     rng: RngLike = 0,
     polish: IpoptSettings | BilevelSettings = POLISH,
-) -> list[MBDResult]:
+) -> list[Solution]:
     """MBD on every start of ``theta0`` (n_starts, n, d) in one batched call, then the refinement
     ``polish`` per start (:class:`.IpoptSettings` or :class:`.BilevelSettings`). Each result's
     ``theta0``/``initial_*`` are the MBD start's, its runtime the sum of both stages."""

@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..mbd import MBDResult, MBDSettings, RngLike, solve_mbd_batch
 from ..problem import MinTimeProblem
+from .mbd import MBDSettings, RngLike, solve_mbd_batch
 from .scp import SCPSettings, solve_scp_batch
+from .solution import Solution
 
 
 @dataclass(frozen=True)
@@ -37,7 +38,7 @@ def solve_mbd_scp(
     scp: SCPSettings | None = None,
     rng: RngLike = 0,
     callback: Callable[[int, list[dict[str, float]]], None] | None = None,
-) -> list[MBDResult]:
+) -> list[Solution]:
     """MBD over all starts (one batched call), then SCP from each MBD answer.
 
     Args:
@@ -65,7 +66,7 @@ def solve_mbd_scp(
         history = dict(refined.history)
         history.update({f"mbd_{key}": value for key, value in mbd.history.items()})
         results.append(
-            MBDResult.verified(
+            Solution.verified(
                 problem,
                 theta,
                 start,
@@ -73,7 +74,7 @@ def solve_mbd_scp(
                 mbd.runtime_s + share,
                 mbd.n_evaluations + refined.n_evaluations,
                 history,
-                PipelineSettings(mbd.settings, refined.settings),  # type: ignore[arg-type]
+                PipelineSettings(mbd.settings, refined.settings),
                 n_invalid=mbd.n_invalid,
                 verification=ver,
             )

@@ -3,8 +3,8 @@
 ====================  ==========================================================================
 ``scp``               sequential convex programming from theta0 (:mod:`.scp`; the default)
 ``mbd-scp``           MBD, then SCP from its answers (:mod:`.pipeline`)
-``mbd``               the library's MBD solver (:func:`~redundant_mbd.mbd.solve_mbd_batch`)
-``mbd-paper``         Algorithm 1 as printed (:meth:`~redundant_mbd.mbd.MBDSettings.paper`)
+``mbd``               the library's MBD solver (:func:`~redundant_mbd.solvers.mbd.solve_mbd_batch`)
+``mbd-paper``         Algorithm 1 as printed (:meth:`~redundant_mbd.solvers.mbd.MBDSettings.paper`)
 ``bilevel``           the predecessor's primal-dual method (:mod:`.bilevel`)
 ``ipopt``             IPOPT on the full NLP (:mod:`.ipopt`, needs the ``baselines`` extra)
 ``cmaes``             CMA-ES on MBD's objective and budget (:mod:`.cmaes`, ``baselines`` extra)
@@ -22,10 +22,11 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import InputError
-from ..mbd import MBDResult, MBDSettings, RngLike, solve_mbd_batch
 from ..problem import MinTimeProblem
+from .mbd import MBDSettings, RngLike, solve_mbd_batch
 from .pipeline import solve_mbd_scp
 from .scp import solve_scp_batch
+from .solution import Solution
 
 METHODS = ("scp", "mbd-scp", "mbd", "mbd-paper", "bilevel", "ipopt", "cmaes", "mbd-polish")
 #: The method of ``redundant-mbd solve`` and of :func:`solve` when none is named.
@@ -40,7 +41,7 @@ def solve(
     rng: RngLike = 0,
     method_settings: Any = None,
     callback: Callable[[int, list[dict[str, float]]], None] | None = None,
-) -> list[MBDResult]:
+) -> list[Solution]:
     """Solve every start of ``theta0`` (n_starts, n_joints, n_coeffs) with ``method``.
 
     Args:
@@ -59,7 +60,7 @@ def solve(
         callback: MBD's per-step callback (``mbd``, ``mbd-paper``, ``mbd-scp``).
 
     Returns:
-        One re-verified :class:`~redundant_mbd.mbd.MBDResult` per start.
+        One re-verified :class:`~redundant_mbd.solvers.solution.Solution` per start.
     """
     theta0 = np.asarray(theta0, dtype=float)
     if theta0.ndim != 3:

@@ -54,8 +54,8 @@ import scipy.sparse as sp
 from ..basis import BernsteinBasis
 from ..constants import DENSE_CHECK_FACTOR
 from ..exceptions import InputError
-from ..mbd import MBDResult
 from ..problem import MinTimeProblem
+from .solution import Solution
 
 logger = logging.getLogger(__name__)
 
@@ -964,7 +964,7 @@ def solve_scp(
     theta0: np.ndarray,
     settings: SCPSettings | None = None,
     callback: Any = None,
-) -> MBDResult:
+) -> Solution:
     """Minimise ``t_f`` s.t. the tolerances and the joint limits by sequential convex programming.
 
     With collision checking (``problem.collision``) and ``settings.collision_first`` (the
@@ -1019,7 +1019,7 @@ def solve_scp(
     else:
         phase(problem, theta0, "")
     source, theta, ver = problem.best_verified(candidates)
-    return MBDResult.verified(
+    return Solution.verified(
         problem,
         theta,
         theta0,
@@ -1051,7 +1051,7 @@ def _run(
 
 def solve_scp_batch(
     problem: MinTimeProblem, theta0: np.ndarray, settings: SCPSettings | None = None
-) -> list[MBDResult]:
+) -> list[Solution]:
     """:func:`solve_scp` for every start of ``theta0`` (n_starts, n_joints, n_coeffs), on a pool
     of ``REDUNDANT_MBD_THREADS`` threads (default: the CPU count): the conic solves and NumPy
     release the GIL, and each start's arithmetic is the same as alone."""
