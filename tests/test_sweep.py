@@ -397,14 +397,17 @@ def test_cli_sweep_then_resume(tmp_path, capsys):
     assert "0 ran, 4 done before" in capsys.readouterr().out
 
 
-def test_ctrl_c_stops_cleanly_and_keeps_what_finished(tmp_path):
+@pytest.mark.parametrize("engine", ["local", "ray"])
+def test_ctrl_c_stops_cleanly_and_keeps_what_finished(tmp_path, engine):
+    if engine == "ray":
+        pytest.importorskip("ray", reason="pip install '.[cluster]'")
     text = TINY.replace("iterations = 3", "iterations = 60").replace(
         "[[0.0, 4.0, 0.0], [0.3, 4.0, 0.0]]",
         "[[0.0, 4.0, 0.0], [0.1, 4.0, 0.0], [0.2, 4.0, 0.0], [0.3, 4.0, 0.0]]",
     )
     file = _write(tmp_path, text)
     out = tmp_path / "out"
-    command = ["sweep", str(file), "--out", str(out), "--workers", "1"]
+    command = ["sweep", str(file), "--out", str(out), "--workers", "1", "--engine", engine]
     proc = subprocess.Popen(
         [sys.executable, "-m", "redundant_mbd.cli", *command],
         stdout=subprocess.PIPE,
