@@ -160,8 +160,11 @@ def test_process_phase_is_the_plan(planned, program):
     t = smp.t[sel] - prog.tool_on[0]
     plan = Trajectory(np.asarray(doc["theta"]), prog.process_duration, prog.joints)
     q, qd, _qdd = plan.sample(t)
-    np.testing.assert_array_equal(smp.q[sel], q)
-    np.testing.assert_array_equal(smp.qd[sel], qd)
+    # Two evaluations of one polynomial at times computed in two ways: equal up to float64
+    # rounding of the time (~1e-15 s; the rounding differs with the CPU and BLAS) times the
+    # rates (|qd| < 1e2 rad/s, |qdd| < 1e3 rad/s^2 here).
+    np.testing.assert_allclose(smp.q[sel], q, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(smp.qd[sel], qd, rtol=0.0, atol=1e-10)
     # Against the plan's own clock (the file of `export`): the same path, time scaled by stretch.
     q_export, qd_export, _ = Trajectory.from_result(doc).sample(t / prog.stretch)
     np.testing.assert_allclose(q, q_export, rtol=0, atol=1e-12)
@@ -275,24 +278,53 @@ def test_plain_minimum_time_plan_is_refused_with_advice_that_works(planned):
     assert all(lim.within for lim in prog.limit_ratios().values())
 
 
-def test_unreachable_start_and_unstoppable_end(planned, tmp_path):
-    """With jerk limits large enough for the process but not for the ends, the run-up target and
-    the run-out start are refused in one line naming the joint and a scale that works."""
+@pytest.mark.parametrize("end", ["start", "end"])
+def test_unreachable_start_and_unstoppable_end(planned, end):
+    """A joint that brakes into the path's start (or speeds up into its end) passes
+    ``|qd| + qdd^2 / (2 j)`` on its way from (to) rest: with a jerk limit below
+    ``qdd^2 / (2 (v - |qd|))`` that is above its velocity limit, and the run-up target (run-out
+    start) is refused in one line naming the joint and a scale that works. The plan: every
+    joint at rest at the fan-blade plan's start but one, on a parabola in time (no jerk in the
+    process) at 0.8 v with 0.5 a braking at the start (accelerating at the end)."""
     scene_file, _, plain = planned
     doc = read_result(plain)
-    big = tuple(2000.0 * a for a in (35.0, 31.4, 20.0))
     scene = Scene.load(scene_file)
+    dual = scene.dual_arm
+    k = 1
+    v, a = dual.velocity_limits[k], dual.acceleration_limits[k]
+    duration, u, w = v / a, 0.8 * v, 0.5 * a  # |qd| from 0.8 v to 0.3 v
+    theta = np.zeros_like(np.asarray(doc["theta"]))
+    theta[:, -1] = Trajectory.from_result(doc).sample(np.array([0.0]))[0][0]
+    # monomial coefficients, the highest power first: q = theta[-1] + theta[-2] s + theta[-3] s^2
+    if end == "start":  # qd(0) = u, qdd = -w
+        theta[k, -3:-1] = -0.5 * w * duration**2, u * duration
+    else:  # qd(T) = u, qdd = +w
+        theta[k, -3:-1] = 0.5 * w * duration**2, (u - w * duration) * duration
+    plan = {**doc, "theta": theta.tolist(), "t_f": duration}
+    _, qd, qdd = Trajectory.from_result(plan).sample(np.array([0.0, duration]))
+    at = 0 if end == "start" else 1
+    assert qd[at, k] == pytest.approx(u) and abs(qdd[at, k]) == pytest.approx(w)
+    jerk = np.full(dual.n_joints, 1e6)
+    jerk[k] = 0.5 * w**2 / (2.0 * (v - u))  # passes 1.2 v on the way
     scene = dataclasses.replace(
         scene,
-        tool_arm=dataclasses.replace(scene.tool_arm, jerk_limits=big),
-        workpiece_arm=dataclasses.replace(scene.workpiece_arm, jerk_limits=big),
+        tool_arm=dataclasses.replace(scene.tool_arm, jerk_limits=tuple(jerk[dual.tool_slice])),
+        workpiece_arm=dataclasses.replace(
+            scene.workpiece_arm, jerk_limits=tuple(jerk[dual.workpiece_slice])
+        ),
     )
-    with pytest.raises(ProgramError, match=r"impossible: (tool|workpiece)/joint\d is at") as info:
-        build_program(doc, scene)
-    message = str(info.value)
-    assert "reachable_from_rest = true" in message
+    name = f"{dual.joints[k].arm}/{dual.joints[k].name}"
+    phase = "run-up to" if end == "start" else "run-out from"
+    with pytest.raises(ProgramError, match=rf"{phase} the path's {end} is impossible: {name} is at"):
+        build_program(plan, scene)
+    try:
+        build_program(plan, scene)
+    except ProgramError as exc:
+        message = str(exc)
+    assert "\n" not in message and "reachable_from_rest = true" in message
     advised = float(message.split("speed scale of ")[1].split()[0])
-    prog = build_program(doc, scene, speed_scale=advised)
+    assert 0.0 < advised < 1.0
+    prog = build_program(plan, scene, speed_scale=advised)
     assert all(lim.within for lim in prog.limit_ratios().values())
 
 

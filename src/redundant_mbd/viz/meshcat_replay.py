@@ -307,25 +307,31 @@ def _draw_collision(
         "ok": g.MeshBasicMaterial(color=0x22AA44, depthTest=False),
         "low": g.MeshBasicMaterial(color=_hex(TOO_CLOSE), depthTest=False),
     }
-    for name, material in markers.items():
-        for end in ("a", "b"):
-            viewer[f"{line}/{name}_{end}"].set_object(g.Sphere(3.0 * radius), material)
-            viewer[f"{line}/{name}_{end}"].set_transform(_parked())
+    def marker_placements(k: int) -> dict[str, np.ndarray]:
+        pair = int(closest.pair[k])
+        witness = None
+        if pair >= 0:
+            witness = model.pair_distance(pair, rot[k], pos[k], witness=True)[1:3]
+        low = bool(closest.distance[k] < model.clearance)
+        out = {}
+        for name in markers:
+            for end, point in zip(("a", "b"), witness or (None, None), strict=True):
+                shown = point is not None and (name == "low") == low
+                out[f"{line}/{name}_{end}"] = _placed_at(point) if shown else _parked()
+        return out
+
+    # The scene as set (before any animation frame is applied) is frame 0's, markers included.
+    for (path, placement), material in zip(
+        marker_placements(0).items(), [m for m in markers.values() for _ in "ab"], strict=True
+    ):
+        viewer[path].set_object(g.Sphere(3.0 * radius), material)
+        viewer[path].set_transform(placement)
     for k in range(len(q_t)):
         with animation.at_frame(viewer, k) as f:
             for path, b in moving:
                 f[path].set_transform(placed[k, b])
-            pair = int(closest.pair[k])
-            witness = None
-            if pair >= 0:
-                witness = model.pair_distance(pair, rot[k], pos[k], witness=True)[1:3]
-            low = bool(closest.distance[k] < model.clearance)
-            for name in markers:
-                for end, point in zip(("a", "b"), witness or (None, None), strict=True):
-                    shown = point is not None and (name == "low") == low
-                    f[f"{line}/{name}_{end}"].set_transform(
-                        _placed_at(point) if shown else _parked()
-                    )
+            for path, placement in marker_placements(k).items():
+                f[path].set_transform(placement)
     return drawn
 
 
