@@ -536,3 +536,62 @@ def test_collisions_command_on_a_result_and_a_bad_start(post_scene, post_result,
     assert f"over {post_result[1]}" in capsys.readouterr().out
     assert main(["collisions", str(post_scene.file), "--start", "9"]) == 2
     assert "--start 9" in capsys.readouterr().err
+
+
+def _hull_distance(vertices: np.ndarray, point: np.ndarray) -> float:
+    """Distance from ``point`` to the convex hull of ``vertices`` (brute force, independent of
+    coal): the nearest convex combination, a small QP solved by SciPy's SLSQP."""
+    from scipy.optimize import minimize
+
+    n = len(vertices)
+    res = minimize(
+        lambda w: float(np.sum((w @ vertices - point) ** 2)),
+        np.full(n, 1.0 / n),
+        jac=lambda w: 2.0 * vertices @ (w @ vertices - point),
+        bounds=[(0.0, 1.0)] * n,
+        constraints=[{"type": "eq", "fun": lambda w: w.sum() - 1.0, "jac": lambda w: np.ones(n)}],
+        method="SLSQP",
+        options={"ftol": 1e-16, "maxiter": 500},
+    )
+    return float(np.linalg.norm(res.x @ vertices - point))
+
+
+def test_a_non_convex_mesh_is_checked_as_its_hull(rng):
+    """A non-convex mesh (a T of two boxes) is checked as its convex hull: coal's distance from
+    small spheres around it equals the brute-force distance to the hull of its vertices (coal's
+    convex wrapper of the mesh itself, not a hull, is off by decimetres for such points)."""
+    coal = pytest.importorskip("coal")
+    trimesh = pytest.importorskip("trimesh")
+    from scipy.spatial import ConvexHull
+
+    from redundant_mbd.collision import _convex
+
+    bar = trimesh.creation.box(extents=(0.4, 0.05, 0.05))
+    stem = trimesh.creation.box(extents=(0.05, 0.05, 0.3))
+    stem.apply_translation((0.0, 0.0, -0.175))
+    mesh = trimesh.util.concatenate([bar, stem])
+    bvh = coal.BVHModelOBBRSS()
+    bvh.beginModel(len(mesh.faces), len(mesh.vertices))
+    for a, b, c in mesh.faces:
+        bvh.addTriangle(mesh.vertices[a], mesh.vertices[b], mesh.vertices[c])
+    bvh.endModel()
+    hull = _convex(bvh)
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    facets = ConvexHull(vertices).equations  # outward normals: n . x + c <= 0 inside
+    radius = 1e-3
+    checked = 0
+    for _ in range(200):
+        point = rng.uniform([-0.3, -0.1, -0.4], [0.3, 0.1, 0.1])
+        if (facets[:, :3] @ point + facets[:, 3]).max() < 1e-3:
+            continue  # inside or on the hull: SLSQP's distance would be ~0, not a check
+        d = coal.distance(
+            hull,
+            coal.Transform3s(),
+            coal.Sphere(radius),
+            coal.Transform3s(np.eye(3), point),
+            coal.DistanceRequest(),
+            coal.DistanceResult(),
+        )
+        assert d + radius == pytest.approx(_hull_distance(vertices, point), abs=1e-5)
+        checked += 1
+    assert checked > 50

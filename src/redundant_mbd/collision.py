@@ -195,13 +195,20 @@ class Clearance:
 
 
 def _convex(geometry: Any) -> Any:
-    """A mesh's convex hull (coal Convex); primitives unchanged."""
+    """A mesh's convex hull (a coal Convex computed by qhull); primitives unchanged.
+
+    ``BVHModelBase.buildConvexRepresentation`` is not a hull: it wraps the mesh's own vertices
+    and triangles, and GJK's hill-climbing support on a non-convex mesh stops at local maxima
+    (a UR5 forearm 4 mm from a part read as 351 mm away), so the hull is built from the vertices.
+    """
     import coal
 
     if isinstance(geometry, coal.BVHModelBase):
         geometry.buildConvexRepresentation(False)
-        return geometry.convex
+        vertices = np.asarray(geometry.convex.points(), dtype=float)
+        return coal.ConvexBase.convexHull(list(vertices), True, "Qt")
     return geometry
+
 
 
 def _oriented_box(geometry: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
