@@ -160,25 +160,6 @@ def test_covering_spheres_are_a_lower_bound_on_random_configurations(scene, rng)
         assert np.all(bounds[k] <= np.array(exact) + 1e-12)
 
 
-def test_covering_spheres_contain_a_meshs_hull():
-    """Every vertex of a long mesh's hull lies inside one of its covering spheres."""
-    coal = pytest.importorskip("coal")
-    from scipy.spatial import ConvexHull
-
-    points = np.random.default_rng(0).normal(size=(300, 3)) * [0.5, 0.05, 0.08]
-    mesh = coal.BVHModelOBBRSS()
-    triangles = ConvexHull(points).simplices
-    mesh.beginModel(len(triangles), len(points))
-    for a, b, c in triangles:
-        mesh.addTriangle(points[a], points[b], points[c])
-    mesh.endModel()
-    mesh.buildConvexRepresentation(False)
-    spheres = covering_spheres(mesh.convex)
-    assert len(spheres) > 1
-    gaps = np.linalg.norm(points[:, None] - spheres[None, :, :3], axis=-1) - spheres[:, 3]
-    assert np.all(gaps.min(axis=1) <= 1e-12)
-
-
 def test_profile_is_the_minimum_over_every_pair(post_scene, rng):
     """The screened profile equals the brute-force minimum over all checked pairs."""
     model = post_scene.problem.collision
@@ -538,6 +519,18 @@ def test_collisions_command_on_a_result_and_a_bad_start(post_scene, post_result,
     assert "--start 9" in capsys.readouterr().err
 
 
+def _mesh(vertices: np.ndarray, faces: np.ndarray):
+    """A coal triangle mesh (what Pinocchio loads from a URDF's mesh file)."""
+    import coal
+
+    bvh = coal.BVHModelOBBRSS()
+    bvh.beginModel(len(faces), len(vertices))
+    for a, b, c in faces:
+        bvh.addTriangle(vertices[a], vertices[b], vertices[c])
+    bvh.endModel()
+    return bvh
+
+
 def _hull_distance(vertices: np.ndarray, point: np.ndarray) -> float:
     """Distance from ``point`` to the convex hull of ``vertices`` (brute force, independent of
     coal): the nearest convex combination, a small QP solved by SciPy's SLSQP."""
@@ -570,12 +563,7 @@ def test_a_non_convex_mesh_is_checked_as_its_hull(rng):
     stem = trimesh.creation.box(extents=(0.05, 0.05, 0.3))
     stem.apply_translation((0.0, 0.0, -0.175))
     mesh = trimesh.util.concatenate([bar, stem])
-    bvh = coal.BVHModelOBBRSS()
-    bvh.beginModel(len(mesh.faces), len(mesh.vertices))
-    for a, b, c in mesh.faces:
-        bvh.addTriangle(mesh.vertices[a], mesh.vertices[b], mesh.vertices[c])
-    bvh.endModel()
-    hull = _convex(bvh)
+    hull = _convex(_mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)))
     vertices = np.asarray(mesh.vertices, dtype=float)
     facets = ConvexHull(vertices).equations  # outward normals: n . x + c <= 0 inside
     radius = 1e-3
@@ -595,3 +583,73 @@ def test_a_non_convex_mesh_is_checked_as_its_hull(rng):
         assert d + radius == pytest.approx(_hull_distance(vertices, point), abs=1e-5)
         checked += 1
     assert checked > 50
+
+
+def _ur5_post_model() -> CollisionModel:
+    from redundant_mbd.robot import example_robot_data_dir
+
+    try:
+        example_robot_data_dir()
+    except Exception:
+        pytest.skip("needs example-robot-data: pip install '.[robots]'")
+    return Scene.load(ROOT / "robots" / "two_ur5_helix_post.toml").problem.collision
+
+
+@pytest.mark.parametrize("which", ["planar", "ur5"])
+def test_compiled_pair_bounds_equal_the_numpy_reference(which, post_scene, rng):
+    """The compiled bounds (both chains' kinematics, every covering sphere, the pairs' sphere
+    runs) are the NumPy reference's on random configurations; with ``refine``, a pair whose
+    bounding spheres are at least that far apart gets their gap, a weaker bound, not below it."""
+    model = post_scene.problem.collision if which == "planar" else _ur5_post_model()
+    dual = model.dual_arm
+    lo, hi = np.maximum(dual.lower, -np.pi), np.minimum(dual.upper, np.pi)
+    q = rng.uniform(lo, hi, (300, dual.n_joints))
+    rot, pos = model.body_placements(model.joint_placements(q))
+    reference = model.lower_bounds(rot, pos)
+    np.testing.assert_allclose(model.pair_bounds(q), reference, rtol=0, atol=1e-12)
+    refine = 0.1
+    per_pair = model.pair_bounds(q, refine)
+    refined = per_pair < refine
+    assert refined.any() and not refined.all()
+    np.testing.assert_allclose(per_pair[refined], reference[refined], rtol=0, atol=1e-12)
+    assert np.all(per_pair[~refined] <= reference[~refined] + 1e-12)
+
+
+@pytest.mark.parametrize("shape", ["mesh", "box", "plate", "cylinder", "disc", "capsule"])
+def test_covering_spheres_contain_every_point_of_the_body(shape, rng):
+    """Random points of the body (convex combinations of a hull's vertices; uniform points of a
+    primitive) lie in at least one covering sphere: the union contains the body, not only its
+    vertices."""
+    coal = pytest.importorskip("coal")
+    from redundant_mbd.collision import _convex
+
+    if shape == "mesh":
+        vertices = rng.normal(size=(200, 3)) * [0.3, 0.05, 0.04]
+        vertices[:20] += [0.25, 0.0, 0.08]  # a housing at one end
+        from scipy.spatial import ConvexHull
+
+        geometry = _convex(_mesh(vertices, ConvexHull(vertices).simplices))
+        weights = rng.dirichlet(np.full(len(vertices), 0.05), size=5000)
+        points = weights @ vertices
+    else:
+        geometry = {
+            "box": coal.Box(0.3, 0.1, 0.08),
+            "plate": coal.Box(1.0, 0.6, 0.02),
+            "cylinder": coal.Cylinder(0.03, 0.32),
+            "disc": coal.Cylinder(0.2, 0.05),
+            "capsule": coal.Capsule(0.05, 0.3),
+        }[shape]
+        box = rng.uniform(-1.0, 1.0, (20000, 3))
+        if shape in ("box", "plate"):
+            points = box * np.asarray(geometry.halfSide)
+        else:
+            r, h = geometry.radius, geometry.halfLength
+            radial = np.hypot(box[:, 0], box[:, 1]) <= 1.0
+            points = box[radial] * [r, r, h + (r if shape == "capsule" else 0.0)]
+            if shape == "capsule":  # the body: within r of the axis segment
+                axial = np.clip(points[:, 2], -h, h)
+                inside = np.hypot(np.hypot(points[:, 0], points[:, 1]), points[:, 2] - axial) <= r
+                points = points[inside]
+    spheres = covering_spheres(geometry)
+    gaps = np.linalg.norm(points[:, None] - spheres[None, :, :3], axis=-1) - spheres[:, 3]
+    assert np.all(gaps.min(axis=1) <= 1e-12)

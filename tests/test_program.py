@@ -315,7 +315,9 @@ def test_unreachable_start_and_unstoppable_end(planned, end):
     )
     name = f"{dual.joints[k].arm}/{dual.joints[k].name}"
     phase = "run-up to" if end == "start" else "run-out from"
-    with pytest.raises(ProgramError, match=rf"{phase} the path's {end} is impossible: {name} is at"):
+    with pytest.raises(
+        ProgramError, match=rf"{phase} the path's {end} is impossible: {name} is at"
+    ):
         build_program(plan, scene)
     try:
         build_program(plan, scene)

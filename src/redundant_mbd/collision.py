@@ -12,9 +12,9 @@ penetration) between:
   is conservative: split it into convex pieces (several ``[[collision.part]]`` entries).
 
 A checked pair's distance along a trajectory is screened with spheres that cover each body (a
-lower bound, vectorised over configurations: :func:`covering_spheres`), and coal is asked only
-where the bound does not already decide: the result is the exact hull distance, as if every pair
-were computed.
+lower bound: :func:`covering_spheres`, compiled and batched over configurations:
+:meth:`CollisionModel.pair_bounds`), and coal is asked only where the bound does not already
+decide: the result is the exact hull distance, as if every pair were computed.
 
 Body names: ``tool/<link>``, ``workpiece/<link>``, ``part``, ``obstacle/<name>``.
 """
@@ -210,7 +210,6 @@ def _convex(geometry: Any) -> Any:
     return geometry
 
 
-
 def _oriented_box(geometry: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A box that contains ``geometry``: its centre (3,), axes (3, 3; columns, the longest
     first) and half extents (3,), in the geometry's frame."""
@@ -241,21 +240,103 @@ def _oriented_box(geometry: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return centre, axes[:, order], half[order]
 
 
-def covering_spheres(geometry: Any, max_spheres: int = 8) -> np.ndarray:
-    """Spheres whose union contains ``geometry``: its oriented box (:func:`_oriented_box`) cut
-    into about cubic slabs along its longest axis, each slab inside its circumscribed sphere.
-    Rows ``(x, y, z, radius)`` in the geometry's frame, m. A sphere is itself; a distance
-    between two sets is a lower bound of the distance between what they contain."""
+#: Half thickness of a covering sphere's slab, as a fraction of the body's radius about its long
+#: axis: the spheres' radii are about ``sqrt(1 + f^2)`` times that radius (1.12 at 0.5).
+SLAB_FRACTION = 0.5
+
+
+def covering_spheres(geometry: Any, max_spheres: int = 64) -> np.ndarray:
+    """Spheres whose union contains ``geometry``, in the geometry's frame: rows ``(x, y, z,
+    radius)``, m. A sphere is itself. Otherwise, in its oriented box (:func:`_oriented_box`,
+    half extents ``h0 >= h1 >= h2``):
+
+    - an elongated body (``h1 < 2 h2``: a link, a post) is cut into slabs of half thickness
+      about ``SLAB_FRACTION rho`` along its longest axis, where ``rho`` is the largest distance of the
+      body from that axis (from the hull's vertices: the distance to a line is convex, so its
+      maximum over the hull is at a vertex); each slab lies in a sphere of radius
+      ``sqrt(slab^2 + rho^2)`` (about ``1.12 rho``, where the box's circumscribed spheres
+      would take up to ``sqrt(3) rho``);
+    - a flat body (a plate, a table top) is cut into about square cells over its two longest
+      axes, each inside its circumscribed sphere.
+
+    A distance between two sets of spheres is a lower bound of the distance between what they
+    contain, and is what the screens compute (:meth:`CollisionModel.lower_bounds`)."""
     import coal
 
     if isinstance(geometry, coal.Sphere):
         return np.array([[0.0, 0.0, 0.0, float(geometry.radius)]])
     centre, axes, half = _oriented_box(geometry)
-    count = int(np.clip(np.ceil(half[0] / max(half[1], 1e-9)), 1, max_spheres))
-    slab = half[0] / count
-    offsets = (-half[0] + slab * (2 * np.arange(count) + 1))[:, None] * axes[:, 0]
-    radius = float(np.sqrt(slab**2 + half[1] ** 2 + half[2] ** 2))
-    return np.column_stack([centre + offsets, np.full(count, radius)])
+    h0, h1, h2 = (max(float(h), 1e-9) for h in half)
+    if h1 < 2.0 * h2:
+        rho = float(np.hypot(h1, h2))
+        if isinstance(geometry, coal.ConvexBase):
+            local = (np.asarray(geometry.points()) - centre) @ axes
+            rho = min(rho, float(np.hypot(local[:, 1], local[:, 2]).max()))
+        elif isinstance(geometry, coal.Cylinder | coal.Capsule) and abs(axes[2, 0]) == 1.0:
+            rho = float(geometry.radius)  # its longest box axis is its own (z) axis
+        count = int(np.clip(np.ceil(h0 / (SLAB_FRACTION * rho)), 1, max_spheres))
+        slab = h0 / count
+        offsets = (-h0 + slab * (2 * np.arange(count) + 1))[:, None] * axes[:, 0]
+        radius = float(np.hypot(slab, rho))
+        spheres = np.column_stack([centre + offsets, np.full(count, radius)])
+        if isinstance(geometry, coal.ConvexBase):
+            spheres = _slab_spheres(np.asarray(geometry.points()), centre, axes[:, 0], h0, count)
+        return spheres
+    side = max(h2, np.sqrt(h0 * h1 / max_spheres))  # cell half size
+    while np.ceil(h0 / side) * np.ceil(h1 / side) > max_spheres:
+        side *= 1.1
+    n0, n1 = int(np.ceil(h0 / side)), int(np.ceil(h1 / side))
+    s0, s1 = h0 / n0, h1 / n1
+    u = (-h0 + s0 * (2 * np.arange(n0) + 1))[:, None, None] * axes[:, 0]
+    v = (-h1 + s1 * (2 * np.arange(n1) + 1))[None, :, None] * axes[:, 1]
+    cells = (centre + u + v).reshape(-1, 3)
+    radius = float(np.sqrt(s0**2 + s1**2 + h2**2))
+    return np.column_stack([cells, np.full(len(cells), radius)])
+
+
+#: Pairs whose bounding spheres are this far apart (m) are ordered by that gap in
+#: :meth:`CollisionModel.profile` (their covering spheres are not compared).
+PROFILE_REFINE = 0.25
+
+
+def _slab_spheres(
+    vertices: np.ndarray, centre: np.ndarray, axis: np.ndarray, half: float, count: int
+) -> np.ndarray:
+    """Spheres around the slabs of a convex hull cut across ``axis`` (``count`` slabs of the
+    extent ``centre +- half axis``), each around what of the hull is in its slab: that part is
+    the hull of the vertices inside the slab and of the hull's edges' crossings of its two
+    planes, so a sphere around those points (centred in their bounding box) contains it. Rows
+    ``(x, y, z, radius)``, m."""
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(vertices)
+    edges = np.unique(
+        np.sort(
+            np.concatenate(
+                [hull.simplices[:, [0, 1]], hull.simplices[:, [1, 2]], hull.simplices[:, [0, 2]]]
+            ),
+            axis=1,
+        ),
+        axis=0,
+    )
+    t = (vertices - centre) @ axis  # axial coordinates
+    planes = -half + (2.0 * half / count) * np.arange(count + 1)
+    ta, tb = t[edges[:, 0]], t[edges[:, 1]]
+    out = []
+    for k in range(count):
+        lo, hi = planes[k], planes[k + 1]
+        points = [vertices[(t >= lo) & (t <= hi)]]
+        for plane in (lo, hi):
+            crossing = (ta - plane) * (tb - plane) < 0
+            a, b = edges[crossing, 0], edges[crossing, 1]
+            w = ((plane - t[a]) / (t[b] - t[a]))[:, None]
+            points.append(vertices[a] + w * (vertices[b] - vertices[a]))
+        inside = np.concatenate(points)
+        if not len(inside):  # (a slab the hull does not reach: none)
+            continue
+        middle = 0.5 * (inside.min(axis=0) + inside.max(axis=0))
+        out.append([*middle, float(np.linalg.norm(inside - middle, axis=1).max())])
+    return np.array(out)
 
 
 class CollisionModel:
@@ -301,6 +382,7 @@ class CollisionModel:
             "part": (dual_arm.workpiece_slice, dual_arm.workpiece),
         }
         self._datas = threading.local()
+        self._tables: tuple | None = None
 
     # --- building ---------------------------------------------------------------------------
 
@@ -484,6 +566,89 @@ class CollisionModel:
         gap -= self._sphere_radii[a] + self._sphere_radii[b]
         return np.minimum.reduceat(gap, self._pair_starts, axis=1)
 
+    def _kernel_tables(self) -> tuple:
+        """The arrays of the compiled bounds (:mod:`redundant_mbd._sphere_kernel`, built once):
+        both arms' :class:`~redundant_mbd.kinematics.SerialChain` arrays, every covering sphere
+        and every body's bounding sphere in the frame of the chain joint it moves with (or in
+        the world), and the checked pairs' sphere runs."""
+        if self._tables is None:
+            run_a, run_b = self._pair_spheres
+            self._tables = (
+                *self._chain_tables(),
+                np.ascontiguousarray(self.pairs[:, 0], dtype=np.int64),
+                np.ascontiguousarray(self.pairs[:, 1], dtype=np.int64),
+                np.append(self._pair_starts, len(run_a)).astype(np.int64),
+                run_a.astype(np.int64),
+                run_b.astype(np.int64),
+            )
+        return self._tables
+
+    def _chain_tables(self) -> tuple:
+        """The chains' and spheres' part of :meth:`_kernel_tables`."""
+        from .kinematics import SerialChain
+
+        dual = self.dual_arm
+        zero = self.joint_placements(np.zeros((1, dual.n_joints)))
+        f_rot: list[np.ndarray] = []
+        f_pos: list[np.ndarray] = []
+        prismatic: list[bool] = []
+        f_start: list[int] = []
+        j_start: list[int] = []
+        j_count: list[int] = []
+        q_start: list[int] = []
+        frame_of: dict[tuple[str, int], tuple[int, np.ndarray, np.ndarray]] = {}
+        for owner in ("tool", "workpiece"):
+            sl, arm = self._owner_joint[owner]
+            chain = SerialChain.from_arm(arm)
+            f_start.append(len(f_rot))
+            j_start.append(len(prismatic))
+            j_count.append(chain.n_joints)
+            q_start.append(sl.start)
+            f_rot += list(chain.rotations)
+            f_pos += list(chain.translations)
+            prismatic += list(chain.prismatic)
+            # chain frame k at q = 0 is F_0 ... F_k; Pinocchio's joint k + 1 differs from it by
+            # a constant placement (the joint axis aligned with z), read off at q = 0
+            rot, pos = np.eye(3), np.zeros(3)
+            for k in range(chain.n_joints):
+                pos = pos + rot @ chain.translations[k]
+                rot = rot @ chain.rotations[k]
+                jr, jp = zero[owner][0][0, k + 1], zero[owner][1][0, k + 1]
+                frame_of[(owner, k + 1)] = (j_start[-1] + k, rot.T @ jr, rot.T @ (jp - pos))
+            frame_of[(owner, 0)] = (-1, zero[owner][0][0, 0], zero[owner][1][0, 0])
+        frame_of[("world", 0)] = (-1, np.eye(3), np.zeros(3))
+        s_frame, s_centre, s_radius = [], [], []
+        b_frame, b_centre, b_radius = [], [], []
+        for body in self.bodies:
+            owner = "workpiece" if body.owner == "part" else body.owner
+            frame, xr, xp = frame_of[(owner, body.joint)]
+            lr, lp = xr @ body.local.rotation, xr @ body.local.translation + xp
+            centres = body.spheres[:, :3] @ lr.T + lp
+            radii = body.spheres[:, 3]
+            s_frame += [frame] * len(radii)
+            s_centre.append(centres)
+            s_radius.append(radii)
+            middle = centres.mean(axis=0)
+            b_frame.append(frame)
+            b_centre.append(middle)
+            b_radius.append(float((np.linalg.norm(centres - middle, axis=1) + radii).max()))
+        ints = np.int64
+        return (
+            np.ascontiguousarray(f_rot, dtype=float),
+            np.ascontiguousarray(f_pos, dtype=float),
+            np.array(f_start, dtype=ints),
+            np.array(prismatic, dtype=bool).reshape(-1),
+            np.array(j_start, dtype=ints),
+            np.array(j_count, dtype=ints),
+            np.array(q_start, dtype=ints),
+            np.array(s_frame, dtype=ints),
+            np.ascontiguousarray(np.concatenate(s_centre)),
+            np.ascontiguousarray(np.concatenate(s_radius)),
+            np.array(b_frame, dtype=ints),
+            np.ascontiguousarray(b_centre, dtype=float).reshape(-1, 3),
+            np.array(b_radius, dtype=float),
+        )
+
     def pair_distance(
         self, pair: int, rot: np.ndarray, pos: np.ndarray, witness: bool = False
     ) -> Any:
@@ -511,6 +676,16 @@ class CollisionModel:
         normal = np.array(result.normal)
         return float(d), p1, p2, normal
 
+    def pair_bounds(self, q: np.ndarray, refine: float = np.inf) -> np.ndarray:
+        """Covering-sphere lower bounds of every checked pair's distance, (M, P), m, compiled:
+        :meth:`lower_bounds` where a pair's bounding spheres come closer than ``refine``, the
+        (weaker) bounding-sphere gap elsewhere."""
+        q = np.ascontiguousarray(np.atleast_2d(q), dtype=float)
+        out = np.empty((len(q), len(self.pairs)))
+        if len(q) and len(self.pairs):
+            _pair_bounds_kernel()(q, *self._kernel_tables(), float(refine), out)
+        return out
+
     def profile(self, q: np.ndarray, cap: float = np.inf) -> Clearance:
         """The smallest checked-pair distance at each configuration of ``q`` (M, n_joints), or
         ``cap`` where it is at least ``cap``: exact hull distances, computed in increasing
@@ -521,7 +696,7 @@ class CollisionModel:
         if not len(self.pairs):
             return Clearance(np.full(len(q), min(np.inf, cap)), np.full(len(q), -1))
         rot, pos = self.body_placements(self.joint_placements(q))
-        bounds = self.lower_bounds(rot, pos)
+        bounds = self.pair_bounds(q, min(float(cap), PROFILE_REFINE))
         order = np.argsort(bounds, axis=1)
         best = np.full(len(q), float(cap))
         which = np.full(len(q), -1)
@@ -544,8 +719,8 @@ class CollisionModel:
         if not len(self.pairs):
             return out
         rot, pos = self.body_placements(self.joint_placements(q))
-        bounds = self.lower_bounds(rot, pos)
         limit = self.clearance + band
+        bounds = self.pair_bounds(q, limit)
         for k, p in zip(*np.nonzero(bounds < limit), strict=True):
             d, p1, p2, normal = self.pair_distance(p, rot[k], pos[k], witness=True)
             if d >= limit:
@@ -593,6 +768,33 @@ class CollisionModel:
             "allowed": self.allowed,
             "static": static,
         }
+
+
+_KERNEL: Any = None
+
+
+def _pair_bounds_kernel() -> Any:
+    """The compiled :func:`redundant_mbd._sphere_kernel.pair_bounds` (numba compiles it on the
+    first call, or loads it from its cache; under a file lock, as the other kernels)."""
+    global _KERNEL
+    if _KERNEL is None:
+        from . import fast
+
+        with fast._exclusive(fast.kernel_directory() / "pair_bounds.lock"):
+            from ._sphere_kernel import pair_bounds
+
+            if hasattr(pair_bounds, "compile"):  # not under NUMBA_DISABLE_JIT
+                from numba import types
+
+                f8, i8 = types.float64, types.int64
+                a1, a2, a3 = (types.Array(f8, n, "C") for n in (1, 2, 3))
+                i1 = types.Array(i8, 1, "C")
+                chains = (a3, a2, i1, types.Array(types.boolean, 1, "C"), i1, i1, i1)
+                spheres = (i1, a2, a1, i1, a2, a1)
+                pairs = (i1, i1, i1, i1, i1)
+                pair_bounds.compile((a2, *chains, *spheres, *pairs, f8, a2))
+        _KERNEL = pair_bounds
+    return _KERNEL
 
 
 def pair_minimum(model: CollisionModel, q: np.ndarray) -> dict[tuple[str, str], float]:

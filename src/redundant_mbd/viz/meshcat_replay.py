@@ -307,6 +307,7 @@ def _draw_collision(
         "ok": g.MeshBasicMaterial(color=0x22AA44, depthTest=False),
         "low": g.MeshBasicMaterial(color=_hex(TOO_CLOSE), depthTest=False),
     }
+
     def marker_placements(k: int) -> dict[str, np.ndarray]:
         pair = int(closest.pair[k])
         witness = None

@@ -213,7 +213,7 @@ def _plot_clearance(plt: Any, problem: MinTimeProblem, theta: np.ndarray, file: 
     s = np.linspace(0.0, 1.0, DENSE_CHECK_FACTOR * (problem.n_points - 1) + 1)
     q = (theta @ problem.basis.evaluate(s, 0).T).T
     rot, pos = model.body_placements(model.joint_placements(q))
-    floor = model.lower_bounds(rot, pos).min(axis=0)  # (P,): no pair comes closer
+    floor = model.pair_bounds(q).min(axis=0)  # (P,): no pair comes closer
     curves: dict[int, np.ndarray] = {}
     for p in np.argsort(floor):  # the five closest pairs, exactly: stop when no other can be
         fifth = sorted(c.min() for c in curves.values())[4] if len(curves) >= 5 else np.inf
