@@ -317,12 +317,17 @@ def test_plot_adds_the_clearance_along_the_path(post_scene, post_result, tmp_pat
     assert len(np.unique(img.reshape(-1, img.shape[-1]), axis=0)) > 50
 
 
-def _marker_positions(replay, name: str) -> np.ndarray:
-    """Per frame, the animated position (3,) of the closest-pair marker ``name``."""
+def _marker_clip(replay, name: str):
+    """The animation clip of the closest-pair marker (or line) ``name``."""
     for path, clip in replay.animation.clips.items():
         if path.lower().endswith(f"closest/{name}"):
-            return np.array(clip.tracks["position"].values, dtype=float)
+            return clip
     raise AssertionError(f"no animation of the marker {name}")
+
+
+def _marker_positions(replay, name: str) -> np.ndarray:
+    """Per frame, the animated position (3,) of the closest-pair marker ``name``."""
+    return np.array(_marker_clip(replay, name).tracks["position"].values, dtype=float)
 
 
 def test_replay_draws_the_obstacle_and_the_closest_pair(post_scene, post_result):
@@ -376,6 +381,17 @@ def test_a_collision_shows_red_markers_in_the_browser(post_scene, post_result, t
         colliding = name == "collide"
         assert np.all((np.abs(low).max(axis=1) < 10) == colliding)
         assert np.all((ok[:, 2] < -1e3) == colliding)
+        # the line joins the two witness points: its middle between them, its length theirs
+        shown = "low" if colliding else "ok"
+        a, b = (_marker_positions(replay, f"{shown}_{end}") for end in "ab")
+        line = _marker_clip(replay, f"{shown}_line")
+        middle = np.array(line.tracks["position"].values, dtype=float)
+        length = np.array(line.tracks["scale"].values, dtype=float)[:, 1]
+        np.testing.assert_allclose(middle, 0.5 * (a + b), atol=1e-12)
+        np.testing.assert_allclose(length, np.linalg.norm(b - a, axis=1), rtol=1e-9, atol=1e-6)
+        # red copies of the pair's two bodies while below the clearance, none for the clear plan
+        copies = [p for p in replay.animation.clips if "closest/red/" in p.lower()]
+        assert len(copies) == (2 if colliding else 0)
         # Software GL in a busy headless Chromium sometimes shows the page before the scene is
         # drawn (seen once in CI: no marker pixel, and none of anything else): a page that shows
         # none of the arms is taken again with more virtual time, three times at most.

@@ -281,8 +281,9 @@ def _draw_collision(
     viewer: Any, animation: Any, model: Any, q_t: np.ndarray, radius: float
 ) -> list[str]:
     """The part's and the obstacles' bodies, and per frame the closest checked pair: a sphere
-    on each of its two witness points, green at or above the clearance, red below. Returns the
-    bodies' meshcat paths."""
+    on each of its two witness points and a line between them, green at or above the
+    clearance, red below, and then a red copy over each of its two bodies. Returns the bodies'
+    meshcat paths."""
     import meshcat.geometry as g
 
     rot, pos = model.body_placements(model.joint_placements(q_t))
@@ -301,39 +302,83 @@ def _draw_collision(
         if body.owner == "part":
             moving.append((path, b))
     closest = model.profile(q_t)
-    line = f"{COLLISION_ROOT}/closest"
+    root = f"{COLLISION_ROOT}/closest"
+    low = closest.distance < model.clearance
+    witness: list[tuple[np.ndarray, np.ndarray] | None] = []
+    for k in range(len(q_t)):
+        pair = int(closest.pair[k])
+        found = None
+        if pair >= 0:
+            found = model.pair_distance(pair, rot[k], pos[k], witness=True)[1:3]
+        witness.append(found)
     # Drawn over everything (no depth test): a penetration's witness points lie inside bodies.
     markers = {
         "ok": g.MeshBasicMaterial(color=0x22AA44, depthTest=False),
         "low": g.MeshBasicMaterial(color=_hex(TOO_CLOSE), depthTest=False),
     }
+    # A red copy of each body that is ever in a pair below the clearance, shown on it meanwhile.
+    red = sorted({int(b) for k in np.flatnonzero(low) for b in model.pairs[closest.pair[k]]})
+    red_material = g.MeshLambertMaterial(color=_hex(TOO_CLOSE), transparent=True, opacity=0.7)
 
-    def marker_placements(k: int) -> dict[str, np.ndarray]:
-        pair = int(closest.pair[k])
-        witness = None
-        if pair >= 0:
-            witness = model.pair_distance(pair, rot[k], pos[k], witness=True)[1:3]
-        low = bool(closest.distance[k] < model.clearance)
-        out = {}
+    def frame(k: int) -> dict[str, tuple[np.ndarray, list[float] | None]]:
+        """Frame ``k``'s placement (and line scale) of every marker, line and red copy."""
+        out: dict[str, tuple[np.ndarray, list[float] | None]] = {}
+        ends = witness[k]
         for name in markers:
-            for end, point in zip(("a", "b"), witness or (None, None), strict=True):
-                shown = point is not None and (name == "low") == low
-                out[f"{line}/{name}_{end}"] = _placed_at(point) if shown else _parked()
+            shown = ends is not None and (name == "low") == bool(low[k])
+            for end, point in zip(("a", "b"), ends or (None, None), strict=True):
+                placement = _placed_at(point) if shown and point is not None else _parked()
+                out[f"{root}/{name}_{end}"] = (placement, None)
+            if shown and ends is not None:
+                out[f"{root}/{name}_line"] = _segment(*ends)
+            else:
+                out[f"{root}/{name}_line"] = (_parked(), [1.0, 1e-6, 1.0])
+        pair = set(model.pairs[closest.pair[k]]) if low[k] else set()
+        for b in red:
+            out[f"{root}/red/{b}"] = (placed[k, b] if b in pair else _parked(), None)
         return out
 
-    # The scene as set (before any animation frame is applied) is frame 0's, markers included.
-    for (path, placement), material in zip(
-        marker_placements(0).items(), [m for m in markers.values() for _ in "ab"], strict=True
-    ):
-        viewer[path].set_object(g.Sphere(3.0 * radius), material)
-        viewer[path].set_transform(placement)
+    # The scene as set (before any animation frame is applied) is frame 0's.
+    objects: dict[str, tuple[Any, Any]] = {}
+    for name, material in markers.items():
+        for end in ("a", "b"):
+            objects[f"{root}/{name}_{end}"] = (g.Sphere(3.0 * radius), material)
+        objects[f"{root}/{name}_line"] = (g.Cylinder(1.0, radius), material)
+    for b in red:
+        objects[f"{root}/red/{b}"] = (
+            g.TriangularMeshGeometry(*collision_mesh(model.bodies[b].geometry)),
+            red_material,
+        )
+    for path, (placement, scale) in frame(0).items():
+        viewer[path].set_object(*objects[path])
+        matrix = placement.copy()
+        if scale is not None:
+            matrix[:3, :3] = matrix[:3, :3] * np.asarray(scale)
+        viewer[path].set_transform(matrix)
     for k in range(len(q_t)):
         with animation.at_frame(viewer, k) as f:
             for path, b in moving:
                 f[path].set_transform(placed[k, b])
-            for path, placement in marker_placements(k).items():
+            for path, (placement, scale) in frame(k).items():
                 f[path].set_transform(placement)
+                if scale is not None:
+                    f[path].set_property("scale", "vector3", scale)
     return drawn
+
+
+def _segment(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, list[float]]:
+    """Placement and scale of meshcat's unit cylinder (along its y axis, centred) drawn from
+    ``a`` to ``b``."""
+    axis = b - a
+    length = float(np.linalg.norm(axis))
+    placement = _placed_at(0.5 * (a + b))
+    if length > 1e-12:
+        y = axis / length
+        helper = np.array([1.0, 0.0, 0.0]) if abs(y[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+        x = np.cross(y, helper)
+        x /= np.linalg.norm(x)
+        placement[:3, :3] = np.column_stack([x, y, np.cross(x, y)])
+    return placement, [1.0, max(length, 1e-6), 1.0]
 
 
 def _placed_at(point: np.ndarray) -> np.ndarray:
