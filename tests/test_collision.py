@@ -669,3 +669,18 @@ def test_covering_spheres_contain_every_point_of_the_body(shape, rng):
     spheres = covering_spheres(geometry)
     gaps = np.linalg.norm(points[:, None] - spheres[None, :, :3], axis=-1) - spheres[:, 3]
     assert np.all(gaps.min(axis=1) <= 1e-12)
+
+
+def test_a_problems_program_checks_the_run_up_and_run_out_for_collisions(post_scene, post_result):
+    """The solve table's cycle comes from the problem: its program is checked against the
+    clearance in the run-up and run-out as the scene's is (`program --speed-scale auto`), and
+    the arms alone check nothing."""
+    from redundant_mbd.program import fastest_program
+
+    result = post_result[0]
+    by_scene = fastest_program(result, post_scene)
+    by_problem = fastest_program(result, post_scene.problem)
+    assert by_scene is not None and by_problem is not None
+    assert by_problem.clearance is not None and by_problem.clearance == by_scene.clearance
+    assert by_problem.speed_scale == by_scene.speed_scale
+    assert fastest_program(result, post_scene.dual_arm).clearance is None

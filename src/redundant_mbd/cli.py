@@ -548,7 +548,7 @@ def _table(rows: list[tuple[str, Solution, Path]], problem: Any, wall: float) ->
 
     results = [r for _, r, _ in rows]
     initial = [problem.verify(r.theta0) for r in results]  # float64, like every answer
-    programs = [fastest_program(r, problem.dual_arm) for r in results]
+    programs = [fastest_program(r, problem) for r in results]  # with its collision check
     cycles = [
         (math.nan, math.nan) if p is None else (p.cycle_time, p.speed_scale) for p in programs
     ]

@@ -424,8 +424,10 @@ def build_program(
         result: A result document (:func:`~redundant_mbd.results.read_result`) or a solver
             result (anything with ``theta``, monomial coefficients (n_joints, d), and
             ``duration``, s).
-        arms: The :class:`~redundant_mbd.scene.Scene` or :class:`~redundant_mbd.dual_arm.DualArm`
-            of the plan (limits, jerk limits, homes).
+        arms: The :class:`~redundant_mbd.scene.Scene`, the
+            :class:`~redundant_mbd.problem.MinTimeProblem` or the
+            :class:`~redundant_mbd.dual_arm.DualArm` of the plan (limits, jerk limits, homes; a
+            scene's or problem's collision model also checks the run-up and run-out).
         home_tool, home_workpiece: Rest configuration of each arm (rad or m), overriding the
             arm's ``home``; an arm without one starts at the plan's first configuration and ends
             at its last.
@@ -481,7 +483,10 @@ def build_program(
     for phase, lim in program.limit_ratios().items():
         if not lim.within:
             raise ProgramError(_broken(phase, lim))
-    problem = getattr(arms, "problem", None)  # a Scene: its collision model, if any
+    from .problem import MinTimeProblem
+
+    # a Scene or a problem: its collision model, if any (a DualArm has none)
+    problem = arms if isinstance(arms, MinTimeProblem) else getattr(arms, "problem", None)
     collision = None if problem is None else problem.collision
     if collision is not None:
         program.clearance = {
