@@ -250,17 +250,19 @@ def covering_spheres(geometry: Any, max_spheres: int = 64) -> np.ndarray:
     radius)``, m. A sphere is itself. Otherwise, in its oriented box (:func:`_oriented_box`,
     half extents ``h0 >= h1 >= h2``):
 
-    - an elongated body (``h1 < 2 h2``: a link, a post) is cut into slabs of half thickness
-      about ``SLAB_FRACTION rho`` along its longest axis, where ``rho`` is the largest distance of the
-      body from that axis (from the hull's vertices: the distance to a line is convex, so its
-      maximum over the hull is at a vertex); each slab lies in a sphere of radius
-      ``sqrt(slab^2 + rho^2)`` (about ``1.12 rho``, where the box's circumscribed spheres
-      would take up to ``sqrt(3) rho``);
+    - an elongated body (``h1 < 2 h2``: a link, a post) is cut into slabs across its longest
+      axis, of half thickness about ``SLAB_FRACTION rho``, where ``rho`` is the body's largest
+      distance from that axis (for a hull, from its vertices: the distance to a line is convex,
+      so its maximum over the hull is at a vertex). A primitive's slab lies in a sphere of
+      radius ``sqrt(slab^2 + rho^2)`` (about ``1.12 rho``, where the box's circumscribed
+      spheres would take up to ``sqrt(3) rho``); a hull's in a sphere around the piece of the
+      hull in that slab (:func:`_slab_spheres`), smaller where the hull is thinner;
     - a flat body (a plate, a table top) is cut into about square cells over its two longest
-      axes, each inside its circumscribed sphere.
+      axes, each inside its circumscribed sphere (spheres are a poor fit for a plate: their
+      bound can be as much as a cell's size below the distance).
 
     A distance between two sets of spheres is a lower bound of the distance between what they
-    contain, and is what the screens compute (:meth:`CollisionModel.lower_bounds`)."""
+    contain, and is what the screens compute (:meth:`CollisionModel.pair_bounds`)."""
     import coal
 
     if isinstance(geometry, coal.Sphere):
@@ -275,13 +277,12 @@ def covering_spheres(geometry: Any, max_spheres: int = 64) -> np.ndarray:
         elif isinstance(geometry, coal.Cylinder | coal.Capsule) and abs(axes[2, 0]) == 1.0:
             rho = float(geometry.radius)  # its longest box axis is its own (z) axis
         count = int(np.clip(np.ceil(h0 / (SLAB_FRACTION * rho)), 1, max_spheres))
+        if isinstance(geometry, coal.ConvexBase):  # each slab's own piece of the hull
+            return _slab_spheres(np.asarray(geometry.points()), centre, axes[:, 0], h0, count)
         slab = h0 / count
         offsets = (-h0 + slab * (2 * np.arange(count) + 1))[:, None] * axes[:, 0]
         radius = float(np.hypot(slab, rho))
-        spheres = np.column_stack([centre + offsets, np.full(count, radius)])
-        if isinstance(geometry, coal.ConvexBase):
-            spheres = _slab_spheres(np.asarray(geometry.points()), centre, axes[:, 0], h0, count)
-        return spheres
+        return np.column_stack([centre + offsets, np.full(count, radius)])
     side = max(h2, np.sqrt(h0 * h1 / max_spheres))  # cell half size
     while np.ceil(h0 / side) * np.ceil(h1 / side) > max_spheres:
         side *= 1.1
@@ -292,11 +293,6 @@ def covering_spheres(geometry: Any, max_spheres: int = 64) -> np.ndarray:
     cells = (centre + u + v).reshape(-1, 3)
     radius = float(np.sqrt(s0**2 + s1**2 + h2**2))
     return np.column_stack([cells, np.full(len(cells), radius)])
-
-
-#: Pairs whose bounding spheres are this far apart (m) are ordered by that gap in
-#: :meth:`CollisionModel.profile` (their covering spheres are not compared).
-PROFILE_REFINE = 0.25
 
 
 def _slab_spheres(
@@ -325,7 +321,10 @@ def _slab_spheres(
     out = []
     for k in range(count):
         lo, hi = planes[k], planes[k + 1]
-        points = [vertices[(t >= lo) & (t <= hi)]]
+        # (the outer slabs take every vertex beyond them: rounding may put one a hair outside)
+        below = -np.inf if k == 0 else lo
+        above = np.inf if k == count - 1 else hi
+        points = [vertices[(t >= below) & (t <= above)]]
         for plane in (lo, hi):
             crossing = (ta - plane) * (tb - plane) < 0
             a, b = edges[crossing, 0], edges[crossing, 1]
@@ -337,6 +336,11 @@ def _slab_spheres(
         middle = 0.5 * (inside.min(axis=0) + inside.max(axis=0))
         out.append([*middle, float(np.linalg.norm(inside - middle, axis=1).max())])
     return np.array(out)
+
+
+#: Pairs whose bounding spheres are this far apart (m) are ordered by that gap in
+#: :meth:`CollisionModel.profile` (their covering spheres are not compared).
+PROFILE_REFINE = 0.25
 
 
 class CollisionModel:
