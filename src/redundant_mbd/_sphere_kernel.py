@@ -1,8 +1,9 @@
 """Compiled (numba) covering-sphere bounds of every checked pair's distance, for many dual-arm
 configurations.
 
-Imported lazily by :meth:`redundant_mbd.collision.CollisionModel.pair_bounds` (numba is a
-required dependency, but nothing imports it before a kernel is used). Per configuration: forward
+Plain Python here; :meth:`redundant_mbd.collision.CollisionModel.pair_bounds` compiles it with
+numba on first use (cached on disk where numba finds a writable place, else compiled once per
+process). Per configuration: forward
 kinematics of both serial chains (the arrays of :class:`~redundant_mbd.kinematics.SerialChain`),
 every covering sphere and every body's bounding sphere in the world, and per checked pair the
 smallest gap between a sphere of one body and a sphere of the other, or, for a pair whose
@@ -13,10 +14,8 @@ bounding spheres are far apart, their gap (a weaker lower bound).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 
-@njit(cache=True, nogil=True)
 def pair_bounds(
     q,
     f_rot,

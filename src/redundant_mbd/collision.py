@@ -782,22 +782,25 @@ def _pair_bounds_kernel() -> Any:
     first call, or loads it from its cache; under a file lock, as the other kernels)."""
     global _KERNEL
     if _KERNEL is None:
+        from numba import njit, types
+
         from . import fast
+        from ._sphere_kernel import pair_bounds
 
-        with fast._exclusive(fast.kernel_directory() / "pair_bounds.lock"):
-            from ._sphere_kernel import pair_bounds
-
-            if hasattr(pair_bounds, "compile"):  # not under NUMBA_DISABLE_JIT
-                from numba import types
-
-                f8, i8 = types.float64, types.int64
-                a1, a2, a3 = (types.Array(f8, n, "C") for n in (1, 2, 3))
-                i1 = types.Array(i8, 1, "C")
-                chains = (a3, a2, i1, types.Array(types.boolean, 1, "C"), i1, i1, i1)
-                spheres = (i1, a2, a1, i1, a2, a1)
-                pairs = (i1, i1, i1, i1, i1)
-                pair_bounds.compile((a2, *chains, *spheres, *pairs, f8, a2))
-        _KERNEL = pair_bounds
+        try:
+            function = njit(cache=True, nogil=True)(pair_bounds)
+        except RuntimeError:  # numba finds no writable cache location: compile in this process
+            function = njit(nogil=True)(pair_bounds)
+        if hasattr(function, "compile"):  # not under NUMBA_DISABLE_JIT
+            f8, i8 = types.float64, types.int64
+            a1, a2, a3 = (types.Array(f8, n, "C") for n in (1, 2, 3))
+            i1 = types.Array(i8, 1, "C")
+            chains = (a3, a2, i1, types.Array(types.boolean, 1, "C"), i1, i1, i1)
+            spheres = (i1, a2, a1, i1, a2, a1)
+            pairs = (i1, i1, i1, i1, i1)
+            with fast._exclusive(fast.kernel_directory() / "pair_bounds.lock"):
+                function.compile((a2, *chains, *spheres, *pairs, f8, a2))
+        _KERNEL = function
     return _KERNEL
 
 
