@@ -25,11 +25,9 @@ def pair_bounds(
     j_start,
     j_count,
     q_start,
-    s_frame,
-    s_centre,
+    c_frame,
+    c_centre,
     s_radius,
-    b_frame,
-    b_centre,
     b_radius,
     pair_a,
     pair_b,
@@ -46,16 +44,16 @@ def pair_bounds(
     Arrays (float64 or int64, C order): ``q`` (M, n_joints) dual-arm configurations; ``f_rot``
     (F, 3, 3), ``f_pos`` (F, 3) both chains' constant placements, arm ``a``'s ``F_k`` at
     ``f_start[a] + k``; ``prismatic`` (n_frames,) per chain joint, arm ``a``'s joint ``k`` at
-    frame ``j_start[a] + k`` of ``j_count[a]``, its value ``q[q_start[a] + k]``; ``s_frame``,
-    ``s_centre``, ``s_radius`` every covering sphere's frame (-1: fixed in the world), centre
-    in it and radius; ``b_frame``, ``b_centre``, ``b_radius`` the same for every body's bounding
-    sphere; ``pair_a``, ``pair_b`` the checked pairs' bodies, pair ``p``'s sphere pairs
+    frame ``j_start[a] + k`` of ``j_count[a]``, its value ``q[q_start[a] + k]``; ``c_frame``,
+    ``c_centre`` the frame (-1: fixed in the world) and the centre in it of every covering
+    sphere (S, radii ``s_radius``) and then of every body's bounding sphere (B, radii
+    ``b_radius``); ``pair_a``, ``pair_b`` the checked pairs' bodies, pair ``p``'s sphere pairs
     ``run_a[r], run_b[r]`` for ``r`` in ``run_start[p]:run_start[p + 1]``."""
     n_frames = prismatic.shape[0]
     rot = np.empty((n_frames, 3, 3))
     pos = np.empty((n_frames, 3))
-    sw = np.empty((s_frame.shape[0], 3))
-    bw = np.empty((b_frame.shape[0], 3))
+    n_spheres = s_radius.shape[0]
+    world = np.empty((c_frame.shape[0], 3))
     r = np.empty((3, 3))
     p = np.empty(3)
     for m in range(q.shape[0]):
@@ -89,43 +87,31 @@ def pair_bounds(
                     r0, r1, r2 = r[i, 0], r[i, 1], r[i, 2]
                     for j in range(3):
                         r[i, j] = r0 * f_rot[fk, 0, j] + r1 * f_rot[fk, 1, j] + r2 * f_rot[fk, 2, j]
-        for u in range(s_frame.shape[0]):
-            frame = s_frame[u]
+        for u in range(c_frame.shape[0]):  # every centre in the world
+            frame = c_frame[u]
             for i in range(3):
                 if frame < 0:
-                    sw[u, i] = s_centre[u, i]
+                    world[u, i] = c_centre[u, i]
                 else:
-                    sw[u, i] = (
+                    world[u, i] = (
                         pos[frame, i]
-                        + rot[frame, i, 0] * s_centre[u, 0]
-                        + rot[frame, i, 1] * s_centre[u, 1]
-                        + rot[frame, i, 2] * s_centre[u, 2]
-                    )
-        for u in range(b_frame.shape[0]):
-            frame = b_frame[u]
-            for i in range(3):
-                if frame < 0:
-                    bw[u, i] = b_centre[u, i]
-                else:
-                    bw[u, i] = (
-                        pos[frame, i]
-                        + rot[frame, i, 0] * b_centre[u, 0]
-                        + rot[frame, i, 1] * b_centre[u, 1]
-                        + rot[frame, i, 2] * b_centre[u, 2]
+                        + rot[frame, i, 0] * c_centre[u, 0]
+                        + rot[frame, i, 1] * c_centre[u, 1]
+                        + rot[frame, i, 2] * c_centre[u, 2]
                     )
         for pair in range(pair_a.shape[0]):
             ia, ib = pair_a[pair], pair_b[pair]
-            dx = bw[ia, 0] - bw[ib, 0]
-            dy = bw[ia, 1] - bw[ib, 1]
-            dz = bw[ia, 2] - bw[ib, 2]
+            dx = world[n_spheres + ia, 0] - world[n_spheres + ib, 0]
+            dy = world[n_spheres + ia, 1] - world[n_spheres + ib, 1]
+            dz = world[n_spheres + ia, 2] - world[n_spheres + ib, 2]
             best = np.sqrt(dx * dx + dy * dy + dz * dz) - b_radius[ia] - b_radius[ib]
             if best < refine:
                 best = np.inf
                 for run in range(run_start[pair], run_start[pair + 1]):
                     ua, ub = run_a[run], run_b[run]
-                    dx = sw[ua, 0] - sw[ub, 0]
-                    dy = sw[ua, 1] - sw[ub, 1]
-                    dz = sw[ua, 2] - sw[ub, 2]
+                    dx = world[ua, 0] - world[ub, 0]
+                    dy = world[ua, 1] - world[ub, 1]
+                    dz = world[ua, 2] - world[ub, 2]
                     gap = np.sqrt(dx * dx + dy * dy + dz * dz) - s_radius[ua] - s_radius[ub]
                     if gap < best:
                         best = gap

@@ -572,9 +572,9 @@ class CollisionModel:
 
     def _kernel_tables(self) -> tuple:
         """The arrays of the compiled bounds (:mod:`redundant_mbd._sphere_kernel`, built once):
-        both arms' :class:`~redundant_mbd.kinematics.SerialChain` arrays, every covering sphere
-        and every body's bounding sphere in the frame of the chain joint it moves with (or in
-        the world), and the checked pairs' sphere runs."""
+        both arms' :class:`~redundant_mbd.kinematics.SerialChain` arrays, the centres of every
+        covering sphere and then of every body's bounding sphere in the frame of the chain joint
+        they move with (or in the world), their radii, and the checked pairs' sphere runs."""
         if self._tables is None:
             run_a, run_b = self._pair_spheres
             self._tables = (
@@ -645,11 +645,9 @@ class CollisionModel:
             np.array(j_start, dtype=ints),
             np.array(j_count, dtype=ints),
             np.array(q_start, dtype=ints),
-            np.array(s_frame, dtype=ints),
-            np.ascontiguousarray(np.concatenate(s_centre)),
+            np.array(s_frame + b_frame, dtype=ints),
+            np.ascontiguousarray(np.concatenate([*s_centre, np.reshape(b_centre, (-1, 3))])),
             np.ascontiguousarray(np.concatenate(s_radius)),
-            np.array(b_frame, dtype=ints),
-            np.ascontiguousarray(b_centre, dtype=float).reshape(-1, 3),
             np.array(b_radius, dtype=float),
         )
 
@@ -796,7 +794,7 @@ def _pair_bounds_kernel() -> Any:
             a1, a2, a3 = (types.Array(f8, n, "C") for n in (1, 2, 3))
             i1 = types.Array(i8, 1, "C")
             chains = (a3, a2, i1, types.Array(types.boolean, 1, "C"), i1, i1, i1)
-            spheres = (i1, a2, a1, i1, a2, a1)
+            spheres = (i1, a2, a1, a1)  # centres' frames and centres, radii
             pairs = (i1, i1, i1, i1, i1)
             with fast._exclusive(fast.kernel_directory() / "pair_bounds.lock"):
                 function.compile((a2, *chains, *spheres, *pairs, f8, a2))

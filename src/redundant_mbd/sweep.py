@@ -378,19 +378,7 @@ def run_job(job: Job) -> dict[str, Any]:
     from .solvers.registry import solve as solve_method
 
     began = time.perf_counter()
-    record: dict[str, Any] = {
-        "schema": JOB_SCHEMA,
-        "job": job.id,
-        "overrides": job.overrides,
-        "path": job.path,
-        "method": job.method,
-        "seed": job.seed,
-        "scene": job.scene,
-        "scene_file": job.scene_file,
-        "status": "ok",
-        "reason": None,
-        "starts": [],
-    }
+    record = _record(job, "ok", None)
     try:
         scene = Scene.from_dict(copy.deepcopy(job.scene), Path(job.scene_file))
         problem = scene.problem
@@ -475,7 +463,8 @@ def _worker_init() -> None:
 RecordSink = Callable[[dict[str, Any]], None]
 
 
-def _lost(job: Job, attempts: int, what: str) -> dict[str, Any]:
+def _record(job: Job, status: str, reason: str | None) -> dict[str, Any]:
+    """A job's record before its starts, worker and runtime are filled in."""
     return {
         "schema": JOB_SCHEMA,
         "job": job.id,
@@ -485,12 +474,16 @@ def _lost(job: Job, attempts: int, what: str) -> dict[str, Any]:
         "seed": job.seed,
         "scene": job.scene,
         "scene_file": job.scene_file,
-        "status": "failed",
-        "reason": f"{what} ({attempts} attempts)",
+        "status": status,
+        "reason": reason,
         "starts": [],
         "worker": None,
         "runtime_s": None,
     }
+
+
+def _lost(job: Job, attempts: int, what: str) -> dict[str, Any]:
+    return _record(job, "failed", f"{what} ({attempts} attempts)")
 
 
 @contextlib.contextmanager
