@@ -388,7 +388,8 @@ def test_a_collision_shows_red_markers_in_the_browser(post_scene, post_result, t
         middle = np.array(line.tracks["position"].values, dtype=float)
         length = np.array(line.tracks["scale"].values, dtype=float)[:, 1]
         np.testing.assert_allclose(middle, 0.5 * (a + b), atol=1e-12)
-        np.testing.assert_allclose(length, np.linalg.norm(b - a, axis=1), rtol=1e-9, atol=1e-6)
+        # metres; the drawn length is clamped at 1 um (a line of zero length cannot be scaled)
+        np.testing.assert_allclose(length, np.linalg.norm(b - a, axis=1), rtol=0, atol=1e-6)
         # red copies of the pair's two bodies while below the clearance, none for the clear plan
         copies = [p for p in replay.animation.clips if "closest/red/" in p.lower()]
         assert len(copies) == (2 if colliding else 0)

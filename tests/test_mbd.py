@@ -192,11 +192,12 @@ def test_penalty_cost_is_the_papers_cost_plus_the_angle_term(spatial_urdf, probl
     v, e, a = np.array([0.5, 2.0]), np.array([0.004, 0.007]), np.array([0.05, 0.2])
     # Without an orientation task: R = V / V0 + lambda (E / tol - 1), the angle ignored.
     got = penalty_cost(problem, v, e, a, 2.0, 3.0, 5.0)
-    np.testing.assert_allclose(got, v / 2.0 + 3.0 * (e / problem.tolerance - 1.0), rtol=1e-15)
+    # costs of order 1 from a few float64 operations: equal to well below 1e-12
+    np.testing.assert_allclose(got, v / 2.0 + 3.0 * (e / problem.tolerance - 1.0), rtol=1e-12)
     oriented, _ = make_orientation_problem(spatial_urdf, tol=0.1)
     got = penalty_cost(oriented, v, e, a, 2.0, 3.0, 5.0)
     expected = v / 2.0 + 3.0 * (e / oriented.tolerance - 1.0) + 5.0 * (a / 0.1 - 1.0)
-    np.testing.assert_allclose(got, expected, rtol=1e-15)
+    np.testing.assert_allclose(got, expected, rtol=1e-12)
 
 
 def test_the_former_module_and_result_name_still_import():
