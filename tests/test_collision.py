@@ -145,6 +145,44 @@ def test_self_collision_distances_match_pinocchio_compute_distances(scene, rng):
             )
 
 
+def _joint_placements_match_pinocchio(scene: Scene, rng: np.random.Generator) -> None:
+    model = scene.problem.collision or _model(scene)
+    dual = scene.dual_arm
+    q = rng.uniform(dual.lower, dual.upper, (20, dual.n_joints))
+    placements = model.joint_placements(q)
+    for owner, arm, sl in (
+        ("tool", dual.tool, dual.tool_slice),
+        ("workpiece", dual.workpiece, dual.workpiece_slice),
+    ):
+        data = arm.model.createData()
+        for k in range(len(q)):
+            pin.forwardKinematics(arm.model, data, q[k, sl])
+            for j in range(arm.model.njoints):
+                world = arm.base * data.oMi[j]
+                # rounding of a few compositions of unit rotations and metre-sized offsets
+                np.testing.assert_allclose(placements[owner][0][k, j], world.rotation, atol=1e-12)
+                np.testing.assert_allclose(
+                    placements[owner][1][k, j], world.translation, atol=1e-12
+                )
+
+
+def test_joint_placements_match_pinocchio_forward_kinematics(scene, rng):
+    """The vectorised joint placements (the serial chains) against Pinocchio's forward
+    kinematics of each arm, base placement composed, on random configurations."""
+    _joint_placements_match_pinocchio(scene, rng)
+
+
+def test_joint_placements_match_pinocchio_on_two_ur5s(rng):
+    from redundant_mbd import URDFError
+    from redundant_mbd.robot import example_robot_data_dir
+
+    try:
+        example_robot_data_dir()
+    except URDFError:
+        pytest.skip("needs example-robot-data: pip install '.[robots]'")
+    _joint_placements_match_pinocchio(Scene.load(ROOT / "robots" / "two_ur5_helix_post.toml"), rng)
+
+
 def test_covering_spheres_are_a_lower_bound_on_random_configurations(scene, rng):
     """The covering-sphere bound of every checked pair never exceeds the exact distance."""
     model = _model(

@@ -386,6 +386,7 @@ class CollisionModel:
             "part": (dual_arm.workpiece_slice, dual_arm.workpiece),
         }
         self._datas = threading.local()
+        self._chains: dict[str, tuple[Any, list[tuple[np.ndarray, np.ndarray]]]] | None = None
         self._tables: tuple | None = None
 
     # --- building ---------------------------------------------------------------------------
@@ -496,22 +497,70 @@ class CollisionModel:
 
     def joint_placements(self, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """World rotations (M, J, 3, 3) and positions (M, J, 3) of every joint of both arms at
-        configurations ``q`` (M, n_joints) of the dual arm (joint 0: the base)."""
+        configurations ``q`` (M, n_joints) of the dual arm (joint 0: the base): each arm's
+        :class:`~redundant_mbd.kinematics.SerialChain`, vectorised over the configurations, and
+        the constant placement of Pinocchio's joint frame in the chain's (read off at q = 0)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
+        m = len(q)
+        out = {}
+        for owner, (chain, offsets) in self._joint_chains().items():
+            sl = self._owner_joint[owner][0]
+            n = chain.n_joints
+            rot = np.empty((m, n + 1, 3, 3))
+            pos = np.empty((m, n + 1, 3))
+            rot[:, 0], pos[:, 0] = offsets[0]
+            r = np.broadcast_to(chain.rotations[0], (m, 3, 3)).copy()
+            p = np.broadcast_to(chain.translations[0], (m, 3)).copy()
+            for k in range(n):
+                x = q[:, sl.start + k]
+                if chain.prismatic[k]:
+                    p += r[:, :, 2] * x[:, None]
+                else:
+                    c, sn = np.cos(x)[:, None], np.sin(x)[:, None]
+                    r0 = r[:, :, 0].copy()
+                    r[:, :, 0] = r0 * c + r[:, :, 1] * sn
+                    r[:, :, 1] = r[:, :, 1] * c - r0 * sn
+                xr, xp = offsets[k + 1]
+                rot[:, k + 1] = r @ xr
+                pos[:, k + 1] = r @ xp + p
+                p = p + r @ chain.translations[k + 1]
+                r = r @ chain.rotations[k + 1]
+            out[owner] = (rot, pos)
+        return out
+
+    def _joint_chains(self) -> dict[str, tuple[Any, list[tuple[np.ndarray, np.ndarray]]]]:
+        """Per arm its chain and, per Pinocchio joint (0: the base), the constant placement of
+        the joint frame in chain frame ``k - 1`` (joint 0: in the world)."""
+        if self._chains is None:
+            from .kinematics import SerialChain
+
+            zero = self._pinocchio_joint_placements(np.zeros(self.dual_arm.n_joints))
+            self._chains = {}
+            for owner in ("tool", "workpiece"):
+                chain = SerialChain.from_arm(self._owner_joint[owner][1])
+                jr, jp = zero[owner]
+                offsets = [(jr[0], jp[0])]
+                rot, pos = np.eye(3), np.zeros(3)
+                for k in range(chain.n_joints):  # chain frame k at q = 0 is F_0 ... F_k
+                    pos = pos + rot @ chain.translations[k]
+                    rot = rot @ chain.rotations[k]
+                    offsets.append((rot.T @ jr[k + 1], rot.T @ (jp[k + 1] - pos)))
+                self._chains[owner] = (chain, offsets)
+        return self._chains
+
+    def _pinocchio_joint_placements(
+        self, q: np.ndarray
+    ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """:meth:`joint_placements` of one configuration by Pinocchio's forward kinematics:
+        (J, 3, 3) and (J, 3) per arm."""
         out = {}
         for owner in ("tool", "workpiece"):
             sl, arm = self._owner_joint[owner]
             data = self._data(owner)
-            nj = arm.model.njoints
-            rot = np.empty((len(q), nj, 3, 3))
-            pos = np.empty((len(q), nj, 3))
+            pin.forwardKinematics(arm.model, data, q[sl])
+            rot = np.array([m.rotation for m in data.oMi])
+            pos = np.array([m.translation for m in data.oMi])
             base_r, base_p = arm.base.rotation, arm.base.translation
-            for k, qk in enumerate(q[:, sl]):
-                pin.forwardKinematics(arm.model, data, qk)
-                for j in range(nj):
-                    m = data.oMi[j]
-                    rot[k, j] = m.rotation
-                    pos[k, j] = m.translation
             out[owner] = (base_r @ rot, pos @ base_r.T + base_p)
         return out
 
@@ -591,8 +640,12 @@ class CollisionModel:
         """The chains' and spheres' part of :meth:`_kernel_tables`."""
         from .kinematics import SerialChain
 
-        dual = self.dual_arm
-        zero = self.joint_placements(np.zeros((1, dual.n_joints)))
+        zero = {
+            owner: (r[None], p[None])
+            for owner, (r, p) in self._pinocchio_joint_placements(
+                np.zeros(self.dual_arm.n_joints)
+            ).items()
+        }
         f_rot: list[np.ndarray] = []
         f_pos: list[np.ndarray] = []
         prismatic: list[bool] = []
@@ -750,7 +803,9 @@ class CollisionModel:
         origin = base.rotation @ data.oMi[body.joint].translation + base.translation
         lin = base.rotation @ j6[:3]
         ang = base.rotation @ j6[3:]
-        jac[:, sl] = lin - np.cross(point - origin, ang.T).T
+        r = point - origin  # the point moves with lin + omega x r = lin - [r]x omega
+        skew = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+        jac[:, sl] = lin - skew @ ang
         return jac
 
     def pair_names(self, pair: int) -> tuple[str, str]:
