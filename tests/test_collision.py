@@ -4,6 +4,7 @@ Pinocchio, the covering spheres' bound, the linearised distance, the solvers and
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -334,6 +335,88 @@ def test_scp_keeps_the_clearance_and_the_json_says_so(post_scene, post_result):
     assert main(["verify", str(out), "--scene", str(post_scene.file)]) == 0
 
 
+def test_mbd_linearised_clearances_are_coal_distances_at_the_reference(post_scene, monkeypatch):
+    """MBD's sample clearances: at the trajectory they are linearised at, the smallest contact is
+    coal's smallest pair distance at the contact points (band widened so that every pair of the
+    post scene is a contact); away from it, every sample's value is the smallest of
+    ``d + g . (q - q_ref)`` over the contacts that ``near`` reports, summed here one by one."""
+    from redundant_mbd.solvers import mbd
+
+    monkeypatch.setattr(mbd, "CONTACT_BAND", 1.0)
+    problem = post_scene.problem
+    theta0 = post_scene.initial_guess(post_scene.starts[0]).theta0
+    clear = mbd._Clearances(problem)
+    clear.update(theta0)
+    q_points = (theta0 @ clear.basis.T).T
+    exact = problem.collision.profile(q_points).distance.min()
+    assert exact < clear.cap  # the reference has contacts: the comparison is not the cap
+    assert clear.minimum(theta0) == pytest.approx(exact, abs=1e-12)
+    near = problem.collision.near(q_points, 1.0)
+    rng = np.random.default_rng(7)
+    thetas = theta0 + 0.005 * rng.standard_normal((5, *theta0.shape))  # up to ~0.05 rad
+    for theta in thetas:
+        q = (theta @ clear.basis.T).T
+        brute = min(d + g @ (q[k] - q_points[k]) for k, _, d, g in near)
+        assert clear.minimum(theta) == pytest.approx(min(brute, clear.cap), abs=1e-12)
+
+
+@pytest.fixture(scope="module")
+def mbd_post(tmp_path_factory):
+    """The planar post scene with the post where MBD's answer (start 1, 50 steps) without
+    collision checking swings the workpiece arm through it, while theta0 keeps 8 cm away: the
+    scene, theta0, the settings and that answer."""
+    from redundant_mbd import solve_mbd
+
+    scene = Scene.load(
+        fanblade_copy(
+            tmp_path_factory.mktemp("mbd_post"),
+            replace=RAISED,
+            append=POST_SCENE.replace("xyz = [-0.45, 3.1, 0.1]", "xyz = [1.3, 3.2, 0.1]"),
+        )
+    )
+    theta0 = scene.initial_guess(scene.starts[1]).theta0
+    settings = replace(scene.solver, steps=50)
+    free = solve_mbd(scene.problem.without_collision(), theta0, settings)
+    return scene, theta0, settings, free
+
+
+def test_mbd_keeps_the_clearance_where_it_would_hit_the_post(mbd_post):
+    """MBD with the collision table returns a plan that keeps the clearance in the dense exact
+    re-verification where its answer without the table goes through the post, still faster
+    than theta0, and its history follows the iterate's clearance and its weight."""
+    from redundant_mbd import solve_mbd
+
+    scene, theta0, settings, free = mbd_post
+    problem = scene.problem
+    clearance = problem.collision.clearance
+    assert problem.verify(theta0).min_clearance > clearance
+    free_ver = problem.verify(free.theta)
+    assert free_ver.min_clearance < 0 and "obstacle/post" in free_ver.clearance_pair
+    result = solve_mbd(problem, theta0, settings)
+    assert result.feasible and result.verification.min_clearance >= clearance
+    assert result.duration < problem.verify(theta0).duration
+    assert len(result.history["min_clearance"]) == settings.steps
+    assert (result.history["clearance_weight"] >= 0).all()
+
+
+def test_a_plan_the_linearised_clearances_pass_is_still_checked_exactly(mbd_post):
+    """The samples' clearances are not a bound: linearised at theta0, where no pair comes
+    within the band of the clearance, they put MBD's colliding answer at the cap, far above the
+    clearance; the re-verification (exact, dense) reports its penetration and not feasible, and
+    that is what a solve returns (the same plan through ``best_verified``)."""
+    from redundant_mbd.solvers import mbd
+
+    scene, theta0, _, free = mbd_post
+    problem = scene.problem
+    clear = mbd._Clearances(problem)
+    clear.update(theta0)
+    assert clear.feasible(clear.minimum(free.theta))  # the approximation alone would pass it
+    ver = problem.verify(free.theta)
+    assert ver.min_clearance < 0 and not ver.feasible
+    _, _, chosen = problem.best_verified([("colliding", free.theta)])
+    assert not chosen.feasible
+
+
 def test_plot_adds_the_clearance_along_the_path(post_scene, post_result, tmp_path):
     pytest.importorskip("matplotlib", reason="needs matplotlib: pip install '.[plots]'")
     import matplotlib.image as mpimg
@@ -466,17 +549,32 @@ def test_verify_with_the_collision_table_reports_the_penetration(post_scene, tmp
 
 
 def test_methods_that_do_not_avoid_collisions_say_so(post_scene, capsys, tmp_path):
-    """mbd on a scene with [collision]: a note on stderr, the clearance columns in the table,
-    and the JSON's feasibility is the collision-aware re-verification's."""
-    out = tmp_path / "mbd.json"
-    main(["solve", str(post_scene.file), "--method", "mbd", "--steps", "3", "--output", str(out)])
+    """bilevel on a scene with [collision]: a note on stderr, the clearance columns in the table,
+    and the JSON's feasibility is the collision-aware re-verification's; mbd avoids collisions
+    and says nothing."""
+    out = tmp_path / "bilevel.json"
+    main(
+        [
+            "solve",
+            str(post_scene.file),
+            "--method",
+            "bilevel",
+            "--iterations",
+            "3",
+            "--output",
+            str(out),
+        ]
+    )
     captured = capsys.readouterr()
-    assert "mbd does not avoid collisions" in captured.err
+    assert "bilevel does not avoid collisions" in captured.err
+    assert "scp, mbd-scp, mbd, mbd-paper avoid them" in captured.err
     assert "clearance (mm)" in captured.out
     doc = json.loads(out.read_text())
     theta = np.asarray(doc["theta"])
     assert doc["feasible"] == post_scene.problem.verify(theta).feasible
     assert doc["min_clearance"] == post_scene.problem.dense_clearance(theta)[0]
+    main(["solve", str(post_scene.file), "--method", "mbd", "--steps", "3", "--output", str(out)])
+    assert "does not avoid collisions" not in capsys.readouterr().err
 
 
 # --- CLI and bad input ----------------------------------------------------------------------

@@ -79,8 +79,9 @@ def test_panda_with_locked_fingers_is_a_serial_arm():
 @needs_erd
 def test_two_ur5_initial_guess_and_reduced_solve():
     scene = Scene.load(ROOT / "robots" / "two_ur5_helix.toml")
-    # MBD does not avoid collisions (start 0's theta0 already brings a forearm 6 mm into a wrist):
-    # the scene's [collision] table is the subject of test_collision.py, not of this test.
+    # Start 0's theta0 already brings the tool arm's upper arm into the workpiece arm's wrist,
+    # and MBD's box around theta0 does not reach a plan clear of it: the scene's [collision]
+    # table is the subject of test_collision.py, not of this test.
     problem = scene.problem.without_collision()
     guess = scene.initial_guess(scene.starts[0])
     # The IK reaches every path point with the target orientation (the start's, turned onto the
@@ -146,7 +147,7 @@ def test_orientation_inputs(spatial_urdf, tmp_path):
 @needs_erd
 def test_two_ur5_orientation_task_solve():
     scene = Scene.load(ROOT / "robots" / "two_ur5_helix.toml")
-    problem = scene.problem.without_collision()  # MBD does not avoid collisions (see above)
+    problem = scene.problem.without_collision()  # start 0 collides from theta0 on (see above)
     assert problem.angle_tolerance == pytest.approx(0.05)
     guess = scene.initial_guess(scene.starts[0])
     assert problem.verify(guess.theta0).max_angle_error < 1e-4  # IK puts the axis on the normals

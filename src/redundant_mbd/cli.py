@@ -38,7 +38,7 @@ from .solvers.solution import Solution
 
 EXIT_OK, EXIT_MISSED, EXIT_INPUT = 0, 1, 2
 #: The methods that keep a scene's clearance while they optimise (the others are checked only).
-COLLISION_METHODS = ("scp", "mbd-scp")
+COLLISION_METHODS = ("scp", "mbd-scp", "mbd", "mbd-paper")
 
 #: Budget of ``--fast``: the smallest steps x samples whose mean t_f over the fan-blade scene's eight
 #: starts stayed within 1 % of 200 x 256 (``benchmarks/solve_speed.py --only quality``).
@@ -469,7 +469,7 @@ def _solve(args: argparse.Namespace) -> int:
     if problem.collision is not None and method not in COLLISION_METHODS:
         print(
             f"redundant-mbd: note: {method} does not avoid collisions; its answers are checked "
-            f"for them (the [collision] section), {' and '.join(COLLISION_METHODS)} avoid them",
+            f"for them (the [collision] section); {', '.join(COLLISION_METHODS)} avoid them",
             file=sys.stderr,
         )
     stacked = np.stack([g.theta0 for _, _, g in guesses])

@@ -7,7 +7,10 @@ default samples Bernstein control points, which are in radians and well scaled).
 draws ``samples`` candidates around the current state, clips them to [-1, 1], optionally projects
 them onto the path constraint, scores them with the adaptive penalty cost
 ``R = V / V0 + lambda (E / tolerance - 1)``, and moves the state to the softmax-weighted mean through
-the MBD score. ``lambda`` follows dual ascent on ``E - tolerance``.
+the MBD score. ``lambda`` follows dual ascent on ``E - tolerance``. With collision checking the
+samples are also scored on linearised pair distances (:class:`_Clearances`), with their own
+adaptive weight; the returned trajectory's clearance is the exact dense check of its
+re-verification.
 
 Deviations from the printed algorithm are options of :class:`MBDSettings`, documented there and in
 docs/method.md; :meth:`MBDSettings.paper` gives the printed algorithm.
@@ -45,6 +48,16 @@ RngLike = np.random.Generator | int | None
 FLOAT32_MARGIN = 1e-5
 #: The same for the angle of an orientation task, radians.
 FLOAT32_ANGLE_MARGIN = 1e-4
+#: With collision checking: the checked pairs that come within this distance (m) of the
+#: clearance at the reference trajectory are linearised for scoring the samples.
+CONTACT_BAND = 0.05
+#: ... at every k-th path point (and the last one).
+CONTACT_STRIDE = 4
+#: ... around a reference that is the iterate of every k-th step (and theta0 at the start).
+CONTACT_INTERVAL = 20
+#: Room (m) above the clearance that a sample's linearised distance must keep to count as
+#: feasible: the linearisation error of a sample (docs/solvers.md, "MBD and collisions").
+CONTACT_MARGIN = 0.002
 
 
 @dataclass(frozen=True)
@@ -171,14 +184,73 @@ def penalty_cost(
     v_scale: float,
     penalty_weight: float,
     angle_weight: float,
+    clearance_excess: np.ndarray | None = None,
+    clearance_weight: float = 0.0,
 ) -> np.ndarray:
     """The adaptive penalty cost that MBD and CMA-ES rank samples by:
     ``V / V0 + lambda (E / tolerance - 1)`` (``+ mu (A / angle_tolerance - 1)`` with an
-    orientation task), for evaluated samples (arrays of one shape; the weights are scalars)."""
+    orientation task, ``+ nu max(0, x)`` with the clearance excess ``x`` of collision checking),
+    for evaluated samples (arrays of one shape; the weights are scalars)."""
     cost = speed_bound / v_scale + penalty_weight * (max_error / problem.tolerance - 1.0)
     if problem.angle_tolerance is not None:
         cost = cost + angle_weight * (max_angle_error / problem.angle_tolerance - 1.0)
+    if clearance_excess is not None:
+        cost = cost + clearance_weight * np.maximum(clearance_excess, 0.0)
     return cost
+
+
+class _Clearances:
+    """The checked pair distances of one start's samples, linearised at a reference trajectory.
+
+    At every ``CONTACT_STRIDE``-th path point, each pair closer than ``clearance +
+    CONTACT_BAND`` at the reference is a contact ``d(q) ~ d_ref + g . (q - q_ref)`` (coal's
+    exact distance and its witness-point gradient, :meth:`CollisionModel.near`); a sample's
+    clearance is the smallest of its contacts' values, capped at ``clearance + CONTACT_BAND``.
+    This scores the samples only: the returned trajectory's clearance is the dense exact check
+    of the re-verification.
+    """
+
+    def __init__(self, problem: MinTimeProblem) -> None:
+        collision = problem.collision
+        assert collision is not None
+        self.collision = collision
+        self.clearance = float(collision.clearance)
+        #: Excesses are counted in this unit (m): the larger of the clearance and the tolerance.
+        self.unit = max(self.clearance, problem.tolerance)
+        self.cap = self.clearance + CONTACT_BAND
+        n = problem.n_points
+        points = np.unique(np.r_[np.arange(0, n, CONTACT_STRIDE), n - 1])
+        self.basis = problem.p0[points]  # (P, d)
+        #: Per contact, its distance as an affine function of the coefficients (n * d,):
+        #: ``d_ref + g . (q - q_ref) = offset + slope . theta`` with ``q = theta @ basis_row``.
+        self.slope = np.zeros((0, problem.n_joints * problem.n_coeffs))
+        self.offset = np.zeros(0)
+
+    def update(self, theta: np.ndarray) -> None:
+        """Linearise at the trajectory ``theta`` (n, d)."""
+        q = theta @ self.basis.T  # (n, P)
+        near = self.collision.near(q.T, CONTACT_BAND)
+        idx = np.array([k for k, _, _, _ in near], dtype=int)
+        d_ref = np.array([d for _, _, d, _ in near], dtype=float)
+        grad = np.array([g for _, _, _, g in near], dtype=float).reshape(len(idx), len(q))
+        self.slope = (grad[:, :, None] * self.basis[idx][:, None, :]).reshape(len(idx), theta.size)
+        self.offset = d_ref - self.slope @ theta.ravel()
+
+    def minimum(self, thetas: np.ndarray) -> np.ndarray:
+        """The smallest linearised pair distance (m) of each trajectory of ``thetas``
+        (..., n, d), capped at ``clearance + CONTACT_BAND``."""
+        if not len(self.offset):
+            return np.full(thetas.shape[:-2], self.cap)
+        flat = thetas.reshape(*thetas.shape[:-2], -1)
+        dist = flat @ self.slope.T + self.offset
+        return np.minimum(dist.min(axis=-1), self.cap)
+
+    def excess(self, distance: np.ndarray) -> np.ndarray:
+        """``(clearance - distance) / unit``: > 0 below the clearance."""
+        return (self.clearance - distance) / self.unit
+
+    def feasible(self, distance: np.ndarray) -> np.ndarray:
+        return distance >= self.clearance + CONTACT_MARGIN
 
 
 def _schedule(settings: MBDSettings) -> tuple[np.ndarray, np.ndarray]:
@@ -327,7 +399,15 @@ def solve_mbd_batch(
     v0 = initial.speed_bound
     v_scale = np.where(v0 > 0, v0, 1.0)
     best_theta = theta0.copy()
-    best_v = np.where(settings.elitism & problem.feasible(initial), v0, np.inf)
+    initial_ok = problem.feasible(initial)
+    # With collision checking the samples are scored on linearised pair distances.
+    clear: list[_Clearances] | None = None
+    if problem.collision is not None:
+        clear = [_Clearances(problem) for _ in range(n_starts)]
+        for k in range(n_starts):
+            clear[k].update(theta0[k])
+            initial_ok[k] &= bool(clear[k].feasible(clear[k].minimum(theta0[k])))
+    best_v = np.where(settings.elitism & initial_ok, v0, np.inf)
 
     alphas, abar = _schedule(settings)
     if settings.init == "zeros":
@@ -336,6 +416,7 @@ def solve_mbd_batch(
         y = np.stack([r.standard_normal(shape) for r in rngs])
     lam = np.full(n_starts, float(settings.penalty_weight))
     mu = np.full(n_starts, float(settings.penalty_weight))  # weight of the angle constraint
+    nu = np.full(n_starts, float(settings.penalty_weight))  # weight of the clearance
     n_invalid = np.zeros(n_starts, dtype=int)
     keys: tuple[str, ...] = (
         "duration",
@@ -346,6 +427,8 @@ def solve_mbd_batch(
     )
     if angle_tol is not None:
         keys += ("max_angle_error", "angle_weight")
+    if clear is not None:
+        keys += ("min_clearance", "clearance_weight")
     hist: list[dict[str, list[float]]] = [{k: [] for k in keys} for _ in range(n_starts)]
     # Starts are split into groups whose steps are pipelined: while the kernels score the other
     # groups' samples (on every core, without the GIL), this thread does the bookkeeping of one.
@@ -396,6 +479,11 @@ def solve_mbd_batch(
         valid = finite & (p_s <= POSITION_LIMIT_SLACK)
         feas = problem.feasible(ev, margin, angle_margin).reshape(n_group, n_samples)
 
+        excess = None
+        if clear is not None:  # the samples' linearised clearances: a cost term and feasibility
+            dist = np.stack([clear[k].minimum(thetas[j]) for j, k in enumerate(_range(g))])
+            excess = clear[g.start].excess(dist)
+            feas &= clear[g.start].feasible(dist)
         y_bar = center.copy()  # a start with nothing usable keeps its (rescaled) state
         for j, k in enumerate(_range(g)):
             if settings.elitism and feas[j].any():
@@ -405,7 +493,15 @@ def solve_mbd_batch(
             if valid[j].any():
                 ok = valid[j]
                 cost = penalty_cost(
-                    problem, v_s[j, ok], e_s[j, ok], a_s[j, ok], v_scale[k], lam[k], mu[k]
+                    problem,
+                    v_s[j, ok],
+                    e_s[j, ok],
+                    a_s[j, ok],
+                    v_scale[k],
+                    lam[k],
+                    mu[k],
+                    None if excess is None else excess[j, ok],
+                    nu[k],
                 )
                 c = -cost
                 spread_c = c.std()
@@ -433,6 +529,13 @@ def solve_mbd_batch(
             & problem.feasible(it, margin, angle_margin)
             & (it.speed_bound < best_v[g])
         )
+        d_it = None
+        if clear is not None:
+            d_it = np.array([clear[k].minimum(iterate[j]) for j, k in enumerate(_range(g))])
+            # dual ascent; the decrease bounded like the angle's (whose excess is >= -1)
+            x_it = np.maximum(clear[g.start].excess(d_it), -1.0)
+            nu[g] = np.maximum(0.0, nu[g] + settings.dual_step * x_it)
+            better &= clear[g.start].feasible(d_it)
         best_theta[g][better] = iterate[better]
         best_v[g] = np.where(better, it.speed_bound, best_v[g])
         for j, k in enumerate(_range(g)):
@@ -446,6 +549,11 @@ def solve_mbd_batch(
             if angle_tol is not None:
                 entry["max_angle_error"] = float(np.asarray(it.max_angle_error)[j])
                 entry["angle_weight"] = float(mu[k])
+            if clear is not None and d_it is not None:
+                entry["min_clearance"] = float(d_it[j])
+                entry["clearance_weight"] = float(nu[k])
+                if (settings.steps - t + 1) % CONTACT_INTERVAL == 0 and t > 1:
+                    clear[k].update(iterate[j])
             for key, value in entry.items():
                 hist[k][key].append(value)
             entries[k] = entry
