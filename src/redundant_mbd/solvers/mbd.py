@@ -246,11 +246,12 @@ class _Clearances:
         return np.minimum(dist.min(axis=-1), self.cap)
 
     def excess(self, distance: np.ndarray) -> np.ndarray:
-        """``(clearance - distance) / unit``: > 0 below the clearance."""
-        return (self.clearance - distance) / self.unit
+        """``(clearance + CONTACT_MARGIN - distance) / unit``: > 0 where a sample is not
+        feasible."""
+        return (self.clearance + CONTACT_MARGIN - distance) / self.unit
 
     def feasible(self, distance: np.ndarray) -> np.ndarray:
-        return distance >= self.clearance + CONTACT_MARGIN
+        return self.excess(distance) <= 0.0
 
 
 def _schedule(settings: MBDSettings) -> tuple[np.ndarray, np.ndarray]:
