@@ -638,14 +638,6 @@ class CollisionModel:
 
     def _chain_tables(self) -> tuple:
         """The chains' and spheres' part of :meth:`_kernel_tables`."""
-        from .kinematics import SerialChain
-
-        zero = {
-            owner: (r[None], p[None])
-            for owner, (r, p) in self._pinocchio_joint_placements(
-                np.zeros(self.dual_arm.n_joints)
-            ).items()
-        }
         f_rot: list[np.ndarray] = []
         f_pos: list[np.ndarray] = []
         prismatic: list[bool] = []
@@ -654,25 +646,19 @@ class CollisionModel:
         j_count: list[int] = []
         q_start: list[int] = []
         frame_of: dict[tuple[str, int], tuple[int, np.ndarray, np.ndarray]] = {}
-        for owner in ("tool", "workpiece"):
-            sl, arm = self._owner_joint[owner]
-            chain = SerialChain.from_arm(arm)
+        for owner, (chain, offsets) in self._joint_chains().items():
             f_start.append(len(f_rot))
             j_start.append(len(prismatic))
             j_count.append(chain.n_joints)
-            q_start.append(sl.start)
+            q_start.append(self._owner_joint[owner][0].start)
             f_rot += list(chain.rotations)
             f_pos += list(chain.translations)
             prismatic += list(chain.prismatic)
-            # chain frame k at q = 0 is F_0 ... F_k; Pinocchio's joint k + 1 differs from it by
-            # a constant placement (the joint axis aligned with z), read off at q = 0
-            rot, pos = np.eye(3), np.zeros(3)
+            # Pinocchio's joint k + 1 is a constant placement in chain frame k (the base: in
+            # the world)
             for k in range(chain.n_joints):
-                pos = pos + rot @ chain.translations[k]
-                rot = rot @ chain.rotations[k]
-                jr, jp = zero[owner][0][0, k + 1], zero[owner][1][0, k + 1]
-                frame_of[(owner, k + 1)] = (j_start[-1] + k, rot.T @ jr, rot.T @ (jp - pos))
-            frame_of[(owner, 0)] = (-1, zero[owner][0][0, 0], zero[owner][1][0, 0])
+                frame_of[(owner, k + 1)] = (j_start[-1] + k, *offsets[k + 1])
+            frame_of[(owner, 0)] = (-1, *offsets[0])
         frame_of[("world", 0)] = (-1, np.eye(3), np.zeros(3))
         s_frame, s_centre, s_radius = [], [], []
         b_frame, b_centre, b_radius = [], [], []
