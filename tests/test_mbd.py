@@ -198,6 +198,10 @@ def test_penalty_cost_is_the_papers_cost_plus_the_angle_term(spatial_urdf, probl
     got = penalty_cost(oriented, v, e, a, 2.0, 3.0, 5.0)
     expected = v / 2.0 + 3.0 * (e / oriented.tolerance - 1.0) + 5.0 * (a / 0.1 - 1.0)
     np.testing.assert_allclose(got, expected, rtol=1e-12)
+    # With a clearance excess: its hinge times its weight (nothing where it is <= 0).
+    x = np.array([-0.5, 0.25])
+    got = penalty_cost(oriented, v, e, a, 2.0, 3.0, 5.0, x, 7.0)
+    np.testing.assert_allclose(got, expected + 7.0 * np.array([0.0, 0.25]), rtol=1e-12)
 
 
 def test_the_former_module_and_result_name_still_import():

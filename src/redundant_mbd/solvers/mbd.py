@@ -539,6 +539,9 @@ def solve_mbd_batch(
             better &= clear[g.start].feasible(d_it)
         best_theta[g][better] = iterate[better]
         best_v[g] = np.where(better, it.speed_bound, best_v[g])
+        if clear is not None and (settings.steps - t + 1) % CONTACT_INTERVAL == 0 and t > 1:
+            for j, k in enumerate(_range(g)):  # the next samples are scored around the iterate
+                clear[k].update(iterate[j])
         for j, k in enumerate(_range(g)):
             entry = {
                 "duration": float(np.sqrt(it.speed_bound[j])),
@@ -553,8 +556,6 @@ def solve_mbd_batch(
             if clear is not None and d_it is not None:
                 entry["min_clearance"] = float(d_it[j])
                 entry["clearance_weight"] = float(nu[k])
-                if (settings.steps - t + 1) % CONTACT_INTERVAL == 0 and t > 1:
-                    clear[k].update(iterate[j])
             for key, value in entry.items():
                 hist[k][key].append(value)
             entries[k] = entry
