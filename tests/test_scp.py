@@ -139,6 +139,42 @@ def test_relative_axis_jacobian_matches_finite_differences(spatial_urdf, rng):
         np.testing.assert_allclose(da[:, j], fd, atol=1e-8)
 
 
+def test_dense_error_is_the_reverifications_dense_check(problem, guesses):
+    """Around the path points whose error is near the tolerance, SCP's own check between the
+    points computes what the re-verification's dense check does (the same cubic spline of the
+    path on the same grid; Bernstein control points against monomial coefficients round the
+    positions differently by about 1e-13 m, so 1 nm is the tolerance). Far below the tolerance it
+    looks at nothing."""
+    for guess in guesses:
+        model = scp_module._Model(problem, SCPSettings())
+        c = guess.theta0 @ model.to_control.T
+        error = problem.tracking_errors(guess.theta0)
+        assert model.dense_error(c, error) == 0.0  # 1.6-1.7 mm: below 95 % of 5 mm
+        model.eps = error.max() / (0.5 * (1.0 + scp_module.DENSE_ERROR_WINDOW))
+        assert abs(model.dense_error(c, error) - problem.dense_max_error(guess.theta0)) < 1e-9
+
+
+def test_a_step_over_the_tolerance_between_the_path_points_is_not_taken(scene):
+    """A trajectory within the tolerance at every path point but above it between two of them is
+    not feasible for SCP, so SCP never takes such a step: theta0 of the fan-blade on every 25th
+    of its path points, whose error between those points (against the re-verification's spline
+    through them) is 11 um above its largest error at them, with the tolerance set in between."""
+    from redundant_mbd import CartesianPath, MinTimeProblem
+
+    coarse = MinTimeProblem(scene.dual_arm, CartesianPath(scene.problem.path.points[::25]), 0.005)
+    theta = scene.initial_guess(scene.tool_angles[0]).theta0
+    at_points = coarse.tracking_errors(theta).max()
+    between = coarse.dense_max_error(theta)
+    assert between > at_points + 1e-6  # the premise: 1 um more between the points
+    model = scp_module._Model(coarse, SCPSettings())
+    model.eps = 0.5 * (at_points + between)
+    c = theta @ model.to_control.T
+    assert model.point(c).error.max() <= model.eps - scp_module.FEASIBILITY_MARGIN
+    assert not model.point(c).feasible
+    model.eps = between + 2 * scp_module.FEASIBILITY_MARGIN
+    assert model.point(c).feasible
+
+
 def test_feasible_theta0_is_never_returned_worse(problem, guesses):
     for guess in guesses[:2]:
         result = solve_scp(problem, guess.theta0, SHORT)

@@ -34,7 +34,9 @@ A subproblem holds only the rows that matter (on every ``stride``-th path point)
 local maxima within ``screen`` of its limit, the rows the last solution held active, and the rows
 a rejected step's true trajectory violated at any point; the model's solution is checked against
 the other rows of its points and re-solved with the violated ones (constraint generation, at most
-``generation_rounds`` times). The returned trajectory is the fastest of theta0, the final iterate
+``generation_rounds`` times). A step is taken
+only if its trajectory meets the tolerance on the re-verification's dense grid too, around the
+path points near the tolerance. The returned trajectory is the fastest of theta0, the final iterate
 and the best feasible iterate in the float64 re-verification (:meth:`MinTimeProblem.verify`).
 """
 
@@ -50,6 +52,7 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.interpolate import CubicSpline
 
 from ..basis import BernsteinBasis
 from ..constants import DENSE_CHECK_FACTOR
@@ -61,6 +64,12 @@ logger = logging.getLogger(__name__)
 
 #: Conic solvers the subproblems can be given to.
 CONIC_SOLVERS = ("clarabel",)
+
+#: clarabel settings SCP starts from (``solver_options`` override them): no iterative refinement
+#: of the KKT solves, which costs 30 % of its time on these small subproblems and changes their
+#: objectives by less than 1e-8 s (docs/benchmarks.md#scp); SCP judges every step on the true
+#: trajectory anyway.
+CLARABEL_DEFAULTS: Mapping[str, Any] = {"iterative_refinement_enable": False}
 
 #: What SCP's own feasibility test keeps from the tolerances, m (errors) or rad (angles): its
 #: arithmetic on control points and the float64 re-verification on monomial coefficients differ by
@@ -78,6 +87,10 @@ CLEARANCE_BAND = 0.05
 #: A step whose path points keep the clearance is also checked on the re-verification's dense
 #: grid, around the path points closer than the clearance plus this, m.
 DENSE_WINDOW = 0.005
+#: A step whose path points meet the tolerance is also checked on the re-verification's dense
+#: grid around the path points whose error is a local maximum above this fraction of the
+#: tolerance: between two path points the error can rise above both.
+DENSE_ERROR_WINDOW = 0.95
 #: A contact starts in a subproblem when it is within this many clearance units (the larger of
 #: the clearance and the tolerance) of its level; the others join when the model violates them.
 CONTACT_SCREEN = 0.5
@@ -126,7 +139,7 @@ class SCPSettings:
             (the step is judged on the true trajectory, and they join the next subproblem).
         solver: The conic solver (:data:`CONIC_SOLVERS`).
         solver_options: Options passed to the conic solver's settings (clarabel:
-            ``DefaultSettings`` attributes).
+            ``DefaultSettings`` attributes), over :data:`CLARABEL_DEFAULTS`.
         collision_first: With collision checking, solve without it first and repair that
             answer only if it collides (:func:`solve_scp`).
     """
@@ -142,7 +155,7 @@ class SCPSettings:
     penalty_growth: float = 10.0
     max_penalty_increases: int = 4
     min_improvement: float = 1e-3
-    margins: tuple[float, ...] = (0.05, 0.01, 0.002)
+    margins: tuple[float, ...] = (0.2, 0.05, 0.01, 0.002)
     screen: float = 0.1
     stride: int = 8
     corrections: int = 1
@@ -291,8 +304,10 @@ class _Model:
         #: Samples joined :attr:`collision_s` since the iterate's contacts were computed.
         self.contacts_stale = False
         self._bern = bern
-        #: The dense grid of the re-verification (DENSE_CHECK_FACTOR times the path points).
+        #: The dense grid of the re-verification (DENSE_CHECK_FACTOR times the path points) and
+        #: the desired path on it (the re-verification's cubic spline through the path points).
         self.dense_s = np.linspace(0.0, 1.0, DENSE_CHECK_FACTOR * (len(s) - 1) + 1)
+        self.dense_desired = CubicSpline(s, problem.desired, axis=0)(self.dense_s).T
         if self.collision is not None:
             self.clearance = self.collision.clearance
             self.clear_unit = max(self.clearance, self.eps)
@@ -350,15 +365,31 @@ class _Model:
         )
         if not len(low):
             return math.inf, np.zeros(0)
-        f = DENSE_CHECK_FACTOR
-        idx = np.unique((f * low[:, None] + np.arange(-f + 1, f)[None, :]).ravel())
-        idx = idx[(idx >= 0) & (idx < len(self.dense_s))]
-        s_check = self.dense_s[idx]
+        s_check = self.dense_s[self._around(low)]
         rows = self._bern.evaluate(s_check, 0)
         distance = self.collision.profile(rows @ c.T, cap=self.clearance + DENSE_WINDOW).distance
         gap = self.clearance + CLEARANCE_MARGIN - distance
         bad = (gap > 0) & _local_min(-gap)
         return float(distance.min()), s_check[bad]
+
+    def _around(self, points: np.ndarray) -> np.ndarray:
+        """Indices of the dense grid's samples between the path points ``points`` and their
+        neighbours."""
+        f = DENSE_CHECK_FACTOR
+        idx = np.unique((f * points[:, None] + np.arange(-f + 1, f)[None, :]).ravel())
+        return idx[(idx >= 0) & (idx < len(self.dense_s))]
+
+    def dense_error(self, c: np.ndarray, error: np.ndarray) -> float:
+        """The largest Cartesian error (m) on the re-verification's dense grid around the path
+        points whose error (``error``, per path point, m) is a local maximum above
+        ``DENSE_ERROR_WINDOW`` of the tolerance (0 if there is none)."""
+        high = np.flatnonzero((error > DENSE_ERROR_WINDOW * self.eps) & _local_min(-error))
+        if not len(high):
+            return 0.0
+        idx = self._around(high)
+        q = np.ascontiguousarray(c @ self._bern.evaluate(self.dense_s[idx], 0).T)
+        rel = self.problem.chain.relative_position_cm(q)[: self.problem.task_dim]
+        return float(np.sqrt(((rel - self.dense_desired[:, idx]) ** 2).sum(axis=0)).max())
 
     def point(self, c: np.ndarray, jacobians: bool = False) -> _Point:
         p = self.problem
@@ -391,6 +422,8 @@ class _Model:
         below = (p.lower[:, None] - q).max()
         above = (q - p.upper[:, None]).max()
         ok = ok and max(below, above) <= -FEASIBILITY_MARGIN and math.isfinite(duration)
+        # Between the path points, where the re-verification's dense check looks.
+        ok = ok and self.dense_error(c, error) <= self.eps - FEASIBILITY_MARGIN
         clear = contacts = None
         too_close = np.zeros(0)
         if self.collision is not None:
@@ -788,7 +821,7 @@ def _clarabel(mats: _Matrices, options: Mapping[str, Any]) -> tuple[np.ndarray |
     cones += [clarabel.SecondOrderConeT(size)] * count
     settings = clarabel.DefaultSettings()
     settings.verbose = False
-    for key, value in options.items():
+    for key, value in {**CLARABEL_DEFAULTS, **options}.items():
         setattr(settings, key, value)
     zero = sp.csc_matrix((nx, nx))
     solution = clarabel.DefaultSolver(zero, mats.cost, mats.a, mats.b, cones, settings).solve()
