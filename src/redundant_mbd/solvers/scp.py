@@ -34,10 +34,10 @@ A subproblem holds only the rows that matter (on every ``stride``-th path point)
 local maxima within ``screen`` of its limit, the rows the last solution held active, and the rows
 a rejected step's true trajectory violated at any point; the model's solution is checked against
 the other rows of its points and re-solved with the violated ones (constraint generation, at most
-``generation_rounds`` times). A step is taken
-only if its trajectory meets the tolerance on the re-verification's dense grid too, around the
-path points near the tolerance. The returned trajectory is the fastest of theta0, the final iterate
-and the best feasible iterate in the float64 re-verification (:meth:`MinTimeProblem.verify`).
+``generation_rounds`` times). A step is taken only if its trajectory also meets the tolerance on
+the re-verification's dense grid around the path points near the tolerance. The returned
+trajectory is the fastest of theta0, the final iterate and the best feasible iterate in the
+float64 re-verification (:meth:`MinTimeProblem.verify`).
 """
 
 from __future__ import annotations
@@ -66,9 +66,8 @@ logger = logging.getLogger(__name__)
 CONIC_SOLVERS = ("clarabel",)
 
 #: clarabel settings SCP starts from (``solver_options`` override them): no iterative refinement
-#: of the KKT solves, which costs 30 % of its time on these small subproblems and changes their
-#: objectives by less than 1e-8 s (docs/benchmarks.md#scp); SCP judges every step on the true
-#: trajectory anyway.
+#: of the KKT solves, a large share of its time on these small subproblems for digits that SCP
+#: does not use (it judges every step on the true trajectory; measured in docs/benchmarks.md#scp).
 CLARABEL_DEFAULTS: Mapping[str, Any] = {"iterative_refinement_enable": False}
 
 #: What SCP's own feasibility test keeps from the tolerances, m (errors) or rad (angles): its
