@@ -487,9 +487,9 @@ def _build(
         used += count
         views[name] = _load_arm(getattr(dual, name), visual, viewer, name, flat, colours)
 
-    times = np.linspace(
-        0.0, trajectory.duration, max(2, int(np.ceil(trajectory.duration * FPS)) + 1)
-    )
+    # Frame k plays at k / FPS: it shows the trajectory at that time (the last one at its end).
+    frame_count = max(2, int(np.ceil(trajectory.duration * FPS)) + 1)
+    times = np.minimum(np.arange(frame_count) / FPS, trajectory.duration)
     # A program (run-up, process, run-out) shows the traced path while the tool is on; a plan
     # alone all the time.
     tool_on = np.ones(len(times), dtype=bool)
