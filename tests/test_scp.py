@@ -186,6 +186,30 @@ def test_feasible_theta0_is_never_returned_worse(problem, guesses):
         )  # feasible iterates only improve
 
 
+def test_a_long_step_out_of_the_tolerance_is_restored(problem, guesses):
+    """A step from a feasible iterate whose trajectory leaves the tolerance (a box six times the
+    default one: the linearisation error) is linearised again at that trajectory and brought
+    back: the restored trajectory meets the tolerances in the float64 re-verification and is
+    faster than the iterate; asked to beat a duration that nothing reaches, it returns none."""
+    settings = SCPSettings()
+    model = scp_module._Model(problem, settings)
+    start = model.point(guesses[0].theta0 @ model.to_control.T, jacobians=True)
+    run = scp_module._Run(model, start)
+    assert start.feasible
+    run.radius = 6 * settings.trust_radius
+    sub = scp_module._Subproblem(model, start, run.radius, None, run.margin)
+    dc, _, _, _ = sub.solve()
+    trial = model.point(start.c + dc)
+    assert trial.error.max() > problem.tolerance  # the premise: the step left the tolerance
+    restored, solves, _, _ = run._restore(trial, start.duration)
+    assert restored is not None and 1 <= solves <= settings.restorations
+    verification = problem.verify(model.theta(restored.c))
+    assert verification.feasible and verification.duration < start.duration
+    # The same trajectory in two bases (control points, monomials): their rounding only.
+    np.testing.assert_allclose(restored.duration, verification.duration, rtol=1e-8)
+    assert run._restore(trial, 0.0)[0] is None
+
+
 def test_same_input_same_result(problem, guesses):
     a = solve_scp(problem, guesses[0].theta0, SCPSettings(iterations=8))
     b = solve_scp(problem, guesses[0].theta0, SCPSettings(iterations=8))
@@ -255,6 +279,9 @@ def test_a_failing_conic_solve_keeps_the_iterate(problem, guesses, monkeypatch):
         ("solver", "gurobi", "must be one of ['clarabel']"),
         ("iterations", 0, "must be an integer > 0"),
         ("stride", 2.5, "must be an integer > 0"),
+        ("restorations", -1, "must be an integer >= 0"),
+        ("restoration_radius", 0.0, "must be in (0, 1]"),
+        ("restoration_radius", 1.5, "must be in (0, 1]"),
     ],
 )
 def test_bad_settings_name_the_key(key, value, message):

@@ -107,6 +107,8 @@ _SCP_TYPES = {
     "screen": "float",
     "stride": "int",
     "corrections": "int",
+    "restorations": "int",
+    "restoration_radius": "float",
     "generation_rounds": "int",
     "solver": "str",
     "solver_options": "table",

@@ -26,9 +26,12 @@ an infeasible iterate the error and angle rows get slacks ``s >= 0`` with an l1 
 ``mu`` (TrajOpt, Schulman et al. 2014; reference code ``joschu/trajopt``, ``sco/optimizers.cpp``):
 merit ``t_f + mu * (sum of the excesses in units of the tolerances)``, ratio test against
 ``accept_ratio``, ``mu`` times ``penalty_growth`` while a round ends infeasible. The margins run in
-stages (``margins``): room for the linearisation error, large first, small at the end. A rejected
-step gets second-order corrections (the subproblem solved again with its residuals shifted by
-what the step's true trajectory showed).
+stages (``margins``): room for the linearisation error, large first, small at the end. A step
+from a feasible iterate whose trajectory leaves the tolerances is restored (``restorations``):
+the subproblem linearised again at that trajectory and solved there in a smaller box, until a
+trajectory meets the tolerances; it is taken when that one is also faster. Optionally a rejected
+step gets second-order corrections (``corrections``: the subproblem solved again with its
+residuals shifted by what the step's true trajectory showed).
 
 A subproblem holds only the rows that matter (on every ``stride``-th path point): each row kind's
 local maxima within ``screen`` of its limit, the rows the last solution held active, and the rows
@@ -131,8 +134,16 @@ class SCPSettings:
             may be optimistic between its points by the polynomial's overshoot there (> 0).
         corrections: Second-order corrections of a rejected step at most (>= 0): the subproblem
             solved again from the same iterate with its residuals shifted by what the step's
-            true trajectory showed (Fletcher's second-order correction). They let a step keep
-            the size that the linearisation error would otherwise deny it.
+            true trajectory showed (Fletcher's second-order correction).
+        restorations: Restoration solves of a rejected step from a feasible iterate at most
+            (>= 0): the subproblem linearised again at the step's own trajectory (its true
+            residuals and Jacobians) and solved there, hard (elastic if that has no solution),
+            in a box of ``restoration_radius`` times the trust radius, until a trajectory meets
+            the tolerances; the step is taken when that one is also faster than the iterate.
+            The linearisation error of a long step is what brings its trajectory out of the
+            tolerances, and a Newton step from the trajectory itself removes most of it, so the
+            trust region can stay several times larger than the linearisation error allows.
+        restoration_radius: The restoration box as a fraction of the trust radius, in (0, 1].
         generation_rounds: Re-solves of one subproblem with the rows its solution violated, at
             most (>= 0); the last solution is taken as the step even if it still violates some
             (the step is judged on the true trajectory, and they join the next subproblem).
@@ -157,7 +168,9 @@ class SCPSettings:
     margins: tuple[float, ...] = (0.2, 0.05, 0.01, 0.002)
     screen: float = 0.1
     stride: int = 8
-    corrections: int = 1
+    corrections: int = 0
+    restorations: int = 2
+    restoration_radius: float = 0.1
     generation_rounds: int = 6
     solver: str = "clarabel"
     solver_options: Mapping[str, Any] = field(default_factory=dict)
@@ -208,8 +221,13 @@ class SCPSettings:
             "must be a number > 1",
         )
         need(integer("stride") and self.stride > 0, "stride", "must be an integer > 0")
-        for key in ("max_penalty_increases", "generation_rounds", "corrections"):
+        for key in ("max_penalty_increases", "generation_rounds", "corrections", "restorations"):
             need(integer(key) and getattr(self, key) >= 0, key, "must be an integer >= 0")
+        need(
+            number("restoration_radius") and 0 < self.restoration_radius <= 1,
+            "restoration_radius",
+            "must be in (0, 1]",
+        )
         need(self.solver in CONIC_SOLVERS, "solver", f"must be one of {list(CONIC_SOLVERS)}")
         need(isinstance(self.solver_options, Mapping), "solver_options", "must be a table")
         need(isinstance(self.collision_first, bool), "collision_first", "must be true or false")
@@ -844,6 +862,7 @@ HISTORY_KEYS = (
     "true_improvement",
     "linearisation_error",
     "accepted",
+    "restorations",
     "status",
     "rows",
 )
@@ -890,6 +909,37 @@ class _Run:
             return true_gain >= self.settings.accept_ratio * model_gain, true_gain
         return trial.feasible and true_gain > 0, true_gain  # a feasible iterate stays feasible
 
+    def _restore(self, trial: _Point, duration: float) -> tuple[_Point | None, int, int, int]:
+        """Restoration of a rejected step from a feasible iterate whose duration is
+        ``duration``: from the step's trajectory ``trial``, subproblems linearised there (hard at
+        the stage's level, elastic if that has no solution; objective ``t``, box
+        ``restoration_radius`` times the trust radius) until a trajectory meets the real
+        tolerances. ``(that trajectory if it is also faster than duration, else None; solves,
+        worst status, rows)``."""
+        st, model = self.settings, self.model
+        point = model.point(trial.c, jacobians=True)
+        self.evaluations += 1
+        radius = st.restoration_radius * self.radius
+        status = rows = 0
+        for k in range(st.restorations):
+            sub = _Subproblem(model, point, radius, None, self.margin, self.working)
+            dc, _, status_k, more = sub.solve()
+            if dc is None:
+                sub = _Subproblem(model, point, radius, self.penalty, self.margin, self.working)
+                dc, _, status_k, more2 = sub.solve()
+                more += more2
+            rows += more
+            status = max(status, status_k)
+            if dc is None:
+                return None, k + 1, status, rows
+            self.working = sub.working
+            point = model.point(point.c + dc, jacobians=True)
+            self.evaluations += 1
+            if point.feasible:
+                return (point if point.duration < duration else None), k + 1, status, rows
+            sub.learn(point)
+        return None, st.restorations, status, rows
+
     def step(self) -> dict[str, float]:
         """Solve one subproblem, judge its step, update the state; the history entry."""
         st, current = self.settings, self.current
@@ -916,6 +966,7 @@ class _Run:
         model_gain = before - model_value
         true_gain = lin = math.nan
         accepted = False
+        restorations = 0
         if dc is None:
             self.radius *= st.shrink
         elif model_gain > st.min_improvement * before:
@@ -947,9 +998,17 @@ class _Run:
                 if not accepted:
                     sub.learn(trial)
                 self.working = sub.working
+            if not accepted and not elastic and st.restorations:
+                restored, restorations, status_r, more = self._restore(trial, current.duration)
+                rows += more
+                status = max(status, status_r)
+                if restored is not None:
+                    accepted, true_gain, trial = True, before - restored.duration, restored
             if accepted:
                 self.radius = min(self.radius * st.expand, st.max_trust_radius)
-                self.current = self.model.point(trial.c, jacobians=True)
+                self.current = (
+                    trial if trial.jacobian is not None else self.model.point(trial.c, True)
+                )
                 if self.current.feasible and (
                     self.best is None or self.current.duration < self.best.duration
                 ):
@@ -973,6 +1032,7 @@ class _Run:
             "true_improvement": true_gain,
             "linearisation_error": lin,
             "accepted": float(accepted),
+            "restorations": float(restorations),
             "status": float(status),
             "rows": float(rows),
         }
