@@ -26,10 +26,10 @@ an infeasible iterate the error and angle rows get slacks ``s >= 0`` with an l1 
 ``mu`` (TrajOpt, Schulman et al. 2014; reference code ``joschu/trajopt``, ``sco/optimizers.cpp``):
 merit ``t_f + mu * (sum of the excesses in units of the tolerances)``, ratio test against
 ``accept_ratio``, ``mu`` times ``penalty_growth`` while a round ends infeasible. The margins run in
-stages (``margins``): room for the linearisation error, large first, small at the end. A step
-from a feasible iterate whose trajectory leaves the tolerances is restored (``restorations``):
-the subproblem linearised again at that trajectory and solved there in a smaller box, until a
-trajectory meets the tolerances; it is taken when that one is also faster. Optionally a rejected
+stages (``margins``): room for the linearisation error, large first, small at the end. A
+rejected step from a feasible iterate (mostly: its trajectory left the tolerances) is restored
+(``restorations``): the subproblem linearised again at that trajectory and solved there in a
+smaller box, until a trajectory meets the tolerances; it is taken when that one is also faster. Optionally a rejected
 step gets second-order corrections (``corrections``: the subproblem solved again with its
 residuals shifted by what the step's true trajectory showed).
 
