@@ -29,9 +29,9 @@ merit ``t_f + mu * (sum of the excesses in units of the tolerances)``, ratio tes
 stages (``margins``): room for the linearisation error, large first, small at the end. A
 rejected step from a feasible iterate (mostly: its trajectory left the tolerances) is restored
 (``restorations``): the subproblem linearised again at that trajectory and solved there in a
-smaller box, until a trajectory meets the tolerances; it is taken when that one is also faster. Optionally a rejected
-step gets second-order corrections (``corrections``: the subproblem solved again with its
-residuals shifted by what the step's true trajectory showed).
+smaller box, until a trajectory meets the tolerances; it is taken when that one is also
+faster. Optionally a rejected step gets second-order corrections (``corrections``: the
+subproblem solved again with its residuals shifted by what the step's true trajectory showed).
 
 A subproblem holds only the rows that matter (on every ``stride``-th path point): each row kind's
 local maxima within ``screen`` of its limit, the rows the last solution held active, and the rows
@@ -909,6 +909,22 @@ class _Run:
             return true_gain >= self.settings.accept_ratio * model_gain, true_gain
         return trial.feasible and true_gain > 0, true_gain  # a feasible iterate stays feasible
 
+    def _solve(
+        self, at: _Point, radius: float, elastic: bool
+    ) -> tuple[_Subproblem, np.ndarray | None, float, int, int, bool]:
+        """The subproblem at ``at`` in a box of ``radius``, hard unless ``elastic``, and solved
+        again elastic when the hard one has no solution. ``(subproblem, step or None, model
+        value, status, rows, elastic)``."""
+        penalty = self.penalty if elastic else None
+        sub = _Subproblem(self.model, at, radius, penalty, self.margin, self.working)
+        dc, value, status, rows = sub.solve()
+        if dc is None and not elastic:
+            elastic = True
+            sub = _Subproblem(self.model, at, radius, self.penalty, self.margin, self.working)
+            dc, value, status, more = sub.solve()
+            rows += more
+        return sub, dc, value, status, rows, elastic
+
     def _restore(self, trial: _Point, duration: float) -> tuple[_Point | None, int, int, int]:
         """Restoration of a rejected step from a feasible iterate whose duration is
         ``duration``: from the step's trajectory ``trial``, subproblems linearised there (hard at
@@ -922,12 +938,7 @@ class _Run:
         radius = st.restoration_radius * self.radius
         status = rows = 0
         for k in range(st.restorations):
-            sub = _Subproblem(model, point, radius, None, self.margin, self.working)
-            dc, _, status_k, more = sub.solve()
-            if dc is None:
-                sub = _Subproblem(model, point, radius, self.penalty, self.margin, self.working)
-                dc, _, status_k, more2 = sub.solve()
-                more += more2
+            sub, dc, _, status_k, more, _ = self._solve(point, radius, elastic=False)
             rows += more
             status = max(status, status_k)
             if dc is None:
@@ -943,23 +954,9 @@ class _Run:
     def step(self) -> dict[str, float]:
         """Solve one subproblem, judge its step, update the state; the history entry."""
         st, current = self.settings, self.current
-        elastic = not current.feasible
-        sub = _Subproblem(
-            self.model,
-            current,
-            self.radius,
-            self.penalty if elastic else None,
-            self.margin,
-            self.working,
+        sub, dc, model_value, status, rows, elastic = self._solve(
+            current, self.radius, elastic=not current.feasible
         )
-        dc, model_value, status, rows = sub.solve()
-        if dc is None and not elastic:
-            elastic = True
-            sub = _Subproblem(
-                self.model, current, self.radius, self.penalty, self.margin, self.working
-            )
-            dc, model_value, status, more = sub.solve()
-            rows += more
         if dc is not None:
             self.working = sub.working
         before = self.merit(current) if elastic else current.duration
