@@ -27,9 +27,9 @@ pytest.importorskip(
 SHORT = SCPSettings(iterations=25)
 
 
-def _subproblem(problem, theta, radius=0.01, margin=0.05, penalty=None):
+def _subproblem(problem, theta, radius=0.01, margin=0.05, penalty=None, **settings):
     """A subproblem at ``theta`` holding every row and cone (no screening)."""
-    model = scp_module._Model(problem, SCPSettings(screen=0.999999, stride=1))
+    model = scp_module._Model(problem, SCPSettings(screen=0.999999, stride=1, **settings))
     point = model.point(theta @ model.to_control.T, jacobians=True)
     sub = scp_module._Subproblem(model, point, radius, penalty, margin)
     for mask in sub.rows:
@@ -175,6 +175,28 @@ def test_a_step_over_the_tolerance_between_the_path_points_is_not_taken(scene):
     assert model.point(c).feasible
 
 
+def test_the_proximal_term_picks_a_shorter_step_of_nearly_the_same_t(problem, guesses):
+    """The subproblem with and without the proximal term ``h ||dc||^2`` (h = w t_k / 2): each
+    solution is feasible for the other's rows, so optimality alone gives ``t_0 <= t_w`` and
+    ``t_w + h ||dc_w||^2 <= t_0 + h ||dc_0||^2``; the model's LP is degenerate at theta0 (its
+    interior-point solution is not the shortest optimal step), so the step gets shorter."""
+    theta = guesses[0].theta0
+    steps = {}
+    for weight in (0.0, 0.01):
+        _, point, sub = _subproblem(problem, theta, radius=0.05, proximal_weight=weight)
+        dc, value, status, _ = sub.solve()
+        assert dc is not None and status == scp_module.STATUS_SOLVED
+        steps[weight] = (value, float((dc**2).sum()))
+    h = 0.01 * point.duration / 2
+    (t_0, norm_0), (t_w, norm_w) = steps[0.0], steps[0.01]
+    # clarabel's default tolerances: a relative gap of 1e-8 of objectives of order t_k.
+    tol = 1e-6 * point.duration
+    assert t_0 <= t_w + tol
+    assert t_w + h * norm_w <= t_0 + h * norm_0 + tol
+    assert norm_w < 0.9 * norm_0  # the premise: a degenerate LP, the step picked shorter
+    assert t_w - t_0 <= 1e-3 * point.duration  # and t nearly the LP's optimum
+
+
 def test_feasible_theta0_is_never_returned_worse(problem, guesses):
     for guess in guesses[:2]:
         result = solve_scp(problem, guess.theta0, SHORT)
@@ -279,6 +301,8 @@ def test_a_failing_conic_solve_keeps_the_iterate(problem, guesses, monkeypatch):
         ("solver", "gurobi", "must be one of ['clarabel']"),
         ("iterations", 0, "must be an integer > 0"),
         ("stride", 2.5, "must be an integer > 0"),
+        ("proximal_weight", -0.1, "must be a number >= 0"),
+        ("proximal_weight", float("nan"), "must be a number >= 0"),
         ("restorations", -1, "must be an integer >= 0"),
         ("restoration_radius", 0.0, "must be in (0, 1]"),
         ("restoration_radius", 1.5, "must be in (0, 1]"),

@@ -106,6 +106,7 @@ _SCP_TYPES = {
     "margins": "floats",
     "screen": "float",
     "stride": "int",
+    "proximal_weight": "float",
     "corrections": "int",
     "restorations": "int",
     "restoration_radius": "float",

@@ -97,6 +97,11 @@ DENSE_ERROR_WINDOW = 0.95
 #: the clearance and the tolerance) of its level; the others join when the model violates them.
 CONTACT_SCREEN = 0.5
 
+#: The subproblems hold the rows of about this many intervals of the path by default
+#: (``SCPSettings.stride``): fewer make each subproblem cheaper, but the model then misses more
+#: of what happens between its points (measured in docs/benchmarks.md#scp).
+SUBPROBLEM_INTERVALS = 36
+
 #: ``history["status"]`` codes of each subproblem: solved, solved to reduced accuracy, failed
 #: (the iterate is kept and the trust region shrinks).
 STATUS_SOLVED, STATUS_INACCURATE, STATUS_FAILED = 0, 1, 2
@@ -132,6 +137,15 @@ class SCPSettings:
         stride: The subproblems hold the rows of every ``stride``-th path point (and the last);
             a step is judged on every point (its true ``t_f``, errors and angles), so the model
             may be optimistic between its points by the polynomial's overshoot there (> 0).
+            None (the default): about :data:`SUBPROBLEM_INTERVALS` intervals along the path,
+            whatever its number of points.
+        proximal_weight: The subproblem's objective is ``t + (w t_k / 2) ||dc||^2`` with this
+            ``w`` (per rad^2, or m^2; >= 0; ``t_k`` the iterate's duration). With ``t`` alone
+            the convexified problem is degenerate (many steps reach the same ``t``) and the
+            interior-point solver returns the centre of that optimal face, which every row
+            present moves and which the last bits of the arithmetic decide; the proximal term
+            picks the shortest of the nearly optimal steps instead: steps whose linearisation
+            errors are smaller, and answers that do not depend on the CPU or BLAS build.
         corrections: Second-order corrections of a rejected step at most (>= 0): the subproblem
             solved again from the same iterate with its residuals shifted by what the step's
             true trajectory showed (Fletcher's second-order correction).
@@ -167,7 +181,8 @@ class SCPSettings:
     min_improvement: float = 1e-3
     margins: tuple[float, ...] = (0.2, 0.05, 0.01, 0.002)
     screen: float = 0.1
-    stride: int = 8
+    stride: int | None = None
+    proximal_weight: float = 0.01
     corrections: int = 0
     restorations: int = 2
     restoration_radius: float = 0.1
@@ -220,7 +235,16 @@ class SCPSettings:
             "penalty_growth",
             "must be a number > 1",
         )
-        need(integer("stride") and self.stride > 0, "stride", "must be an integer > 0")
+        need(
+            self.stride is None or (integer("stride") and self.stride > 0),
+            "stride",
+            "must be an integer > 0",
+        )
+        need(
+            number("proximal_weight") and self.proximal_weight >= 0,
+            "proximal_weight",
+            "must be a number >= 0",
+        )
         for key in ("max_penalty_increases", "generation_rounds", "corrections", "restorations"):
             need(integer(key) and getattr(self, key) >= 0, key, "must be an integer >= 0")
         need(
@@ -284,7 +308,7 @@ class _Model:
         self.b0, self.b1, self.b2, self.b3 = (bern.evaluate(s, k) for k in (0, 1, 2, 3))
         #: The path points whose rows the subproblems may hold.
         self.candidates = np.zeros(len(s), dtype=bool)
-        self.candidates[:: settings.stride] = True
+        self.candidates[:: self.stride(settings, len(s))] = True
         self.candidates[-1] = True
         #: The two ends (s = 0 and s = 1), where ``reachable_from_rest`` adds rows.
         self.ends = np.zeros(len(s), dtype=bool)
@@ -328,6 +352,13 @@ class _Model:
         if self.collision is not None:
             self.clearance = self.collision.clearance
             self.clear_unit = max(self.clearance, self.eps)
+
+    @staticmethod
+    def stride(settings: SCPSettings, n_points: int) -> int:
+        """The stride of the subproblems' points on a path of ``n_points``."""
+        if settings.stride is not None:
+            return settings.stride
+        return max(1, round((n_points - 1) / SUBPROBLEM_INTERVALS))
 
     # --- true values ------------------------------------------------------------------------
 
@@ -614,7 +645,11 @@ class _Subproblem:
                 rows.put(head, col_se + np.arange(k), -np.ones(k))
             rows_body = (head[:, None] + 1 + np.arange(task)[None, :]).ravel()
             rows.put(np.repeat(rows_body, n * d), np.tile(np.arange(nt), k * task), body.ravel())
-        return _Matrices(rows.matrix(nx), np.concatenate(rows.rhs), cost, n_linear, (size, k))
+        hessian = np.zeros(nx)  # the proximal term (w t_k / 2) ||dc||^2
+        hessian[:nt] = m.settings.proximal_weight * self.t_k
+        return _Matrices(
+            rows.matrix(nx), np.concatenate(rows.rhs), cost, hessian, n_linear, (size, k)
+        )
 
     def linearised(self, dc: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """The model's error (N,) in metres and tool-axis cosines (N,) after the step ``dc``."""
@@ -652,7 +687,8 @@ class _Subproblem:
         return added
 
     def solve(self) -> tuple[np.ndarray | None, float, int, int]:
-        """``(dc, model value, status, rows)``: the model's step, or None when it failed."""
+        """``(dc, model value, status, rows)``: the model's step, or None when it failed; the
+        model value is its t (or merit) without the proximal term."""
         m = self.model
         rows = 0
         rounds = m.settings.generation_rounds
@@ -815,12 +851,14 @@ class _Rows:
 
 @dataclass
 class _Matrices:
-    """``min cost . x`` s.t. ``b - a x`` in the cones: the first ``n_linear`` rows nonnegative,
-    then ``cones = (size, count)`` second-order cones of dimension ``size``."""
+    """``min cost . x + x . diag(hessian) x / 2`` s.t. ``b - a x`` in the cones: the first
+    ``n_linear`` rows nonnegative, then ``cones = (size, count)`` second-order cones of
+    dimension ``size``."""
 
     a: sp.csc_matrix
     b: np.ndarray
     cost: np.ndarray
+    hessian: np.ndarray
     n_linear: int
     cones: tuple[int, int]
 
@@ -840,8 +878,10 @@ def _clarabel(mats: _Matrices, options: Mapping[str, Any]) -> tuple[np.ndarray |
     settings.verbose = False
     for key, value in {**CLARABEL_DEFAULTS, **options}.items():
         setattr(settings, key, value)
-    zero = sp.csc_matrix((nx, nx))
-    solution = clarabel.DefaultSolver(zero, mats.cost, mats.a, mats.b, cones, settings).solve()
+    on = np.flatnonzero(mats.hessian)
+    indptr = np.searchsorted(on, np.arange(nx + 1))
+    hessian = sp.csc_matrix((mats.hessian[on], on, indptr), shape=(nx, nx))
+    solution = clarabel.DefaultSolver(hessian, mats.cost, mats.a, mats.b, cones, settings).solve()
     name = str(solution.status)
     if name.endswith("AlmostSolved"):
         return np.asarray(solution.x), STATUS_INACCURATE
