@@ -159,6 +159,12 @@ CASES = {
         None,
         "margins=.*must be a non-empty, decreasing list",
     ),
+    "SCP proximal weight negative": (
+        {"seed = 0": "seed = 0\n[solver.scp]\nproximal_weight = -0.01"},
+        None,
+        None,
+        r"\[solver.scp\] SCP setting proximal_weight=-0.01: must be a number >= 0",
+    ),
     "SCP unknown conic solver": (
         {"seed = 0": 'seed = 0\n[solver.scp]\nsolver = "gurobi"'},
         None,

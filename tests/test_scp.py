@@ -318,6 +318,12 @@ def test_bad_settings_name_the_key(key, value, message):
         SCPSettings(**{key: value})
 
 
+def test_every_setting_is_a_scene_key():
+    from redundant_mbd.scene import _SCP_TYPES
+
+    assert set(_SCP_TYPES) == {f.name for f in dataclasses.fields(SCPSettings)}
+
+
 def test_settings_round_trip_as_a_dict():
     settings = SCPSettings(margins=[0.1, 0.01], solver_options={"max_iter": 50})
     assert settings.margins == (0.1, 0.01)
