@@ -21,7 +21,9 @@ or m) of the joint trajectories, as a step ``dc`` from the current iterate, and 
 A box of half-width ``Delta`` on ``dc`` is the trust region (:class:`_Run`). From a feasible
 iterate the subproblem is hard (cones and angle rows at the stage's level ``1 - margin``, objective
 ``t``) and a step is taken when its true trajectory, on every path point, still meets the real
-tolerances and is faster; the box then grows by ``expand``, else it shrinks by ``shrink``. From
+tolerances and is faster; the box then grows by ``expand``, else it shrinks by ``shrink``. The
+objective also holds a small proximal term ``(proximal_weight t_k / 2) ||dc||^2``: of the many
+steps that reach nearly the same ``t`` it picks the shortest. From
 an infeasible iterate the error and angle rows get slacks ``s >= 0`` with an l1 exact penalty
 ``mu`` (TrajOpt, Schulman et al. 2014; reference code ``joschu/trajopt``, ``sco/optimizers.cpp``):
 merit ``t_f + mu * (sum of the excesses in units of the tolerances)``, ratio test against
@@ -145,7 +147,8 @@ class SCPSettings:
             interior-point solver returns the centre of that optimal face, which every row
             present moves and which the last bits of the arithmetic decide; the proximal term
             picks the shortest of the nearly optimal steps instead: steps whose linearisation
-            errors are smaller, and answers that do not depend on the CPU or BLAS build.
+            errors are smaller, and answers that a change in the last bits of the arithmetic
+            (another CPU or BLAS build) barely moves (docs/benchmarks.md#scp).
         corrections: Second-order corrections of a rejected step at most (>= 0): the subproblem
             solved again from the same iterate with its residuals shifted by what the step's
             true trajectory showed (Fletcher's second-order correction).
