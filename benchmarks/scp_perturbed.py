@@ -14,15 +14,16 @@ Run: ``python benchmarks/scp_perturbed.py``. Output: ``benchmarks/results/scp_pe
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scp import _scp  # benchmarks/scp.py: one solve, its wall time and time to 1 %
+
 from _common import ROOT, machine
 from redundant_mbd import Scene
-from redundant_mbd.solvers import SCPSettings, solve_scp
+from redundant_mbd.solvers import SCPSettings
 
 SETTINGS = {
     "previous (stride 8, no proximal term)": SCPSettings(stride=8, proximal_weight=0.0),
@@ -47,18 +48,9 @@ def main() -> None:
             for j, seed in enumerate(SEEDS):
                 rng = np.random.default_rng(seed)
                 start_theta = t0 + (PERTURBATION if seed else 0.0) * rng.standard_normal(t0.shape)
-                stamps: list[tuple[float, float]] = []
-                start = time.perf_counter()
-                result = solve_scp(
-                    problem,
-                    start_theta,
-                    settings,
-                    callback=lambda i, e, log=stamps: log.append(
-                        (time.perf_counter(), e["duration"])
-                    ),
-                )
-                walls.append(time.perf_counter() - start)
-                to1.append(next(s for s, d in stamps if d <= 1.01 * result.duration) - start)
+                result, wall, to_within = _scp(problem, start_theta, settings)
+                walls.append(wall)
+                to1.append(to_within)
                 durations[k, j] = result.duration
                 ok += bool(
                     result.feasible and result.verification.dense_max_error <= problem.tolerance
