@@ -538,6 +538,33 @@ def test_speed_scale_auto_and_position_limits(planned, tmp_path, capsys):
         build_program(doc, tight, speed_scale=min(1.0, scale * 1.01))
 
 
+def test_a_process_that_passes_a_position_limit_gets_no_speed_scale(planned):
+    """A plan whose process phase itself passes a position limit (here: between its path
+    points, by 1 µrad below the polynomial's exact maximum): no speed scale removes that, so
+    the largest one is 0 and there is no program, without searching scales down to nothing."""
+    from redundant_mbd.program import fastest_program
+
+    scene_file, out, _ = planned
+    doc = read_result(out)
+    scene = Scene.load(scene_file)
+    _, hi = poly_range(Trajectory.from_result(doc).theta, 0)
+    lower, upper = scene.dual_arm.lower.copy(), scene.dual_arm.upper.copy()
+    upper[0] = hi[0] - 1e-6  # workpiece/joint1: the first row of theta (workpiece, then tool)
+    n = sum(name.startswith("workpiece/") for name in scene.dual_arm.joint_names)
+    tight = dataclasses.replace(
+        scene,
+        workpiece_arm=dataclasses.replace(
+            scene.workpiece_arm,
+            position_lower=tuple(lower[:n]),
+            position_upper=tuple(upper[:n]),
+        ),
+    )
+    with pytest.raises(ProgramError, match="process passes the position limits"):
+        build_program(doc, tight, speed_scale=0.01)
+    assert largest_speed_scale(doc, tight) == 0.0
+    assert fastest_program(doc, tight) is None
+
+
 def test_run_up_that_hits_an_obstacle_is_refused(tmp_path):
     """Ruckig does not avoid collisions: with a ball where the tool passes during the run-up
     only (the plan itself stays clear of it), the program is refused in one line naming the

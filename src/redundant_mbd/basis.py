@@ -168,3 +168,20 @@ def matmul_rows(x: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     for a in range(0, flat.shape[0], MATMUL_CHUNK):
         np.matmul(flat[a : a + MATMUL_CHUNK], matrix, out=out[a : a + MATMUL_CHUNK])
     return out.reshape(*x.shape[:-1], matrix.shape[1])
+
+
+def poly_range(theta: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """The smallest and largest value over ``s`` in [0, 1] of each joint's ``order``-th
+    derivative of ``q_j(s)`` (monomial coefficients, descending powers, (n, d)), per unit
+    ``s``: exact, from the end points and the real roots of the next derivative."""
+    lo, hi = np.empty(len(theta)), np.empty(len(theta))
+    for k, row in enumerate(np.asarray(theta, dtype=float)):
+        poly = np.polyder(row, order) if order else row
+        cand = [0.0, 1.0]
+        slope = np.polyder(poly)
+        if np.any(slope != 0) and len(slope) > 1:
+            roots = np.roots(np.trim_zeros(slope, "f"))
+            cand += [float(r.real) for r in roots if abs(r.imag) < 1e-6 and 0 < r.real < 1]
+        values = np.polyval(poly, np.array(cand))
+        lo[k], hi[k] = values.min(), values.max()
+    return lo, hi

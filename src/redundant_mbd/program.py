@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from .basis import poly_range
 from .constants import POSITION_LIMIT_SLACK, RATE_LIMIT_SLACK
 from .dual_arm import DualArm, JointRef
 from .exceptions import InputError, RedundantMBDError
@@ -581,6 +582,10 @@ def _stretch(theta: np.ndarray, t_f: float, limits: _Limits, scale: float) -> fl
 #: How far (relative) a plan may pass a limit between its path points before the program calls
 #: the plan itself too fast, rather than stretching it by that factor.
 PLAN_EXCESS = 1e-3
+#: The search for the largest speed scale gives up below this scale (0: no program): a plan
+#: whose run-up or run-out breaks a limit even this slowly has a cause that slowing down does not
+#: remove (a home outside the limits, an obstacle in the way).
+MIN_SPEED_SCALE = 1e-3
 
 
 def _check_reachable(
@@ -648,6 +653,9 @@ def largest_speed_scale(
     trajectory = _plan(result, dual)
     limits = _Limits(dual)
     theta, t_f = trajectory.theta, trajectory.duration
+    lo_q, hi_q = poly_range(theta, 0)
+    if max((limits.lower - lo_q).max(), (hi_q - limits.upper).max()) > POSITION_LIMIT_SLACK:
+        return 0.0  # the process itself passes a position limit: no speed scale changes that
     jerk = float((np.max(np.abs(poly_range(theta, 3)), axis=0) / (t_f**3 * limits.j)).max())
     # Up to PLAN_EXCESS above the limit between the path points, the stretch takes over.
     scale = 1.0 if jerk <= 1.0 + PLAN_EXCESS else jerk ** (-1.0 / 3.0)
@@ -664,7 +672,7 @@ def largest_speed_scale(
     if works(scale):
         return scale
     lo, hi = 0.0, scale
-    while hi - lo > 1e-3 * hi:
+    while hi - lo > 1e-3 * hi and hi > MIN_SPEED_SCALE:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if works(mid) else (lo, mid)
     return lo
@@ -807,23 +815,6 @@ def _segment_extrema(seg: _Segment) -> tuple[float, float, tuple[float, float]]:
         cand += [float(r.real) for r in roots if abs(r.imag) < 1e-9 and 0 < r.real < T]
     ps = [pos(t) for t in cand]
     return peak_v, peak_a, (min(ps), max(ps))
-
-
-def poly_range(theta: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
-    """The smallest and largest value over ``s`` in [0, 1] of each joint's ``order``-th
-    derivative of ``q_j(s)`` (monomial coefficients, descending powers, (n, d)), per unit
-    ``s``: exact, from the end points and the real roots of the next derivative."""
-    lo, hi = np.empty(len(theta)), np.empty(len(theta))
-    for k, row in enumerate(np.asarray(theta, dtype=float)):
-        poly = np.polyder(row, order) if order else row
-        cand = [0.0, 1.0]
-        slope = np.polyder(poly)
-        if np.any(slope != 0) and len(slope) > 1:
-            roots = np.roots(np.trim_zeros(slope, "f"))
-            cand += [float(r.real) for r in roots if abs(r.imag) < 1e-6 and 0 < r.real < 1]
-        values = np.polyval(poly, np.array(cand))
-        lo[k], hi[k] = values.min(), values.max()
-    return lo, hi
 
 
 def _ros_time(t: float) -> tuple[int, int]:
