@@ -197,6 +197,34 @@ def test_the_proximal_term_picks_a_shorter_step_of_nearly_the_same_t(problem, gu
     assert t_w - t_0 <= 1e-3 * point.duration  # and t nearly the LP's optimum
 
 
+def test_a_step_over_a_position_limit_between_the_path_points_is_not_taken(problem, guesses):
+    """A joint whose polynomial peaks between two path points (the path points' largest value
+    below the peak): with the upper limit between the two the path points keep it, the
+    trajectory does not, and SCP's own test says so; with the limit above the exact maximum
+    (from the roots, redundant_mbd.basis.poly_range) it holds."""
+    import copy
+
+    from redundant_mbd.basis import MonomialBasis, poly_range
+
+    model = scp_module._Model(problem, SCPSettings())
+    c = guesses[0].theta0 @ model.to_control.T
+    q = c @ model.b0.T
+    to_monomial = problem.basis.change_to(MonomialBasis(problem.basis.degree))
+    _, peak = poly_range(guesses[0].theta0 @ to_monomial.T, 0)
+    gaps = peak - q.max(axis=1)
+    j = int(np.argmax(gaps))
+    assert gaps[j] > 10 * scp_module.FEASIBILITY_MARGIN  # the premise: a peak between points
+    assert model.point(c).feasible
+    for level, expected in ((peak[j] - gaps[j] / 2, False), (peak[j] + 1e-6, True)):
+        tight = copy.copy(problem)
+        tight.upper = problem.upper.copy()
+        tight.upper[j] = level
+        tight_model = scp_module._Model(tight, SCPSettings())
+        assert (q[j] < level - scp_module.FEASIBILITY_MARGIN).all()  # the path points keep it
+        assert tight_model.within_limits(c, q) is expected
+        assert tight_model.point(c).feasible is expected
+
+
 def test_feasible_theta0_is_never_returned_worse(problem, guesses):
     for guess in guesses[:2]:
         result = solve_scp(problem, guess.theta0, SHORT)

@@ -59,7 +59,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.interpolate import CubicSpline
 
-from ..basis import BernsteinBasis
+from ..basis import BernsteinBasis, MonomialBasis, poly_range
 from ..constants import DENSE_CHECK_FACTOR
 from ..exceptions import InputError
 from ..problem import MinTimeProblem
@@ -319,6 +319,10 @@ class _Model:
         #: theta = c @ to_theta.T (Bernstein control points to the problem's coefficients).
         self.to_theta = bern.change_to(problem.basis)
         self.to_control = np.linalg.inv(self.to_theta)
+        #: The largest distance between two neighbouring path points (in s).
+        self.spacing = float(np.diff(s).max())
+        #: Monomial coefficients (descending powers) = c @ to_monomial.T.
+        self.to_monomial = bern.change_to(MonomialBasis(problem.basis.degree))
         self.n, self.d = problem.n_joints, d
         self.eps = problem.tolerance
         self.cos_scale = 1.0
@@ -442,6 +446,29 @@ class _Model:
         rel = self.problem.chain.relative_position_cm(q)[: self.problem.task_dim]
         return float(np.sqrt(((rel - self.dense_desired[:, idx]) ** 2).sum(axis=0)).max())
 
+    def within_limits(self, c: np.ndarray, q: np.ndarray) -> bool:
+        """Whether every joint keeps its position limits (less ``FEASIBILITY_MARGIN``) on the
+        whole polynomial, not only at the path points ``q`` (n, N): exact (the extrema from the
+        roots of the derivative) for the joints whose path points come close enough to a limit
+        for the polynomial to pass it between them. Between two points ``h`` apart a function
+        rises above both by at most ``M h**2 / 8``, ``M`` the largest ``|q''|`` there, which the
+        control points of ``q''`` bound (convex hull of the Bernstein form)."""
+        p = self.problem
+        degree = self.d - 1
+        rise = np.zeros(self.n)  # a straight line never passes its end points
+        if degree >= 2:
+            curvature = degree * (degree - 1) * np.abs(np.diff(c, 2, axis=1)).max(axis=1)
+            rise = curvature * self.spacing**2 / 8.0
+        reach = rise + FEASIBILITY_MARGIN
+        near = (q.max(axis=1) > p.upper - reach) | (q.min(axis=1) < p.lower + reach)
+        if not near.any():
+            return True
+        lo, hi = poly_range(c[near] @ self.to_monomial.T, 0)
+        return bool(
+            np.all(lo >= p.lower[near] + FEASIBILITY_MARGIN)
+            and np.all(hi <= p.upper[near] - FEASIBILITY_MARGIN)
+        )
+
     def point(self, c: np.ndarray, jacobians: bool = False) -> _Point:
         p = self.problem
         q = c @ self.b0.T  # (n, N)
@@ -473,6 +500,8 @@ class _Model:
         below = (p.lower[:, None] - q).max()
         above = (q - p.upper[:, None]).max()
         ok = ok and max(below, above) <= -FEASIBILITY_MARGIN and math.isfinite(duration)
+        # Between the path points too, where a program checks them (redundant_mbd.program).
+        ok = ok and self.within_limits(c, q)
         # Between the path points, where the re-verification's dense check looks.
         ok = ok and self.dense_error(c, error) <= self.eps - FEASIBILITY_MARGIN
         clear = contacts = None
