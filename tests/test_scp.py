@@ -5,6 +5,7 @@ deterministic), a failing conic solve, and its settings' validation."""
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -197,6 +198,46 @@ def test_the_proximal_term_picks_a_shorter_step_of_nearly_the_same_t(problem, gu
     assert t_w - t_0 <= 1e-3 * point.duration  # and t nearly the LP's optimum
 
 
+@pytest.mark.parametrize("radius", [0.05, 0.3])
+def test_constraint_generation_reaches_the_optimum_of_every_row(problem, guesses, radius):
+    """A subproblem with the default screening (the rows near their limits, their neighbouring
+    points, the rows each solution violates and the nearly active ones of their kind) and one
+    holding every row and cone of the same points: the same convex program once generation
+    stops adding rows, so the same optimum (the proximal term makes it unique in ``dc``), and
+    the screened step meets every row of the full one. Without the neighbours and the band
+    (the plain generation of the violated rows) the same optimum."""
+    settings = SCPSettings(generation_rounds=50)
+    model = scp_module._Model(problem, settings)
+    point = model.point(guesses[0].theta0 @ model.to_control.T, jacobians=True)
+    screened = scp_module._Subproblem(model, point, radius, None, 0.05)
+    full = scp_module._Subproblem(model, point, radius, None, 0.05)
+    for mask, kind in zip(full.rows, full.kinds, strict=True):
+        mask[:] = kind[5]
+    full.cones[:] = model.candidates
+    assert sum(m.sum() for m in screened.rows) < 0.5 * sum(m.sum() for m in full.rows)
+    dc_s, value_s, status_s, _ = screened.solve()
+    dc_f, value_f, status_f, _ = full.solve()
+    assert status_s == status_f == scp_module.STATUS_SOLVED
+    assert screened._violated(dc_s, screened.t) == 0  # generation stopped by itself
+    # clarabel's default tolerances: gaps of 1e-8 of objectives of order t_k.
+    tol = 1e-6 * point.duration
+    h = settings.proximal_weight * point.duration / 2
+    assert abs((value_s + h * (dc_s**2).sum()) - (value_f + h * (dc_f**2).sum())) <= tol
+    # Strong convexity 2h in dc: an objective within tol of the optimum is within
+    # sqrt(2 tol / (2h)) of its step.
+    np.testing.assert_allclose(dc_s, dc_f, rtol=0, atol=np.sqrt(tol / h))
+    mats = full._build()
+    slack = _rows_at(full, mats, dc_s, screened.t)
+    assert slack[: mats.n_linear].min() >= -tol
+    size, count = mats.cones
+    cone = slack[mats.n_linear :].reshape(count, size)
+    assert np.all(np.linalg.norm(cone[:, 1:], axis=1) <= cone[:, 0] + tol)
+    plain_model = scp_module._Model(problem, replace(settings, neighbours=0, generation_band=0.0))
+    plain = scp_module._Subproblem(plain_model, point, radius, None, 0.05)
+    dc_p, value_p, _, _ = plain.solve()
+    assert abs((value_p + h * (dc_p**2).sum()) - (value_s + h * (dc_s**2).sum())) <= tol
+
+
 def test_a_step_over_a_position_limit_between_the_path_points_is_not_taken(problem, guesses):
     """A joint whose polynomial peaks between two path points (the path points' largest value
     below the peak): with the upper limit between the two the path points keep it, the
@@ -334,6 +375,10 @@ def test_a_failing_conic_solve_keeps_the_iterate(problem, guesses, monkeypatch):
         ("restorations", -1, "must be an integer >= 0"),
         ("restoration_radius", 0.0, "must be in (0, 1]"),
         ("restoration_radius", 1.5, "must be in (0, 1]"),
+        ("neighbours", -1, "must be an integer >= 0"),
+        ("neighbours", 1.0, "must be an integer >= 0"),
+        ("generation_band", 1.0, "must be in [0, 1)"),
+        ("generation_band", -0.01, "must be in [0, 1)"),
     ],
 )
 def test_bad_settings_name_the_key(key, value, message):

@@ -105,6 +105,8 @@ _SCP_TYPES = {
     "min_improvement": "float",
     "margins": "floats",
     "screen": "float",
+    "neighbours": "int",
+    "generation_band": "float",
     "stride": "int",
     "proximal_weight": "float",
     "corrections": "int",

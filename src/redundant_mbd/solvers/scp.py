@@ -37,9 +37,10 @@ subproblem solved again with its residuals shifted by what the step's true traje
 
 A subproblem holds only the rows that matter (on every ``stride``-th path point): each row kind's
 local maxima within ``screen`` of its limit, the rows the last solution held active, and the rows
-a rejected step's true trajectory violated at any point; the model's solution is checked against
-the other rows of its points and re-solved with the violated ones (constraint generation, at most
-``generation_rounds`` times). A step is taken only if its trajectory also meets the tolerance on
+a rejected step's true trajectory violated at any point, each linear one with its ``neighbours``
+at the next subproblem points; the model's solution is checked against the other rows of its
+points and re-solved with the violated ones and the nearly active rows of their kinds
+(``generation_band``; constraint generation, at most ``generation_rounds`` times). A step is taken only if its trajectory also meets the tolerance on
 the re-verification's dense grid around the path points near the tolerance. The returned
 trajectory is the fastest of theta0, the final iterate and the best feasible iterate in the
 float64 re-verification (:meth:`MinTimeProblem.verify`).
@@ -136,6 +137,14 @@ class SCPSettings:
         screen: A row starts in the subproblem when it is within this fraction of its limit
             (velocity, acceleration, position: of the limit's scale; cones and angle rows: of
             the tolerance), in [0, 1); the others join when the model's solution violates them.
+        neighbours: A linear row (velocity, acceleration, jerk, position) in a subproblem from
+            the start brings the rows of the same kind and joint at this many neighbouring
+            subproblem points on each side (>= 0): a step moves the peak of a velocity or
+            acceleration profile to a neighbouring point more often than anywhere else, and a
+            linear row is cheap beside an error cone (docs/benchmarks.md#scp).
+        generation_band: When the model's solution violates linear rows of a kind, that kind's
+            rows within this fraction of their limit's scale at the solution join with them,
+            in [0, 1): the nearly active rows, where the next solution goes.
         stride: The subproblems hold the rows of every ``stride``-th path point (and the last);
             a step is judged on every point (its true ``t_f``, errors and angles), so the model
             may be optimistic between its points by the polynomial's overshoot there (> 0).
@@ -184,6 +193,8 @@ class SCPSettings:
     min_improvement: float = 1e-3
     margins: tuple[float, ...] = (0.2, 0.05, 0.01, 0.002)
     screen: float = 0.1
+    neighbours: int = 1
+    generation_band: float = 0.05
     stride: int | None = None
     proximal_weight: float = 0.01
     corrections: int = 0
@@ -222,7 +233,8 @@ class SCPSettings:
         )
         for key in ("accept_ratio", "shrink", "min_improvement"):
             need(number(key) and 0 < getattr(self, key) < 1, key, "must be in (0, 1)")
-        need(number("screen") and 0 <= self.screen < 1, "screen", "must be in [0, 1)")
+        for key in ("screen", "generation_band"):
+            need(number(key) and 0 <= getattr(self, key) < 1, key, "must be in [0, 1)")
         margins = tuple(self.margins) if isinstance(self.margins, list | tuple) else ()
         need(
             len(margins) > 0
@@ -248,7 +260,13 @@ class SCPSettings:
             "proximal_weight",
             "must be a number >= 0",
         )
-        for key in ("max_penalty_increases", "generation_rounds", "corrections", "restorations"):
+        for key in (
+            "max_penalty_increases",
+            "generation_rounds",
+            "corrections",
+            "restorations",
+            "neighbours",
+        ):
             need(integer(key) and getattr(self, key) >= 0, key, "must be an integer >= 0")
         need(
             number("restoration_radius") and 0 < self.restoration_radius <= 1,
@@ -313,6 +331,7 @@ class _Model:
         self.candidates = np.zeros(len(s), dtype=bool)
         self.candidates[:: self.stride(settings, len(s))] = True
         self.candidates[-1] = True
+        self.candidate_index = np.flatnonzero(self.candidates)
         #: The two ends (s = 0 and s = 1), where ``reachable_from_rest`` adds rows.
         self.ends = np.zeros(len(s), dtype=bool)
         self.ends[[0, -1]] = True
@@ -603,6 +622,9 @@ class _Subproblem:
             self.cones |= working.cones
             if self.angles is not None and working.angles is not None:
                 self.angles |= working.angles
+        for mask, kind in zip(self.rows, self.kinds, strict=True):
+            if kind[5] is m.candidates:  # a kind held at the ends only has no neighbours
+                _with_neighbours(mask, m.candidate_index, m.settings.neighbours)
 
     # --- assembly -----------------------------------------------------------------------------
 
@@ -697,11 +719,15 @@ class _Subproblem:
         m = self.model
         added = 0
         tol = 1e-9
+        band = m.settings.generation_band
         for (sign, basis, a_t, b, scale, where), mask in zip(self.kinds, self.rows, strict=True):
             value = sign * (dc @ basis.T) + a_t[:, None] * t  # (n, N)
             bad = (value > b + tol * scale[:, None]) & ~mask & where
-            added += int(bad.sum())
-            mask |= bad
+            if bad.any():
+                added += int(bad.sum())
+                mask |= bad
+                if band > 0:  # the nearly active rows of the kind join too
+                    mask |= (value >= b - band * scale[:, None]) & where
         error, cos = self.linearised(dc)
         bad = (error / m.eps > self.level + tol) & ~self.cones & m.candidates
         added += int(bad.sum())
@@ -840,6 +866,17 @@ def _peaks(values: np.ndarray, where: np.ndarray, candidates: np.ndarray) -> np.
     if where is candidates:
         return _local_min(values) & where
     return np.broadcast_to(where, values.shape)
+
+
+def _with_neighbours(mask: np.ndarray, index: np.ndarray, width: int) -> None:
+    """Sets in ``mask`` (n, N), in place, the ``width`` neighbours on each side along ``index``
+    (the subproblem points) of every point set there."""
+    held = mask[:, index]
+    out = held.copy()
+    for k in range(1, width + 1):
+        out[:, k:] |= held[:, :-k]
+        out[:, :-k] |= held[:, k:]
+    mask[:, index] = out
 
 
 def _local_min(values: np.ndarray) -> np.ndarray:
