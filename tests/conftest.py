@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import signal
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -160,3 +163,16 @@ def require(module: str, extra: str):
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)
+
+
+@contextlib.contextmanager
+def ctrl_c_reaches_children() -> Iterator[None]:
+    """While children start, SIGINT is handled (not ignored) here, so that they find it at its
+    default (exec resets a handled signal to its default, an ignored one stays ignored), as a
+    terminal's Ctrl-C does: a test run started in the background (``nohup``, ``&`` without job
+    control) ignores SIGINT, and its children would too."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
