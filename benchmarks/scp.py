@@ -73,11 +73,12 @@ def run_scene(name: str, out: list[str]) -> None:
     )
     for method, entries in rows.items():
         results = [e[0] for e in entries]
+        to1 = [e[2] for e in entries if np.isfinite(e[2])]  # mbd has no iterates to time
         dense = sum(r.verification.dense_max_error <= problem.tolerance for r in results)
         out.append(
             f"{method:<10} {np.mean([r.duration for r in results]):12.4f} "
             f"{sum(r.feasible for r in results):>5}/{len(results):<3} {dense:>5}/{len(results):<2} "
-            f"{np.mean([e[1] for e in entries]):14.2f} {np.nanmean([e[2] for e in entries]):9.2f}  "
+            f"{np.mean([e[1] for e in entries]):14.2f} {np.mean(to1) if to1 else float('nan'):9.2f}  "
             + " ".join(f"{r.duration:.4f}" for r in results)
         )
     print("\n".join(out[-5:]), flush=True)
