@@ -40,8 +40,9 @@ local maxima within ``screen`` of its limit, the rows the last solution held act
 a rejected step's true trajectory violated at any point, each linear one with its ``neighbours``
 at the next subproblem points; the model's solution is checked against the other rows of its
 points and re-solved with the violated ones and the nearly active rows of their kinds
-(``generation_band``; constraint generation, at most ``generation_rounds`` times). A step is taken only if its trajectory also meets the tolerance on
-the re-verification's dense grid around the path points near the tolerance. The returned
+(``generation_band``; constraint generation, at most ``generation_rounds`` times). A step is
+taken only if its trajectory also meets the tolerance on the re-verification's dense grid around
+the path points near the tolerance, and the position limits on the whole polynomial. The returned
 trajectory is the fastest of theta0, the final iterate and the best feasible iterate in the
 float64 re-verification (:meth:`MinTimeProblem.verify`).
 """
