@@ -218,6 +218,18 @@ def test_unknown_example_robot_through_the_cli(tmp_path, capsys):
     assert "[tool_arm] urdf: unknown robot 'r2d2'" in err and str(scene) in err
 
 
+def test_bad_pool_setting_through_the_cli(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("REDUNDANT_MBD_POOL", "fibers")
+    out = tmp_path / "results"
+    command = ["solve", str(FANBLADE), "--all-starts", "--output-dir", str(out)]
+    assert main([*command, "--method", "scp", "--iterations", "2"]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        "redundant-mbd: error: REDUNDANT_MBD_POOL must be one of processes, threads, got 'fibers'\n"
+    )
+    assert not out.exists()
+
+
 @pytest.fixture(scope="module")
 def good_result(tmp_path_factory):
     out = tmp_path_factory.mktemp("good") / "r.json"

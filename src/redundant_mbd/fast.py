@@ -63,6 +63,15 @@ def _pool() -> ThreadPoolExecutor:
     return _POOL
 
 
+def shutdown_pool() -> None:
+    """Ends the kernels' idle threads (the next batch starts new ones): before a fork, which
+    must not copy a process with threads (:mod:`redundant_mbd.workers`)."""
+    global _POOL
+    if _POOL is not None:
+        _POOL.shutdown(wait=True)
+        _POOL = None
+
+
 # fdlibm: pi/2 in three parts for the Cody-Waite reduction, and the sin/cos kernels on [-pi/4, pi/4].
 _INV_PIO2 = 6.36619772367581382433e-01
 _PIO2_1 = 1.57079632673412561417e00

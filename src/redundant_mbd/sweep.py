@@ -516,6 +516,8 @@ class LocalEngine:
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
         from concurrent.futures.process import BrokenProcessPool
 
+        from .workers import stop
+
         workers = max(1, min(self.workers or os.cpu_count() or 1, len(jobs)))
         attempts = dict.fromkeys((j.id for j in jobs), 0)
         queue = list(jobs)
@@ -558,10 +560,7 @@ class LocalEngine:
                     else:
                         queue.insert(0, job)
             except KeyboardInterrupt:
-                # Stop now: the workers' jobs are lost (they run again on the next run).
-                for process in list(getattr(pool, "_processes", {}).values()):
-                    process.terminate()
-                pool.shutdown(wait=False, cancel_futures=True)
+                stop(pool)  # now: the workers' jobs are lost (they run again on the next run)
                 raise
             pool.shutdown(wait=True)
 

@@ -51,7 +51,7 @@ def solve_mbd_scp(
 
     Returns:
         One re-verified result per start; ``source`` says which stage gave it, ``runtime_s``
-        is MBD's share plus SCP's (the starts' SCP runs share a thread pool), ``history`` is
+        is MBD's share plus SCP's (the starts' SCP runs share a pool of workers), ``history`` is
         SCP's, and MBD's with its keys prefixed ``mbd_``.
     """
     first = solve_mbd_batch(problem, theta0, settings, rng=rng, callback=callback)

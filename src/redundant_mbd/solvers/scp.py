@@ -1251,23 +1251,18 @@ def _run(
 def solve_scp_batch(
     problem: MinTimeProblem, theta0: np.ndarray, settings: SCPSettings | None = None
 ) -> list[Solution]:
-    """:func:`solve_scp` for every start of ``theta0`` (n_starts, n_joints, n_coeffs), on a pool
-    of ``REDUNDANT_MBD_THREADS`` threads (default: the CPU count): the conic solves and NumPy
-    release the GIL, and each start's arithmetic is the same as alone."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    from ..fast import THREADS
+    """:func:`solve_scp` for every start of ``theta0`` (n_starts, n_joints, n_coeffs), side by
+    side on ``REDUNDANT_MBD_THREADS`` workers (default: the CPU count; forked processes where
+    that is safe, else threads: :func:`redundant_mbd.workers.map_parallel`); each start's
+    arithmetic is the same as alone."""
+    from ..workers import map_parallel
 
     theta0 = np.asarray(theta0, dtype=float)
     if theta0.ndim != 3:
         raise InputError(
             f"theta0 must have shape (n_starts, n_joints, n_coeffs), got {theta0.shape}"
         )
-    workers = max(1, min(THREADS, len(theta0)))
-    if workers == 1:
-        return [solve_scp(problem, t0, settings) for t0 in theta0]
-    with ThreadPoolExecutor(workers) as pool:
-        return list(pool.map(lambda t0: solve_scp(problem, t0, settings), theta0))
+    return map_parallel(lambda t0: solve_scp(problem, t0, settings), list(theta0))
 
 
 def _linearisation_error(model: _Model, sub: _Subproblem, dc: np.ndarray, trial: _Point) -> float:

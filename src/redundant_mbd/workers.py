@@ -1,0 +1,128 @@
+"""Independent solves side by side: forked worker processes where that is safe, else threads.
+
+A start's SCP solve is about 40 % Python (assembly, the model's checks) that holds the GIL, so
+threads overlap only the rest (the conic solves, NumPy); processes overlap all of it. Forking
+keeps the problem, its kinematics and collision models where they are (nothing to pickle but
+each start's result; a spawned worker would import the caller's main module again), and a worker
+starts in milliseconds. It is done only where it is safe: on Linux, from the main thread of a
+process with no other Python thread alive (a thread holding a lock at the fork would leave that
+lock held forever in the child; the library's own idle kernel pool is shut down first). The
+native threads such a process has are OpenBLAS's, which OpenBLAS itself stops before a fork
+(``pthread_atfork``); clarabel starts none. ``REDUNDANT_MBD_POOL=threads`` keeps every batch on
+threads (a BLAS build that is not fork-safe, or a host process with native threads of its own).
+The answers are the same either way: each start's arithmetic is that of a serial solve.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, TypeVar
+
+from .exceptions import InputError, RedundantMBDError
+from .fast import THREADS, shutdown_pool
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: Workers of a batch, processes or threads: ``REDUNDANT_MBD_THREADS`` (default: the CPU count),
+#: the same number as the compiled kernels' threads.
+WORKERS = THREADS
+
+#: ``REDUNDANT_MBD_POOL``: what a batch runs on where forking is safe.
+POOLS = ("processes", "threads")
+
+#: The function and items of the forked batch in flight; the workers inherit them at the fork.
+_TASK: tuple[Callable[[Any], Any], Sequence[Any]] | None = None
+
+
+class WorkerDied(RedundantMBDError):
+    """A worker process ended without returning its result (killed, out of memory)."""
+
+
+def map_parallel(fn: Callable[[T], R], items: Sequence[T], workers: int | None = None) -> list[R]:
+    """``[fn(x) for x in items]``, in order, on up to ``workers`` workers (default
+    :data:`WORKERS`): forked processes where :func:`can_fork`, else threads, serially for one.
+
+    An exception of ``fn`` reaches the caller as it is; Ctrl-C stops every worker at once.
+    """
+    _pool_kind()  # a bad setting is an error whatever the batch's size
+    items = list(items)
+    workers = max(1, min(WORKERS if workers is None else workers, len(items)))
+    if workers == 1:
+        return [fn(x) for x in items]
+    if can_fork():
+        return _map_forked(fn, items, workers)
+    with ThreadPoolExecutor(workers) as pool:
+        return list(pool.map(fn, items))
+
+
+def can_fork() -> bool:
+    """Whether a batch may run in forked processes here: Linux, and no other Python thread
+    alive once the library's idle kernel pool is shut down, and ``REDUNDANT_MBD_POOL`` is not
+    ``threads``."""
+    if _pool_kind() == "threads":
+        return False
+    if not sys.platform.startswith("linux") or _TASK is not None:  # not from within a batch
+        return False
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return False
+    if threading.active_count() > 1:
+        shutdown_pool()
+    return threading.active_count() == 1 and threading.current_thread() is threading.main_thread()
+
+
+def _pool_kind() -> str:
+    pool = os.environ.get("REDUNDANT_MBD_POOL", "processes")
+    if pool not in POOLS:
+        raise InputError(f"REDUNDANT_MBD_POOL must be one of {', '.join(POOLS)}, got {pool!r}")
+    return pool
+
+
+def _call(index: int) -> Any:
+    assert _TASK is not None, "a forked worker inherits the batch"
+    fn, items = _TASK
+    return fn(items[index])
+
+
+def _ignore_ctrl_c() -> None:
+    """A worker: no Ctrl-C of its own (the parent stops the pool)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _map_forked(fn: Callable[[T], R], items: list[T], workers: int) -> list[R]:
+    global _TASK
+    _TASK = (fn, items)
+    pool = ProcessPoolExecutor(
+        workers, mp_context=multiprocessing.get_context("fork"), initializer=_ignore_ctrl_c
+    )
+    try:
+        # Every worker is forked at the first submit, before the pool starts its own threads.
+        futures = [pool.submit(_call, k) for k in range(len(items))]
+        results = [f.result() for f in futures]
+    except BrokenProcessPool as exc:
+        stop(pool)
+        raise WorkerDied(
+            "a worker process ended without its result (killed, or out of memory?); "
+            "REDUNDANT_MBD_THREADS=1 runs the starts one after the other in this process"
+        ) from exc
+    except BaseException:  # the function's own error, Ctrl-C
+        stop(pool)
+        raise
+    finally:
+        _TASK = None
+    pool.shutdown(wait=True)
+    return results
+
+
+def stop(pool: Executor) -> None:
+    """Ends a process pool's workers now (their work is lost) and drops its queued work."""
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)

@@ -1,0 +1,171 @@
+"""Batches side by side (:mod:`redundant_mbd.workers`): the same results as one after the other,
+errors and dead workers reported, Ctrl-C stops the workers, no fork under live threads."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from conftest import ctrl_c_reaches_children
+from redundant_mbd import workers
+from redundant_mbd.exceptions import InputError
+from redundant_mbd.solvers import SCPSettings, solve_scp, solve_scp_batch
+from redundant_mbd.workers import WorkerDied, can_fork, map_parallel
+
+LINUX = sys.platform.startswith("linux")
+
+
+def _square_and_pid(x: int) -> tuple[int, int]:
+    return x * x, os.getpid()
+
+
+def _fails_on_three(x: int) -> int:
+    if x == 3:
+        raise ValueError(f"bad item {x}")
+    return x
+
+
+def _dies_on_two(x: int) -> int:
+    if x == 2:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x
+
+
+def test_results_in_order_and_on_other_processes_where_forking_is_safe():
+    forks = can_fork()
+    out = map_parallel(_square_and_pid, range(7), workers=2)
+    assert [v for v, _ in out] == [x * x for x in range(7)]
+    pids = {pid for _, pid in out}
+    if forks:
+        assert os.getpid() not in pids and 1 <= len(pids) <= 2
+    else:
+        assert pids == {os.getpid()}  # threads
+
+
+def test_one_worker_runs_in_this_process():
+    assert map_parallel(_square_and_pid, [1, 2, 3], workers=1) == [
+        (1, os.getpid()),
+        (4, os.getpid()),
+        (9, os.getpid()),
+    ]
+
+
+def test_no_fork_while_another_thread_runs():
+    release = threading.Event()
+    other = threading.Thread(target=release.wait)
+    other.start()
+    try:
+        assert not can_fork()
+        out = map_parallel(_square_and_pid, range(4), workers=2)  # threads, the same answers
+        assert [v for v, _ in out] == [0, 1, 4, 9]
+        assert {pid for _, pid in out} == {os.getpid()}
+    finally:
+        release.set()
+        other.join()
+
+
+@pytest.mark.skipif(not LINUX, reason="forked workers run on Linux only")
+def test_a_fresh_process_forks_its_workers():
+    """In an interpreter of its own (no test machinery's threads), a batch forks."""
+    code = textwrap.dedent(
+        """
+        import os
+        from redundant_mbd.workers import can_fork, map_parallel
+        def pid(_):
+            return os.getpid()
+        assert can_fork()
+        pids = set(map_parallel(pid, range(4), workers=2))
+        print(os.getpid() not in pids)
+        """
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "True"
+
+
+def test_the_pool_setting_keeps_a_batch_on_threads(monkeypatch):
+    monkeypatch.setenv("REDUNDANT_MBD_POOL", "threads")
+    assert not can_fork()
+    out = map_parallel(_square_and_pid, range(4), workers=2)
+    assert {pid for _, pid in out} == {os.getpid()}
+
+
+def test_a_bad_pool_setting_names_the_variable(monkeypatch):
+    monkeypatch.setenv("REDUNDANT_MBD_POOL", "fibers")
+    with pytest.raises(InputError, match="REDUNDANT_MBD_POOL must be one of processes, threads"):
+        map_parallel(_square_and_pid, [1], workers=1)
+
+
+def test_an_error_of_the_function_reaches_the_caller():
+    with pytest.raises(ValueError, match="bad item 3"):
+        map_parallel(_fails_on_three, range(6), workers=2)
+    assert workers._TASK is None  # the next batch starts clean
+    assert map_parallel(_fails_on_three, [0, 1], workers=2) == [0, 1]
+
+
+@pytest.mark.skipif(not LINUX, reason="forked workers run on Linux only")
+def test_a_killed_worker_is_an_error_not_a_hang(monkeypatch):
+    monkeypatch.setattr(workers, "can_fork", lambda: True)
+    with pytest.raises(WorkerDied, match="REDUNDANT_MBD_THREADS=1"):
+        map_parallel(_dies_on_two, range(5), workers=2)
+    assert workers._TASK is None
+
+
+@pytest.mark.skipif(not LINUX, reason="forked workers run on Linux only")
+def test_ctrl_c_stops_the_workers():
+    code = textwrap.dedent(
+        """
+        import os, sys, time
+        from redundant_mbd.workers import map_parallel
+        def slow(_):
+            print(os.getpid(), flush=True)
+            time.sleep(60)
+        try:
+            map_parallel(slow, range(4), workers=2)
+        except KeyboardInterrupt:
+            sys.exit(130)
+        """
+    )
+    with ctrl_c_reaches_children():
+        proc = subprocess.Popen(
+            [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+    assert proc.stdout is not None
+    children = [int(proc.stdout.readline()) for _ in range(2)]  # both workers are busy
+    began = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 130, stderr
+    assert time.monotonic() - began < 20  # not after the workers' minute of sleep
+    for pid in children:  # gone, not orphaned
+        deadline = time.monotonic() + 10
+        while _alive(pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _alive(pid)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"  # a zombie has ended
+    except FileNotFoundError:
+        return False
+
+
+def test_scp_batch_gives_each_start_its_serial_answer(problem, guesses):
+    settings = SCPSettings(iterations=6)
+    theta0 = np.stack([g.theta0 for g in guesses[:3]])
+    batch = solve_scp_batch(problem, theta0, settings)
+    for t0, result in zip(theta0, batch, strict=True):
+        alone = solve_scp(problem, t0, settings)
+        np.testing.assert_array_equal(result.theta, alone.theta)  # the same arithmetic
+        assert result.duration == alone.duration and result.feasible == alone.feasible
+        assert result.source == alone.source
