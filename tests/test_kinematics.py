@@ -134,3 +134,13 @@ def test_batched_shapes(dual_arm, rng, dtype):
         dual_arm.chain.relative_position(q.astype(float)),
         atol=1e-5 if dtype == np.float32 else 0,
     )
+
+
+def test_component_major_cross_product_is_numpys(rng):
+    from redundant_mbd.kinematics import _cross
+
+    # Entries of order 1: two products and a difference agree to a few ulps.
+    a, b = rng.normal(size=(3, 7)), rng.normal(size=(3, 7))
+    np.testing.assert_allclose(_cross(a, b), np.cross(a, b, axis=0), rtol=0, atol=1e-14)
+    a, b = rng.normal(size=(3, 4, 7)), rng.normal(size=(3, 1, 7))  # broadcast, as the axis uses
+    np.testing.assert_allclose(_cross(a, b), np.cross(a, b, axis=0), rtol=0, atol=1e-14)

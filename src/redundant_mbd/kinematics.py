@@ -138,6 +138,14 @@ def _compose_constant(
     return rot, pos
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross(a, b, axis=0)`` for component-major arrays (3, ...), broadcast: the same
+    products and differences, without ``np.cross``'s axis moves (a tenth of a Jacobian's time)."""
+    return np.stack(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
 @dataclass(frozen=True)
 class DualChain:
     """The relative chain tB -> bB -> bA -> tA of a workpiece arm B and a tool arm A.
@@ -208,7 +216,7 @@ class DualChain:
             np.zeros_like(z) if self.tool.prismatic[k] else z for k, (z, _) in enumerate(axes_a)
         ]
         omega = np.einsum("jim,jcm->icm", rot_b, np.stack(cols, axis=1))  # (3, n, M)
-        return a, np.cross(omega, a[:, None, :], axis=0)
+        return a, _cross(omega, a[:, None, :])
 
     def relative_position_jacobian_cm(
         self, q: np.ndarray, tool_only: bool = False
@@ -231,9 +239,9 @@ class DualChain:
         cols = []
         if not tool_only:
             for k, (z, o) in enumerate(axes_b):
-                cols.append(-z if self.workpiece.prismatic[k] else -np.cross(z, pos_a - o, axis=0))
+                cols.append(-z if self.workpiece.prismatic[k] else -_cross(z, pos_a - o))
         for k, (z, o) in enumerate(axes_a):
-            cols.append(z if self.tool.prismatic[k] else np.cross(z, pos_a - o, axis=0))
+            cols.append(z if self.tool.prismatic[k] else _cross(z, pos_a - o))
         world = np.stack(cols, axis=1)  # (3, n_cols, M)
         jac = np.einsum("jim,jcm->icm", rot_b, world)
         return rel, jac
