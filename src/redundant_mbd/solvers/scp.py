@@ -715,14 +715,27 @@ class _Subproblem:
             cos = self.at.cos + np.einsum("nj,jn->n", self.at.axis_jacobian, dq)
         return np.sqrt((lin**2).sum(axis=0)), cos
 
+    def _kind_values(self, dc: np.ndarray, t: float) -> list[np.ndarray]:
+        """Each row kind's value ``sign * basis dc + a_t t`` (n, N) at ``(dc, t)``; the kinds
+        of one basis (both signs) share its product."""
+        products: dict[int, np.ndarray] = {}
+        values = []
+        for sign, basis, a_t, _, _, _ in self.kinds:
+            if id(basis) not in products:
+                products[id(basis)] = dc @ basis.T
+            values.append(sign * products[id(basis)] + a_t[:, None] * t)
+        return values
+
     def _violated(self, dc: np.ndarray, t: float) -> int:
         """Adds the rows and cones that the model's solution ``(dc, t)`` violates; their count."""
         m = self.model
         added = 0
         tol = 1e-9
         band = m.settings.generation_band
-        for (sign, basis, a_t, b, scale, where), mask in zip(self.kinds, self.rows, strict=True):
-            value = sign * (dc @ basis.T) + a_t[:, None] * t  # (n, N)
+        values = self._kind_values(dc, t)
+        for value, (_, _, _, b, scale, where), mask in zip(
+            values, self.kinds, self.rows, strict=True
+        ):
             bad = (value > b + tol * scale[:, None]) & ~mask & where
             if bad.any():
                 added += int(bad.sum())
@@ -782,8 +795,9 @@ class _Subproblem:
         # along the path join.
         work = self.working
         dc = c - self.at.c
-        for mask, (sign, basis, a_t, b, _, where) in zip(work.rows, self.kinds, strict=True):
-            ex = sign * (dc @ basis.T) + a_t[:, None] * t - b
+        values = self._kind_values(dc, t)
+        for value, mask, (_, _, _, b, _, where) in zip(values, work.rows, self.kinds, strict=True):
+            ex = value - b
             # Any path point's row may join (a kind held at a few points: those points only).
             peaks = _local_min(-ex) if where is m.candidates else where
             mask |= (ex > 0) & peaks
@@ -802,8 +816,8 @@ class _Subproblem:
         """The rows, cones and angle rows that the model's solution holds (nearly) active."""
         m, tol = self.model, 1e-6
         rows = []
-        for (sign, basis, a_t, b, scale, _), mask in zip(self.kinds, self.rows, strict=True):
-            value = sign * (dc @ basis.T) + a_t[:, None] * t
+        values = self._kind_values(dc, t)
+        for value, (_, _, _, b, scale, _), mask in zip(values, self.kinds, self.rows, strict=True):
             rows.append(mask & (value >= b - tol * scale[:, None]))
         error, cos = self.linearised(dc)
         cones = self.cones & (error / m.eps >= self.level - tol)
