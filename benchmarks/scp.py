@@ -1,6 +1,6 @@
 """The SCP solver and the pipelines built on it, on the fan-blade scene's eight starts and on the
 shipped spatial examples: mean t_f, feasibility, wall time, and the time to within 1 % of the
-final t_f.
+final t_f (mean and worst over the starts).
 
 Rows (every answer re-verified in float64):
 - ``mbd``: the MBD solver (defaults, all starts in one batched call).
@@ -69,7 +69,7 @@ def run_scene(name: str, out: list[str]) -> None:
     )
     out.append(
         f"{'method':<10} {'mean t_f (s)':>12} {'feasible':>9} {'dense ok':>8} {'wall/start (s)':>14} "
-        f"{'to 1% (s)':>9}  per start t_f"
+        f"{'to 1% (s)':>9} {'worst':>5}  per start t_f"
     )
     for method, entries in rows.items():
         results = [e[0] for e in entries]
@@ -78,7 +78,8 @@ def run_scene(name: str, out: list[str]) -> None:
         out.append(
             f"{method:<10} {np.mean([r.duration for r in results]):12.4f} "
             f"{sum(r.feasible for r in results):>5}/{len(results):<3} {dense:>5}/{len(results):<2} "
-            f"{np.mean([e[1] for e in entries]):14.2f} {np.mean(to1) if to1 else float('nan'):9.2f}  "
+            f"{np.mean([e[1] for e in entries]):14.2f} {np.mean(to1) if to1 else float('nan'):9.2f} "
+            f"{max(to1) if to1 else float('nan'):5.2f}  "
             + " ".join(f"{r.duration:.4f}" for r in results)
         )
     print("\n".join(out[-5:]), flush=True)
