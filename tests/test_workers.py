@@ -169,3 +169,44 @@ def test_scp_batch_gives_each_start_its_serial_answer(problem, guesses):
         np.testing.assert_array_equal(result.theta, alone.theta)  # the same arithmetic
         assert result.duration == alone.duration and result.feasible == alone.feasible
         assert result.source == alone.source
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as f:
+            return [int(c) for c in f.read().split()]
+    except FileNotFoundError:
+        pytest.skip("this kernel does not list a process's children in /proc")
+
+
+@pytest.mark.skipif(not LINUX, reason="forked workers run on Linux only")
+def test_ctrl_c_during_a_batch_solve_of_the_cli(tmp_path):
+    from conftest import FANBLADE
+
+    expected = min(workers.WORKERS, 8)  # the child's count: the same environment
+    if expected < 2:
+        pytest.skip("one worker: the starts run in the CLI's own process")
+    command = ["solve", str(FANBLADE), "--all-starts", "--output-dir", str(tmp_path)]
+    with ctrl_c_reaches_children():
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "redundant_mbd.cli", *command],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+    deadline = time.monotonic() + 120
+    while (
+        len(_children(proc.pid)) < expected and time.monotonic() < deadline and proc.poll() is None
+    ):
+        time.sleep(0.05)
+    workers_seen = _children(proc.pid)
+    assert len(workers_seen) == expected, "the eight starts run on worker processes"
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and stderr == "redundant-mbd: interrupted\n", stderr
+    assert not list(tmp_path.iterdir())  # nothing written
+    for pid in workers_seen:
+        deadline = time.monotonic() + 10
+        while _alive(pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _alive(pid)
