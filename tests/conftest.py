@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -176,3 +178,15 @@ def ctrl_c_reaches_children() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def cli_process(*args: str) -> subprocess.Popen:
+    """``redundant-mbd ARGS`` in a child process (text pipes), which a SIGINT reaches as a
+    terminal's Ctrl-C would (:func:`ctrl_c_reaches_children`)."""
+    with ctrl_c_reaches_children():
+        return subprocess.Popen(
+            [sys.executable, "-m", "redundant_mbd.cli", *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import FANBLADE, ctrl_c_reaches_children
+from conftest import FANBLADE, cli_process
 from redundant_mbd import MBDSettings, solve_mbd
 from redundant_mbd.cli import main
 from redundant_mbd.results import result_to_dict, write_json_atomic
@@ -88,21 +88,7 @@ def test_proc_parser_reads_a_known_socket():
 
 
 def test_live_replay_listens_on_loopback_only_and_leaves_nothing(result_file):
-    with ctrl_c_reaches_children():
-        proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "redundant_mbd.cli",
-                "replay",
-                str(result_file),
-                "--hold",
-                "120",
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+    proc = cli_process("replay", str(result_file), "--hold", "120")
     try:
         assert proc.stdout is not None
         line = proc.stdout.readline()

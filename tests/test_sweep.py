@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import FANBLADE, ROOT, THETA_ATOL, THETA_RTOL, ctrl_c_reaches_children
+from conftest import FANBLADE, ROOT, THETA_ATOL, THETA_RTOL, cli_process
 from redundant_mbd import Scene
 from redundant_mbd.cli import main
 from redundant_mbd.exceptions import SweepError
@@ -408,13 +408,7 @@ def test_ctrl_c_stops_cleanly_and_keeps_what_finished(tmp_path, engine):
     file = _write(tmp_path, text)
     out = tmp_path / "out"
     command = ["sweep", str(file), "--out", str(out), "--workers", "1", "--engine", engine]
-    with ctrl_c_reaches_children():
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "redundant_mbd.cli", *command],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+    proc = cli_process(*command)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not list((out / "jobs").glob("*.json")):
         time.sleep(0.1)

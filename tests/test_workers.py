@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ctrl_c_reaches_children
+from conftest import FANBLADE, cli_process, ctrl_c_reaches_children
 from redundant_mbd import workers
 from redundant_mbd.exceptions import InputError
 from redundant_mbd.solvers import SCPSettings, solve_scp, solve_scp_batch
@@ -181,19 +181,11 @@ def _children(pid: int) -> list[int]:
 
 @pytest.mark.skipif(not LINUX, reason="forked workers run on Linux only")
 def test_ctrl_c_during_a_batch_solve_of_the_cli(tmp_path):
-    from conftest import FANBLADE
-
     expected = min(workers.WORKERS, 8)  # the child's count: the same environment
     if expected < 2:
         pytest.skip("one worker: the starts run in the CLI's own process")
     command = ["solve", str(FANBLADE), "--all-starts", "--output-dir", str(tmp_path)]
-    with ctrl_c_reaches_children():
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "redundant_mbd.cli", *command],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+    proc = cli_process(*command)
     deadline = time.monotonic() + 120
     while (
         len(_children(proc.pid)) < expected and time.monotonic() < deadline and proc.poll() is None
