@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from conftest import FANBLADE, cli_process, ctrl_c_reaches_children
-from redundant_mbd import workers
+from redundant_mbd import fast, workers
 from redundant_mbd.exceptions import InputError
 from redundant_mbd.solvers import SCPSettings, solve_scp, solve_scp_batch
 from redundant_mbd.workers import WorkerDied, can_fork, map_parallel
@@ -67,6 +67,30 @@ def test_no_fork_while_another_thread_runs():
         out = map_parallel(_square_and_pid, range(4), workers=2)  # threads, the same answers
         assert [v for v, _ in out] == [0, 1, 4, 9]
         assert {pid for _, pid in out} == {os.getpid()}
+    finally:
+        release.set()
+        other.join()
+
+
+@pytest.mark.skipif(not LINUX, reason="forked workers run on Linux only")
+def test_the_kernel_pools_idle_threads_are_ended_before_a_fork():
+    if threading.active_count() > 1:
+        pytest.skip("other threads run in this test process")
+    list(fast._pool().map(abs, [-1, -2, -3]))  # starts the kernels' pool
+    assert threading.active_count() > 1
+    assert can_fork()
+    assert threading.active_count() == 1
+
+
+def test_the_kernel_pool_is_left_alone_beside_a_thread_of_the_caller():
+    list(fast._pool().map(abs, [-1, -2, -3]))
+    release = threading.Event()
+    other = threading.Thread(target=release.wait)
+    other.start()
+    try:
+        assert not can_fork()
+        names = [t.name for t in threading.enumerate()]
+        assert any(n.startswith(fast.POOL_THREAD_PREFIX) for n in names)  # still there
     finally:
         release.set()
         other.join()

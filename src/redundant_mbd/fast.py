@@ -50,6 +50,8 @@ AVAILABLE = importlib.util.find_spec("numba") is not None
 #: Threads that evaluate candidates (disjoint ranges, the kernels release the GIL).
 THREADS = max(1, int(os.environ.get("REDUNDANT_MBD_THREADS", os.cpu_count() or 1)))
 _POOL: ThreadPoolExecutor | None = None
+#: The names of the kernel pool's threads start with this.
+POOL_THREAD_PREFIX = "redundant_mbd_kernels"
 #: Fewest candidates per thread block.
 MIN_BLOCK = 16
 
@@ -59,7 +61,7 @@ def _pool() -> ThreadPoolExecutor:
     if _POOL is None or _POOL._max_workers != THREADS:
         if _POOL is not None:
             _POOL.shutdown()
-        _POOL = ThreadPoolExecutor(max_workers=THREADS, thread_name_prefix="redundant_mbd")
+        _POOL = ThreadPoolExecutor(max_workers=THREADS, thread_name_prefix=POOL_THREAD_PREFIX)
     return _POOL
 
 

@@ -140,7 +140,8 @@ def _compose_constant(
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.cross(a, b, axis=0)`` for component-major arrays (3, ...), broadcast: the same
-    products and differences, without ``np.cross``'s axis moves (a tenth of a Jacobian's time)."""
+    products and differences, without ``np.cross``'s axis moves, as costly as the arithmetic on
+    arrays of this size (docs/benchmarks.md#scp)."""
     return np.stack(
         [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
     )

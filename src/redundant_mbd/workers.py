@@ -1,12 +1,13 @@
 """Independent solves side by side: forked worker processes where that is safe, else threads.
 
-A start's SCP solve is about 40 % Python (assembly, the model's checks) that holds the GIL, so
+A third of a start's SCP solve is Python (assembly, the model's checks) that holds the GIL, so
 threads overlap only the rest (the conic solves, NumPy); processes overlap all of it. Forking
 keeps the problem, its kinematics and collision models where they are (nothing to pickle but
 each start's result; a spawned worker would import the caller's main module again), and a worker
 starts in milliseconds. It is done only where it is safe: on Linux, from the main thread of a
 process with no other Python thread alive (a thread holding a lock at the fork would leave that
-lock held forever in the child; the library's own idle kernel pool is shut down first). The
+lock held forever in the child; the library's own idle kernel pool is shut down first, when its
+threads are the only others). The
 native threads such a process has are OpenBLAS's, which OpenBLAS itself stops before a fork
 (``pthread_atfork``); clarabel starts none. ``REDUNDANT_MBD_POOL=threads`` keeps every batch on
 threads (a BLAS build that is not fork-safe, or a host process with native threads of its own).
@@ -26,7 +27,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
 from .exceptions import InputError, RedundantMBDError
-from .fast import THREADS, shutdown_pool
+from .fast import POOL_THREAD_PREFIX, THREADS, shutdown_pool
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -73,9 +74,12 @@ def can_fork() -> bool:
         return False
     if "fork" not in multiprocessing.get_all_start_methods():
         return False
-    if threading.active_count() > 1:
-        shutdown_pool()
-    return threading.active_count() == 1 and threading.current_thread() is threading.main_thread()
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    others = [t for t in threading.enumerate() if t is not threading.main_thread()]
+    if others and all(t.name.startswith(POOL_THREAD_PREFIX) for t in others):
+        shutdown_pool()  # idle: only this thread hands it work, and it is here
+    return threading.active_count() == 1
 
 
 def _pool_kind() -> str:
