@@ -74,8 +74,10 @@ def test_no_fork_while_another_thread_runs():
 
 @pytest.mark.skipif(not LINUX, reason="forked workers run on Linux only")
 def test_the_kernel_pools_idle_threads_are_ended_before_a_fork():
-    if threading.active_count() > 1:
-        pytest.skip("other threads run in this test process")
+    main = threading.main_thread()
+    others = [t for t in threading.enumerate() if t is not main]
+    if any(not t.name.startswith(fast.POOL_THREAD_PREFIX) for t in others):
+        pytest.skip("other threads than the kernels' pool run in this test process")
     list(fast._pool().map(abs, [-1, -2, -3]))  # starts the kernels' pool
     assert threading.active_count() > 1
     assert can_fork()
