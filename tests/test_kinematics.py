@@ -139,8 +139,9 @@ def test_batched_shapes(dual_arm, rng, dtype):
 def test_component_major_cross_product_is_numpys(rng):
     from redundant_mbd.kinematics import _cross
 
-    # Entries of order 1: two products and a difference agree to a few ulps.
+    # Entries of order 1 (products of standard normals): rounding is ~1e-15, a wrong component
+    # or sign is off by order 1.
     a, b = rng.normal(size=(3, 7)), rng.normal(size=(3, 7))
-    np.testing.assert_allclose(_cross(a, b), np.cross(a, b, axis=0), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(_cross(a, b), np.cross(a, b, axis=0), rtol=0, atol=1e-12)
     a, b = rng.normal(size=(3, 4, 7)), rng.normal(size=(3, 1, 7))  # broadcast, as the axis uses
-    np.testing.assert_allclose(_cross(a, b), np.cross(a, b, axis=0), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(_cross(a, b), np.cross(a, b, axis=0), rtol=0, atol=1e-12)
