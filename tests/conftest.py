@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import ipaddress
+import os
+import re
 import signal
 import subprocess
 import sys
@@ -190,3 +193,85 @@ def cli_process(*args: str) -> subprocess.Popen:
             stderr=subprocess.PIPE,
             text=True,
         )
+
+
+# --- what processes listen on (Linux's /proc) ---------------------------------------------------
+
+#: Whether this machine has the /proc tables the socket readers below use.
+HAS_PROC_NET = Path("/proc/net/tcp").exists()
+
+
+def _proc_address(hex_address: str) -> tuple[str, int]:
+    """An address of /proc/net/tcp{,6}: little-endian 32-bit words of hex, and a hex port."""
+    host, port = hex_address.split(":")
+    raw = bytes.fromhex(host)
+    words = b"".join(raw[k : k + 4][::-1] for k in range(0, len(raw), 4))
+    return str(ipaddress.ip_address(words)), int(port, 16)
+
+
+def listening_sockets(pid: int) -> list[tuple[str, int]]:
+    """(address, port) of every TCP socket in LISTEN state that process ``pid`` holds (an empty
+    list for a process that is gone or not ours to read)."""
+    inodes = set()
+    try:
+        links = [os.readlink(fd) for fd in Path(f"/proc/{pid}/fd").iterdir() if fd.is_symlink()]
+    except (FileNotFoundError, PermissionError, ProcessLookupError):
+        return []
+    for target in links:
+        match = re.fullmatch(r"socket:\[(\d+)\]", target)
+        if match:
+            inodes.add(match.group(1))
+    found = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        if not Path(table).exists():
+            continue
+        for line in Path(table).read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] == "0A" and fields[9] in inodes:  # 0A: TCP_LISTEN
+                found.append(_proc_address(fields[1]))
+    return found
+
+
+def reachable_from_network(address: str) -> bool:
+    """Whether a socket bound to ``address`` (as /proc writes it) accepts other machines: not a
+    loopback address, IPv4 mapped into IPv6 (``::ffff:127.0.0.1``) included."""
+    parsed = ipaddress.ip_address(address)
+    if isinstance(parsed, ipaddress.IPv6Address) and parsed.ipv4_mapped is not None:
+        parsed = parsed.ipv4_mapped
+    return not parsed.is_loopback
+
+
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie that its new parent has not reaped yet does not)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def descendants(pid: int) -> list[int]:
+    """Every process whose chain of parents reaches ``pid`` (children, grandchildren, ...)."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            parent = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (FileNotFoundError, ProcessLookupError, IndexError, ValueError):
+            continue
+        children.setdefault(parent, []).append(int(entry.name))
+    found, stack = [], [pid]
+    while stack:
+        for child in children.get(stack.pop(), []):
+            found.append(child)
+            stack.append(child)
+    return found
+
+
+def command_name(pid: int) -> str:
+    """The first word of process ``pid``'s command line (a process title for Ray's workers)."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[0].decode(errors="replace")
+    except (FileNotFoundError, ProcessLookupError):
+        return ""

@@ -3,7 +3,6 @@ the command ends. Only the processes the command itself started are looked at (b
 
 from __future__ import annotations
 
-import ipaddress
 import logging
 import os
 import re
@@ -12,18 +11,24 @@ import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
-from conftest import FANBLADE, cli_process
+from conftest import (
+    FANBLADE,
+    HAS_PROC_NET,
+    alive,
+    cli_process,
+    listening_sockets,
+    reachable_from_network,
+)
 from redundant_mbd import MBDSettings, solve_mbd
 from redundant_mbd.cli import main
 from redundant_mbd.results import result_to_dict, write_json_atomic
 from redundant_mbd.viz import MeshcatServer, is_loopback
 
 pytestmark = pytest.mark.skipif(
-    not Path("/proc/net/tcp").exists(), reason="reads listening sockets from Linux's /proc"
+    not HAS_PROC_NET, reason="reads listening sockets from Linux's /proc"
 )
 
 
@@ -32,42 +37,6 @@ def result_file(tmp_path_factory, scene, guesses):
     result = solve_mbd(scene.problem, guesses[0].theta0, MBDSettings(steps=3, samples=16), rng=0)
     doc = result_to_dict(result, scene.problem, str(FANBLADE), scene.tool_angles[0], 0)
     return write_json_atomic(doc, tmp_path_factory.mktemp("res") / "r.json")
-
-
-def _address(hex_address: str) -> tuple[str, int]:
-    """An address of /proc/net/tcp{,6}: little-endian 32-bit words of hex, and a hex port."""
-    host, port = hex_address.split(":")
-    raw = bytes.fromhex(host)
-    words = b"".join(raw[k : k + 4][::-1] for k in range(0, len(raw), 4))
-    return str(ipaddress.ip_address(words)), int(port, 16)
-
-
-def listening_sockets(pid: int) -> list[tuple[str, int]]:
-    """(address, port) of every TCP socket in LISTEN state that process ``pid`` holds."""
-    inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
-        with_target = os.readlink(fd) if fd.is_symlink() else ""
-        match = re.fullmatch(r"socket:\[(\d+)\]", with_target)
-        if match:
-            inodes.add(match.group(1))
-    found = []
-    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
-        if not Path(table).exists():
-            continue
-        for line in Path(table).read_text().splitlines()[1:]:
-            fields = line.split()
-            if fields[3] == "0A" and fields[9] in inodes:  # 0A: TCP_LISTEN
-                found.append(_address(fields[1]))
-    return found
-
-
-def _alive(pid: int) -> bool:
-    """Whether process ``pid`` runs (a zombie that its new parent has not reaped yet does not)."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except FileNotFoundError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
 def test_proc_parser_reads_a_known_socket():
@@ -98,7 +67,7 @@ def test_live_replay_listens_on_loopback_only_and_leaves_nothing(result_file):
         sockets = listening_sockets(pid)
         assert ("127.0.0.1", port) in sockets  # the web server
         assert len(sockets) >= 2  # and the ZeroMQ socket
-        public = [(a, p) for a, p in sockets if not ipaddress.ip_address(a).is_loopback]
+        public = [(a, p) for a, p in sockets if reachable_from_network(a)]
         assert not public, f"the replay server listens on {public}"
         proc.send_signal(signal.SIGINT)  # Ctrl-C
         assert proc.wait(timeout=30) == 0
@@ -106,7 +75,7 @@ def test_live_replay_listens_on_loopback_only_and_leaves_nothing(result_file):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert not _alive(pid)
+    assert not alive(pid)
 
 
 def test_html_replay_stops_the_server_it_started(result_file, tmp_path, caplog):
@@ -117,7 +86,7 @@ def test_html_replay_stops_the_server_it_started(result_file, tmp_path, caplog):
     assert len(started) == 1
     pid = int(re.search(r"pid (\d+)", started[0].getMessage()).group(1))
     assert any(f"pid {pid} stopped" in r.getMessage() for r in caplog.records)
-    assert not _alive(pid)
+    assert not alive(pid)
 
 
 def test_a_port_in_use_moves_to_the_next_free_one():
@@ -130,7 +99,7 @@ def test_a_port_in_use_moves_to_the_next_free_one():
             assert server.web_url == f"http://127.0.0.1:{server.port}/static/"
             assert ("127.0.0.1", server.port) in listening_sockets(server.pid)
             pid = server.pid
-    assert not _alive(pid)
+    assert not alive(pid)
 
 
 def test_the_server_exits_when_its_parent_dies(tmp_path):
@@ -145,18 +114,20 @@ def test_the_server_exits_when_its_parent_dies(tmp_path):
     parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
     assert parent.stdout is not None
     pid = int(parent.stdout.readline())
-    assert _alive(pid)
+    assert alive(pid)
     parent.kill()
     parent.wait()
     deadline = time.monotonic() + 20
-    while _alive(pid) and time.monotonic() < deadline:
+    while alive(pid) and time.monotonic() < deadline:
         time.sleep(0.2)
-    assert not _alive(pid)
+    assert not alive(pid)
 
 
 def test_host_option(result_file, tmp_path, capsys):
     assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
     assert not is_loopback("0.0.0.0") and not is_loopback("::") and not is_loopback("10.1.2.3")
+    assert is_loopback("::ffff:127.0.0.1") and not is_loopback("::ffff:10.1.2.3")
+    assert not is_loopback("ray-head.local")  # a host name may resolve to any interface
     html = tmp_path / "x.html"
     code = main(["replay", str(result_file), "--html", str(html), "--host", "0.0.0.0"])
     assert code == 2 and "--host applies to a live replay" in capsys.readouterr().err

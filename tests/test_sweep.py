@@ -17,7 +17,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import FANBLADE, ROOT, THETA_ATOL, THETA_RTOL, cli_process
+from conftest import (
+    FANBLADE,
+    HAS_PROC_NET,
+    ROOT,
+    THETA_ATOL,
+    THETA_RTOL,
+    cli_process,
+    command_name,
+    descendants,
+    listening_sockets,
+    reachable_from_network,
+)
 from redundant_mbd import Scene
 from redundant_mbd.cli import main
 from redundant_mbd.exceptions import SweepError
@@ -323,6 +334,56 @@ def test_ray_engine_gives_the_local_table(tiny, tmp_path):
     report = run_sweep(tiny, tmp_path / "ray", RayEngine(workers=2))
     assert (report.ran, report.failed) == (4, 0)
     assert _table(tmp_path / "ray") == _table(tmp_path / "local")
+
+
+@pytest.mark.skipif(not HAS_PROC_NET, reason="reads listening sockets from Linux's /proc")
+def test_a_local_ray_sweep_listens_on_loopback_only(tmp_path, monkeypatch, capsys):
+    """``redundant-mbd sweep FILE --engine ray`` without ``--address``: while its jobs come back,
+    every socket that the sweep's processes listen on (this one's new ones, Ray's GCS, raylet,
+    agents and workers) is a loopback address."""
+    pytest.importorskip("ray", reason="pip install '.[cluster]'")
+    me = os.getpid()
+    before = set(listening_sockets(me))
+    seen: dict[tuple[str, int], str] = {}
+    run = RayEngine.run
+
+    def run_and_look(self, jobs, on_record, on_running):
+        def record(rec):  # Ray is up: its processes are this process's descendants
+            for pid in [me, *descendants(me)]:
+                for sock in listening_sockets(pid):
+                    if pid != me or sock not in before:
+                        seen[sock] = command_name(pid)
+            on_record(rec)
+
+        run(self, jobs, record, on_running)
+
+    monkeypatch.setattr(RayEngine, "run", run_and_look)
+    file = _write(tmp_path, TINY)
+    assert main(["sweep", str(file), "--out", str(tmp_path / "o"), "--engine", "ray"]) == 0
+    assert "4 jobs (ray), 4 ran" in capsys.readouterr().out
+    names = set(seen.values())
+    # The look saw Ray's own servers (so it can fail), and its workers.
+    assert any(n.endswith("gcs_server") for n in names), names
+    assert any(n.endswith("raylet") for n in names), names
+    assert any(n.startswith("ray::") for n in names), names
+    public = {sock: name for sock, name in seen.items() if reachable_from_network(sock[0])}
+    assert not public, f"a local Ray sweep listens beyond this machine: {public}"
+
+
+def test_a_local_ray_that_would_listen_on_the_network_is_refused(tmp_path, monkeypatch, capsys):
+    """Where the Ray that started does not have a loopback node address (here: every address
+    judged public), the sweep stops it, says so in one line and runs nothing."""
+    ray = pytest.importorskip("ray", reason="pip install '.[cluster]'")
+    import redundant_mbd.sweep as sweep_module
+
+    monkeypatch.setattr(sweep_module, "is_loopback", lambda host: False)
+    out = tmp_path / "o"
+    assert main(["sweep", str(_write(tmp_path, TINY)), "--out", str(out), "--engine", "ray"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a local Ray would listen on" in err, err
+    assert "--address" in err and "Traceback" not in err
+    assert not ray.is_initialized()
+    assert not list((out / "jobs").glob("*.json"))
 
 
 @pytest.mark.parametrize("engine", ["local", "ray"])

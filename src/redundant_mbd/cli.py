@@ -276,7 +276,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument(
         "--address",
         default=None,
-        help="Ray cluster address (auto, ray://host:10001); default: a local Ray",
+        help="Ray cluster address (auto, ray://host:10001); default: a new local Ray that "
+        "listens on loopback only",
     )
     sweep.add_argument(
         "--workers",
@@ -699,9 +700,10 @@ def _verify(args: argparse.Namespace) -> int:
 def _replay(args: argparse.Namespace) -> int:
     import time
 
+    from ._network import is_loopback
     from .trajectory import Trajectory
     from .viz.meshcat_replay import build_replay, static_html
-    from .viz.server import LOOPBACK, MeshcatServer, is_loopback
+    from .viz.server import LOOPBACK, MeshcatServer
 
     if args.html is not None and args.host is not None:
         raise RedundantMBDError("--host applies to a live replay, not to --html (no server stays)")

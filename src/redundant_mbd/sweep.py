@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from ._network import is_loopback
 from .exceptions import InputError, RedundantMBDError, SweepError
 from .results import result_to_dict, write_json_atomic, write_text_atomic
 from .scene import check_scene_value
@@ -567,9 +568,10 @@ class LocalEngine:
 
 @dataclass
 class RayEngine:
-    """Ray tasks: on the cluster at ``address`` (``auto``, ``ray://host:10001``), or on a local
-    Ray started for the sweep (``workers`` CPUs). Ray retries a task whose worker died
-    (``max_retries``); a job's own failures are records, never retried."""
+    """Ray tasks: on the cluster at ``address`` (``auto``, ``ray://host:10001``: the user's choice
+    of network), or on a local Ray started for the sweep (``workers`` CPUs) that listens on
+    loopback only. Ray retries a task whose worker died (``max_retries``); a job's own failures
+    are records, never retried."""
 
     address: str | None = None
     workers: int | None = None
@@ -597,13 +599,12 @@ class RayEngine:
             }
             if self.address is not None:
                 _check_reachable(self.address)
-                options["address"] = self.address
+                try:
+                    ray.init(address=self.address, **options)
+                except (ConnectionError, RuntimeError, ValueError) as exc:
+                    raise SweepError(f"--address {self.address}: {_one_line(exc)}") from None
             else:
-                options["num_cpus"] = self.workers or os.cpu_count() or 1
-            try:
-                ray.init(**options)
-            except (ConnectionError, RuntimeError, ValueError) as exc:
-                raise SweepError(f"--address {self.address}: {_one_line(exc)}") from None
+                _start_local_ray(ray, self.workers or os.cpu_count() or 1, options)
         task = ray.remote(num_cpus=1, max_retries=self.max_retries, retry_exceptions=False)(run_job)
         try:
             pending = {task.options(runtime_env={"env_vars": env}).remote(job): job for job in jobs}
@@ -627,6 +628,44 @@ class RayEngine:
         finally:
             if started:
                 ray.shutdown()
+
+
+def _start_local_ray(ray: Any, cpus: int, options: dict[str, Any]) -> None:
+    """Start a Ray of ``cpus`` CPUs for this process alone, reachable from this machine only.
+
+    Ray runs any code a client that reaches its servers sends it. On Linux it takes the machine's
+    network address as the node's and binds its gRPC servers (GCS, raylet, every worker) to every
+    interface, and ``ray.init(_node_ip_address="127.0.0.1")`` does not change that (Ray 2.61 maps a
+    loopback node address back to the network address). Its single-machine mode, Ray's default on
+    macOS and Windows (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``), takes loopback as the node
+    address, and with it every listener is on loopback (docs/sweeps.md#running-ray-safely). That
+    setting is read when Ray is imported, so the constant it sets is set here for the start. The
+    node address is then checked: where a Ray does not honour the mode, nothing runs.
+    ``address="local"``: a new Ray, never one that ``RAY_ADDRESS`` or an earlier ``ray start``
+    on this machine points to.
+    """
+    try:
+        from ray._private import ray_constants
+    except ImportError:  # a Ray without the module: the check below decides
+        ray_constants = None
+    single_machine = getattr(ray_constants, "ENABLE_RAY_CLUSTER", None)
+    if single_machine is not None:
+        ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        ray.init(address="local", num_cpus=cpus, **options)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        raise SweepError(f"a local Ray did not start: {_one_line(exc)}") from None
+    finally:
+        if single_machine is not None:
+            ray_constants.ENABLE_RAY_CLUSTER = single_machine
+    node = ray.util.get_node_ip_address()
+    if not is_loopback(node):
+        ray.shutdown()
+        raise SweepError(
+            f"a local Ray would listen on {node}, reachable from the network (Ray "
+            f"{ray.__version__} ignores its single-machine mode); nothing was run: start a head "
+            "on a network you trust (ray start --head) and pass --address, or use --engine local"
+        )
 
 
 def _check_reachable(address: str, timeout: float = 5.0) -> None:

@@ -5,8 +5,9 @@ meshcat is a required dependency; it and matplotlib are imported only where they
 that importing the library stays fast.
 """
 
+from .._network import is_loopback
 from .meshcat_replay import ReplayScene, build_replay, close_viewer, static_html
-from .server import MeshcatServer, is_loopback
+from .server import MeshcatServer
 
 __all__ = [
     "MeshcatServer",

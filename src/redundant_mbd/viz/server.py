@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import ipaddress
 import logging
 import subprocess
 import sys
@@ -30,16 +29,6 @@ LOOPBACK = "127.0.0.1"
 DEFAULT_PORT = 7000
 #: Seconds to wait for the server process to report its URLs.
 START_TIMEOUT = 60.0
-
-
-def is_loopback(host: str) -> bool:
-    """Whether a server listening on ``host`` is reachable from this machine only."""
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:  # a host name: it may resolve to any interface
-        return False
 
 
 @dataclass
