@@ -19,7 +19,10 @@ from conftest import (
 )
 from redundant_mbd import InputError
 from redundant_mbd.solvers import SCPSettings, solve_scp
-from redundant_mbd.solvers import scp as scp_module
+from redundant_mbd.solvers.scp import conic, constants
+from redundant_mbd.solvers.scp.model import Model
+from redundant_mbd.solvers.scp.run import Run
+from redundant_mbd.solvers.scp.subproblem import Subproblem
 
 pytest.importorskip(
     "clarabel", reason="needs clarabel (a required dependency): pip install clarabel"
@@ -30,9 +33,9 @@ SHORT = SCPSettings(iterations=25)
 
 def _subproblem(problem, theta, radius=0.01, margin=0.05, penalty=None, **settings):
     """A subproblem at ``theta`` holding every row and cone (no screening)."""
-    model = scp_module._Model(problem, SCPSettings(screen=0.999999, stride=1, **settings))
+    model = Model(problem, SCPSettings(screen=0.999999, stride=1, **settings))
     point = model.point(theta @ model.to_control.T, jacobians=True)
-    sub = scp_module._Subproblem(model, point, radius, penalty, margin)
+    sub = Subproblem(model, point, radius, penalty, margin)
     for mask in sub.rows:
         mask[:] = True
     sub.cones[:] = True
@@ -147,11 +150,11 @@ def test_dense_error_is_the_reverifications_dense_check(problem, guesses):
     positions differently by about 1e-13 m, so 1 nm is the tolerance). Far below the tolerance it
     looks at nothing."""
     for guess in guesses:
-        model = scp_module._Model(problem, SCPSettings())
+        model = Model(problem, SCPSettings())
         c = guess.theta0 @ model.to_control.T
         error = problem.tracking_errors(guess.theta0)
         assert model.dense_error(c, error) == 0.0  # 1.6-1.7 mm: below 95 % of 5 mm
-        model.eps = error.max() / (0.5 * (1.0 + scp_module.DENSE_ERROR_WINDOW))
+        model.eps = error.max() / (0.5 * (1.0 + constants.DENSE_ERROR_WINDOW))
         assert abs(model.dense_error(c, error) - problem.dense_max_error(guess.theta0)) < 1e-9
 
 
@@ -167,12 +170,12 @@ def test_a_step_over_the_tolerance_between_the_path_points_is_not_taken(scene):
     at_points = coarse.tracking_errors(theta).max()
     between = coarse.dense_max_error(theta)
     assert between > at_points + 1e-6  # the premise: 1 um more between the points
-    model = scp_module._Model(coarse, SCPSettings())
+    model = Model(coarse, SCPSettings())
     model.eps = 0.5 * (at_points + between)
     c = theta @ model.to_control.T
-    assert model.point(c).error.max() <= model.eps - scp_module.FEASIBILITY_MARGIN
+    assert model.point(c).error.max() <= model.eps - constants.FEASIBILITY_MARGIN
     assert not model.point(c).feasible
-    model.eps = between + 2 * scp_module.FEASIBILITY_MARGIN
+    model.eps = between + 2 * constants.FEASIBILITY_MARGIN
     assert model.point(c).feasible
 
 
@@ -186,7 +189,7 @@ def test_the_proximal_term_picks_a_shorter_step_of_nearly_the_same_t(problem, gu
     for weight in (0.0, 0.01):
         _, point, sub = _subproblem(problem, theta, radius=0.05, proximal_weight=weight)
         dc, value, status, _ = sub.solve()
-        assert dc is not None and status == scp_module.STATUS_SOLVED
+        assert dc is not None and status == constants.STATUS_SOLVED
         steps[weight] = (value, float((dc**2).sum()))
     h = 0.01 * point.duration / 2
     (t_0, norm_0), (t_w, norm_w) = steps[0.0], steps[0.01]
@@ -207,17 +210,17 @@ def test_constraint_generation_reaches_the_optimum_of_every_row(problem, guesses
     the screened step meets every row of the full one. Without the neighbours and the band
     (the plain generation of the violated rows) the same optimum."""
     settings = SCPSettings(generation_rounds=50)
-    model = scp_module._Model(problem, settings)
+    model = Model(problem, settings)
     point = model.point(guesses[0].theta0 @ model.to_control.T, jacobians=True)
-    screened = scp_module._Subproblem(model, point, radius, None, 0.05)
-    full = scp_module._Subproblem(model, point, radius, None, 0.05)
+    screened = Subproblem(model, point, radius, None, 0.05)
+    full = Subproblem(model, point, radius, None, 0.05)
     for mask, kind in zip(full.rows, full.kinds, strict=True):
-        mask[:] = kind[5]
+        mask[:] = kind.points
     full.cones[:] = model.candidates
     assert sum(m.sum() for m in screened.rows) < 0.5 * sum(m.sum() for m in full.rows)
     dc_s, value_s, status_s, _ = screened.solve()
     dc_f, value_f, status_f, _ = full.solve()
-    assert status_s == status_f == scp_module.STATUS_SOLVED
+    assert status_s == status_f == constants.STATUS_SOLVED
     assert screened._violated(dc_s, screened.t) == 0  # generation stopped by itself
     # clarabel's default tolerances: gaps of 1e-8 of objectives of order t_k.
     tol = 1e-6 * point.duration
@@ -232,8 +235,8 @@ def test_constraint_generation_reaches_the_optimum_of_every_row(problem, guesses
     size, count = mats.cones
     cone = slack[mats.n_linear :].reshape(count, size)
     assert np.all(np.linalg.norm(cone[:, 1:], axis=1) <= cone[:, 0] + tol)
-    plain_model = scp_module._Model(problem, replace(settings, neighbours=0, generation_band=0.0))
-    plain = scp_module._Subproblem(plain_model, point, radius, None, 0.05)
+    plain_model = Model(problem, replace(settings, neighbours=0, generation_band=0.0))
+    plain = Subproblem(plain_model, point, radius, None, 0.05)
     dc_p, value_p, _, _ = plain.solve()
     assert abs((value_p + h * (dc_p**2).sum()) - (value_s + h * (dc_s**2).sum())) <= tol
 
@@ -247,21 +250,21 @@ def test_a_step_over_a_position_limit_between_the_path_points_is_not_taken(probl
 
     from redundant_mbd.basis import MonomialBasis, poly_range
 
-    model = scp_module._Model(problem, SCPSettings())
+    model = Model(problem, SCPSettings())
     c = guesses[0].theta0 @ model.to_control.T
     q = c @ model.b0.T
     to_monomial = problem.basis.change_to(MonomialBasis(problem.basis.degree))
     _, peak = poly_range(guesses[0].theta0 @ to_monomial.T, 0)
     gaps = peak - q.max(axis=1)
     j = int(np.argmax(gaps))
-    assert gaps[j] > 10 * scp_module.FEASIBILITY_MARGIN  # the premise: a peak between points
+    assert gaps[j] > 10 * constants.FEASIBILITY_MARGIN  # the premise: a peak between points
     assert model.point(c).feasible
     for level, expected in ((peak[j] - gaps[j] / 2, False), (peak[j] + 1e-6, True)):
         tight = copy.copy(problem)
         tight.upper = problem.upper.copy()
         tight.upper[j] = level
-        tight_model = scp_module._Model(tight, SCPSettings())
-        assert (q[j] < level - scp_module.FEASIBILITY_MARGIN).all()  # the path points keep it
+        tight_model = Model(tight, SCPSettings())
+        assert (q[j] < level - constants.FEASIBILITY_MARGIN).all()  # the path points keep it
         assert tight_model.within_limits(c, q) is expected
         assert tight_model.point(c).feasible is expected
 
@@ -283,12 +286,12 @@ def test_a_long_step_out_of_the_tolerance_is_restored(problem, guesses):
     back: the restored trajectory meets the tolerances in the float64 re-verification and is
     faster than the iterate; asked to beat a duration that nothing reaches, it returns none."""
     settings = SCPSettings()
-    model = scp_module._Model(problem, settings)
+    model = Model(problem, settings)
     start = model.point(guesses[0].theta0 @ model.to_control.T, jacobians=True)
-    run = scp_module._Run(model, start)
+    run = Run(model, start)
     assert start.feasible
     run.radius = 6 * settings.trust_radius
-    sub = scp_module._Subproblem(model, start, run.radius, None, run.margin)
+    sub = Subproblem(model, start, run.radius, None, run.margin)
     dc, _, _, _ = sub.solve()
     trial = model.point(start.c + dc)
     assert trial.error.max() > problem.tolerance  # the premise: the step left the tolerance
@@ -344,7 +347,7 @@ def test_a_failing_conic_solve_keeps_the_iterate(problem, guesses, monkeypatch):
     def broken(mats, options):
         raise RuntimeError("forced failure")
 
-    monkeypatch.setattr(scp_module, "_clarabel", broken)
+    monkeypatch.setitem(conic.BACKENDS, "clarabel", broken)
     guess = guesses[0]
     result = solve_scp(problem, guess.theta0, SCPSettings(iterations=5))
     assert_reverified(result, problem)
@@ -354,7 +357,7 @@ def test_a_failing_conic_solve_keeps_the_iterate(problem, guesses, monkeypatch):
         problem.joint_positions(guess.theta0),
         atol=THETA_ATOL,
     )
-    assert np.all(result.history["status"] == scp_module.STATUS_FAILED)
+    assert np.all(result.history["status"] == constants.STATUS_FAILED)
     assert np.all(result.history["accepted"] == 0)
 
 
@@ -389,6 +392,12 @@ def test_bad_settings_name_the_key(key, value, message):
         .replace(")", r"\)"),
     ):
         SCPSettings(**{key: value})
+
+
+def test_every_conic_solver_named_in_the_settings_has_a_backend():
+    from redundant_mbd.solvers.scp.settings import CONIC_SOLVERS
+
+    assert set(conic.BACKENDS) == set(CONIC_SOLVERS)
 
 
 def test_every_setting_is_a_scene_key():

@@ -1,0 +1,294 @@
+"""The true model: an iterate's exact values on every path point (duration, errors, angles,
+clearances, Jacobians) and SCP's own test of a step, stricter than the re-verification by
+:data:`~.constants.FEASIBILITY_MARGIN` so that a step it takes is feasible there too."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from ...basis import BernsteinBasis, MonomialBasis, poly_range
+from ...constants import DENSE_CHECK_FACTOR
+from ...problem import MinTimeProblem
+from .constants import (
+    CLEARANCE_BAND,
+    CLEARANCE_MARGIN,
+    DENSE_ERROR_WINDOW,
+    DENSE_WINDOW,
+    FEASIBILITY_MARGIN,
+)
+from .selection import local_min
+from .settings import SUBPROBLEM_INTERVALS, SCPSettings
+
+
+@dataclass
+class Point:
+    """The true values at one iterate (control points ``c``), all path points."""
+
+    c: np.ndarray  # (n, d)
+    duration: float
+    residual: np.ndarray  # (task_dim, N): k(q_i) - chi_i, metres
+    error: np.ndarray  # (N,) metres
+    cos: np.ndarray | None  # (N,) n_i . a_i
+    feasible: bool  # both real tolerances (no margin) and the position limits
+    jacobian: np.ndarray | None = None  # (task_dim, n, N), on demand
+    axis_jacobian: np.ndarray | None = None  # (N, n): n_i^T da_i/dq
+    clear: np.ndarray | None = None  # (N,) smallest checked-pair distance per point, m
+    # Linearised distances near the clearance: basis rows (P, d), distance (P,), gradient (P, n).
+    contacts: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    too_close: np.ndarray | None = None  # s of dense samples below the clearance (path points ok)
+
+    def jac(self) -> np.ndarray:
+        if self.jacobian is None:
+            raise AssertionError("this point was evaluated without Jacobians")
+        return self.jacobian
+
+    def cosines(self) -> np.ndarray:
+        if self.cos is None:
+            raise AssertionError("this point has no orientation task")
+        return self.cos
+
+    def axis_jac(self) -> np.ndarray:
+        if self.axis_jacobian is None:
+            raise AssertionError("this point has no orientation task or was evaluated without")
+        return self.axis_jacobian
+
+
+class Model:
+    """The problem as SCP sees it: the data its subproblems share (Bernstein rows at the path
+    points, the candidate points, the dense grid of the re-verification) and the true values of an
+    iterate (:meth:`point`), with SCP's own test of a step (``Point.feasible``)."""
+
+    def __init__(self, problem: MinTimeProblem, settings: SCPSettings) -> None:
+        self.problem = problem
+        self.settings = settings
+        d = problem.n_coeffs
+        bern = BernsteinBasis(problem.basis.degree)
+        s = problem.path.s
+        # Rows of the Bernstein basis and its derivatives at the path points, (N, d).
+        self.b0, self.b1, self.b2, self.b3 = (bern.evaluate(s, k) for k in (0, 1, 2, 3))
+        #: The path points whose rows the subproblems may hold.
+        self.candidates = np.zeros(len(s), dtype=bool)
+        self.candidates[:: self.stride(settings, len(s))] = True
+        self.candidates[-1] = True
+        self.candidate_index = np.flatnonzero(self.candidates)
+        #: The two ends (s = 0 and s = 1), where ``reachable_from_rest`` adds rows.
+        self.ends = np.zeros(len(s), dtype=bool)
+        self.ends[[0, -1]] = True
+        #: theta = c @ to_theta.T (Bernstein control points to the problem's coefficients).
+        self.to_theta = bern.change_to(problem.basis)
+        self.to_control = np.linalg.inv(self.to_theta)
+        #: The largest distance between two neighbouring path points (in s).
+        self.spacing = float(np.diff(s).max())
+        #: Monomial coefficients (descending powers) = c @ to_monomial.T.
+        self.to_monomial = bern.change_to(MonomialBasis(problem.basis.degree))
+        self.n, self.d = problem.n_joints, d
+        self.eps = problem.tolerance
+        self.cos_scale = 1.0
+        #: The angle tolerance, rad (0 without an orientation task).
+        self.angle_tolerance = problem.angle_tolerance or 0.0
+        if problem.angle_tolerance is not None:
+            tol = problem.angle_tolerance
+            self.cos_real = math.cos(tol - FEASIBILITY_MARGIN)
+            #: A cosine excess in units of the angle tolerance (d cos = sin(a) da near a = tol).
+            self.cos_scale = tol * math.sin(tol)
+        self.vu, self.vl = problem.velocity_upper, problem.velocity_lower
+        self.au, self.al = problem.acceleration_upper, problem.acceleration_lower
+        self.jerk = problem.jerk_limits if problem.jerk_limited else None
+        self.rest = (
+            (problem.rest_velocity, problem.rest_acceleration)
+            if problem.reachable_from_rest
+            else None
+        )
+        self.collision = problem.collision
+        #: Clearance excesses are counted in this unit (m): the larger of the clearance and the
+        #: Cartesian tolerance.
+        self.clear_unit = self.eps
+        #: Where pair distances are linearised (values of s): the candidate path points, and
+        #: where a rejected step came too close (path points, or between them on the dense grid
+        #: of the re-verification).
+        self.collision_s = s[self.candidates]
+        #: Samples joined :attr:`collision_s` since the iterate's contacts were computed.
+        self.contacts_stale = False
+        self._bern = bern
+        #: The dense grid of the re-verification (DENSE_CHECK_FACTOR times the path points) and
+        #: the desired path on it (the re-verification's cubic spline through the path points).
+        self.dense_s = np.linspace(0.0, 1.0, DENSE_CHECK_FACTOR * (len(s) - 1) + 1)
+        self.dense_desired = CubicSpline(s, problem.desired, axis=0)(self.dense_s).T
+        if self.collision is not None:
+            self.clearance = self.collision.clearance
+            self.clear_unit = max(self.clearance, self.eps)
+
+    @staticmethod
+    def stride(settings: SCPSettings, n_points: int) -> int:
+        """The stride of the subproblems' points on a path of ``n_points``."""
+        if settings.stride is not None:
+            return settings.stride
+        return max(1, round((n_points - 1) / SUBPROBLEM_INTERVALS))
+
+    # --- true values ------------------------------------------------------------------------
+
+    def theta(self, c: np.ndarray) -> np.ndarray:
+        return c @ self.to_theta.T
+
+    def excess(self, point: Point, margin: float) -> float:
+        """The tolerance excess of ``point`` over the levels ``(1 - margin)``, summed over the
+        path points in units of the tolerances (the l1 penalty's argument)."""
+        out = float(np.maximum(point.error / self.eps - (1.0 - margin), 0.0).sum())
+        if point.cos is not None:
+            level = math.cos((1.0 - margin) * self.angle_tolerance)
+            out += float(np.maximum(level - point.cos, 0.0).sum() / self.cos_scale)
+        if point.clear is not None:
+            out += float(np.maximum(self.clear_level(margin) - point.clear, 0.0).sum())
+        return out
+
+    def clear_level(self, margin: float) -> float:
+        """The clearance the model asks for with ``margin``, in units of :attr:`clear_unit`."""
+        return (self.clearance + margin * self.clear_unit) / self.clear_unit
+
+    def contacts(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Linearised pair distances of the control points ``c`` at :attr:`collision_s`: basis
+        rows (P, d) of their samples, distances (P,) and gradients in q (P, n), in units of
+        :attr:`clear_unit`."""
+        assert self.collision is not None
+        rows = self._bern.evaluate(self.collision_s, 0)
+        near = self.collision.near(rows @ c.T, CLEARANCE_BAND)
+        basis = rows[np.array([k for k, _, _, _ in near], dtype=int)].reshape(-1, self.d)
+        dist = np.array([d for _, _, d, _ in near]) / self.clear_unit
+        grad = np.array([g for _, _, _, g in near]).reshape(-1, self.n) / self.clear_unit
+        return basis, dist.reshape(-1), grad
+
+    def add_collision_samples(self, s_new: np.ndarray) -> None:
+        """Linearise the pair distances at ``s_new`` too (from the next contacts on)."""
+        s_new = np.setdiff1d(s_new, self.collision_s)
+        if len(s_new):
+            self.collision_s = np.union1d(self.collision_s, s_new)
+            self.contacts_stale = True
+
+    def dense_low(self, c: np.ndarray, clear: np.ndarray) -> tuple[float, np.ndarray]:
+        """The smallest pair distance (m) on the re-verification's dense grid around the path
+        points whose distance is a local minimum within ``DENSE_WINDOW`` of the clearance
+        (``clear``: per path
+        point, in units of :attr:`clear_unit`), and the dense samples below the clearance plus
+        ``CLEARANCE_MARGIN`` (their local minima)."""
+        assert self.collision is not None
+        # Between two path points a smooth distance dips below its samples only near a local
+        # minimum of them: the intervals around the local minima within the window.
+        low = np.flatnonzero(
+            (clear * self.clear_unit < self.clearance + DENSE_WINDOW) & local_min(clear)
+        )
+        if not len(low):
+            return math.inf, np.zeros(0)
+        s_check = self.dense_s[self._around(low)]
+        rows = self._bern.evaluate(s_check, 0)
+        distance = self.collision.profile(rows @ c.T, cap=self.clearance + DENSE_WINDOW).distance
+        gap = self.clearance + CLEARANCE_MARGIN - distance
+        bad = (gap > 0) & local_min(-gap)
+        return float(distance.min()), s_check[bad]
+
+    def _around(self, points: np.ndarray) -> np.ndarray:
+        """Indices of the dense grid's samples between the path points ``points`` and their
+        neighbours."""
+        f = DENSE_CHECK_FACTOR
+        idx = np.unique((f * points[:, None] + np.arange(-f + 1, f)[None, :]).ravel())
+        return idx[(idx >= 0) & (idx < len(self.dense_s))]
+
+    def dense_error(self, c: np.ndarray, error: np.ndarray) -> float:
+        """The largest Cartesian error (m) on the re-verification's dense grid around the path
+        points whose error (``error``, per path point, m) is a local maximum above
+        ``DENSE_ERROR_WINDOW`` of the tolerance (0 if there is none)."""
+        high = np.flatnonzero((error > DENSE_ERROR_WINDOW * self.eps) & local_min(-error))
+        if not len(high):
+            return 0.0
+        idx = self._around(high)
+        q = np.ascontiguousarray(c @ self._bern.evaluate(self.dense_s[idx], 0).T)
+        rel = self.problem.chain.relative_position_cm(q)[: self.problem.task_dim]
+        return float(np.sqrt(((rel - self.dense_desired[:, idx]) ** 2).sum(axis=0)).max())
+
+    def within_limits(self, c: np.ndarray, q: np.ndarray) -> bool:
+        """Whether every joint keeps its position limits (less ``FEASIBILITY_MARGIN``) on the
+        whole polynomial, not only at the path points ``q`` (n, N): exact (the extrema from the
+        roots of the derivative) for the joints whose path points come close enough to a limit
+        for the polynomial to pass it between them. Between two points ``h`` apart a function
+        rises above both by at most ``M h**2 / 8``, ``M`` the largest ``|q''|`` there, which the
+        control points of ``q''`` bound (convex hull of the Bernstein form)."""
+        p = self.problem
+        degree = self.d - 1
+        rise = np.zeros(self.n)  # a straight line never passes its end points
+        if degree >= 2:
+            curvature = degree * (degree - 1) * np.abs(np.diff(c, 2, axis=1)).max(axis=1)
+            rise = curvature * self.spacing**2 / 8.0
+        reach = rise + FEASIBILITY_MARGIN
+        near = (q.max(axis=1) > p.upper - reach) | (q.min(axis=1) < p.lower + reach)
+        if not near.any():
+            return True
+        lo, hi = poly_range(c[near] @ self.to_monomial.T, 0)
+        return bool(
+            np.all(lo >= p.lower[near] + FEASIBILITY_MARGIN)
+            and np.all(hi <= p.upper[near] - FEASIBILITY_MARGIN)
+        )
+
+    def point(self, c: np.ndarray, jacobians: bool = False) -> Point:
+        p = self.problem
+        q = c @ self.b0.T  # (n, N)
+        d1, d2 = c @ self.b1.T, c @ self.b2.T
+        vel = np.maximum(d1 / self.vu[:, None], d1 / self.vl[:, None])
+        acc = np.maximum(d2 / self.au[:, None], d2 / self.al[:, None])
+        bound = max(float((vel**2).max()), float(acc.max()))
+        extra = p.extra_speed_bound(self.theta(c))
+        duration = math.sqrt(bound if extra is None else max(bound, float(extra)))
+        q_cm = np.ascontiguousarray(q)
+        jac = None
+        if jacobians:
+            rel, jac = p.chain.relative_position_jacobian_cm(q_cm)
+            jac = jac[: p.task_dim]
+        else:
+            rel = p.chain.relative_position_cm(q_cm)
+        residual = rel[: p.task_dim] - p.desired.T
+        error = np.sqrt((residual**2).sum(axis=0))
+        ok = float(error.max()) <= self.eps - FEASIBILITY_MARGIN
+        cos = axis_jac = None
+        if p.normals is not None:
+            if jacobians:
+                axis, daxis = p.chain.relative_axis_jacobian_cm(q_cm, p.tool_axis)
+                axis_jac = np.einsum("in,icn->nc", p.normals.T, daxis)
+            else:
+                axis = p.chain.relative_axis_cm(q_cm, p.tool_axis)
+            cos = np.einsum("in,ni->n", axis, p.normals)
+            ok = ok and float(cos.min()) >= self.cos_real
+        below = (p.lower[:, None] - q).max()
+        above = (q - p.upper[:, None]).max()
+        ok = ok and max(below, above) <= -FEASIBILITY_MARGIN and math.isfinite(duration)
+        # Between the path points too, where a program checks them (redundant_mbd.program).
+        ok = ok and self.within_limits(c, q)
+        # Between the path points, where the re-verification's dense check looks.
+        ok = ok and self.dense_error(c, error) <= self.eps - FEASIBILITY_MARGIN
+        clear = contacts = None
+        too_close = np.zeros(0)
+        if self.collision is not None:
+            # Values from the clearance plus the dense window up only say "far enough".
+            cap = self.clearance + DENSE_WINDOW + CLEARANCE_MARGIN
+            distance = self.collision.profile(q_cm.T, cap=cap).distance
+            ok = ok and float(distance.min()) >= self.clearance + CLEARANCE_MARGIN
+            clear = distance / self.clear_unit
+            if ok:  # between the path points too, where the re-verification looks
+                dense, too_close = self.dense_low(c, clear)
+                ok = dense >= self.clearance + CLEARANCE_MARGIN
+            if jacobians:
+                contacts = self.contacts(c)
+        return Point(
+            c=c,
+            duration=duration,
+            residual=residual,
+            error=error,
+            cos=cos,
+            feasible=bool(ok),
+            jacobian=jac,
+            axis_jacobian=axis_jac,
+            clear=clear,
+            contacts=contacts,
+            too_close=too_close,
+        )

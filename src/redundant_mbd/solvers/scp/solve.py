@@ -1,0 +1,124 @@
+"""The entry points: :func:`solve_scp` (one start; the collision-first phases) and
+:func:`solve_scp_batch` (every start side by side)."""
+
+from __future__ import annotations
+
+import itertools
+import time
+from typing import Any
+
+import numpy as np
+
+from ...exceptions import InputError
+from ...problem import MinTimeProblem
+from ..solution import Solution
+from .model import Model
+from .run import HISTORY_KEYS, Run
+from .settings import SCPSettings
+
+
+def solve_scp(
+    problem: MinTimeProblem,
+    theta0: np.ndarray,
+    settings: SCPSettings | None = None,
+    callback: Any = None,
+) -> Solution:
+    """Minimise ``t_f`` s.t. the tolerances and the joint limits by sequential convex programming.
+
+    With collision checking (``problem.collision``) and ``settings.collision_first`` (the
+    default), the problem is first solved without it: if that answer keeps the clearance it is
+    the answer (no collision row can make a plan faster); otherwise the collision-aware solve
+    starts from it, and from ``theta0`` too when that does not end feasible.
+
+    Args:
+        problem: The problem (any URDF pair, 2D or 3D path, with or without an orientation task,
+            with or without collision checking).
+        theta0: Initial coefficients, shape (n_joints, n_coeffs); feasible or not.
+        settings: Solver settings (default :class:`SCPSettings`).
+        callback: Called after every subproblem with the iteration index and the history entry.
+
+    Returns:
+        The re-verified result (the shared result type of every method), ``history`` with one
+        entry per subproblem: ``duration``, ``max_error``, ``max_angle_error`` of the iterate,
+        ``trust_radius``, ``margin``, ``penalty``, ``model_improvement``, ``true_improvement``,
+        ``linearisation_error`` (units of the tolerance), ``accepted`` (1/0), ``status``
+        (:data:`STATUS_SOLVED`, ...; the worst of the iteration's solves) and ``rows`` (summed
+        over the iteration's solves); the solves of every phase one after the other.
+    """
+    settings = settings or SCPSettings()
+    theta0 = np.asarray(problem._check_theta(theta0), dtype=float)
+    if theta0.ndim != 2:
+        raise InputError(f"theta0 must have shape {problem.theta_shape}, got {theta0.shape}")
+    start = time.perf_counter()
+    runs: list[Run] = []
+    candidates = [("initial", theta0)]
+    counter = itertools.count()
+
+    def numbered(k: int, entry: dict[str, float]) -> None:
+        if callback is not None:
+            callback(next(counter), entry)
+
+    def phase(target: MinTimeProblem, start_theta: np.ndarray, name: str) -> list:
+        """One solve from ``start_theta``; its candidates (also added to ``candidates``)."""
+        run, model = _run(target, start_theta, settings, numbered)
+        runs.append(run)
+        found = [(f"{name}iterate", model.theta(run.current.c))]
+        if run.best is not None and run.best is not run.current:
+            found.append((f"{name}best feasible iterate", model.theta(run.best.c)))
+        candidates.extend(found)
+        return found
+
+    if problem.collision is not None and settings.collision_first:
+        _, free, ver = problem.best_verified(
+            phase(problem.without_collision(), theta0, "collision-free problem's ")
+        )
+        if not ver.feasible and not problem.best_verified(phase(problem, free, ""))[2].feasible:
+            phase(problem, theta0, "from theta0: ")
+    else:
+        phase(problem, theta0, "")
+    source, theta, ver = problem.best_verified(candidates)
+    return Solution.verified(
+        problem,
+        theta,
+        theta0,
+        source,
+        time.perf_counter() - start,
+        sum(run.evaluations for run in runs),
+        {
+            key: np.concatenate([run.history[key] for run in runs]).astype(float)
+            for key in HISTORY_KEYS
+        },
+        settings,
+        verification=ver,
+    )
+
+
+def _run(
+    problem: MinTimeProblem, theta0: np.ndarray, settings: SCPSettings, callback: Any
+) -> tuple[Run, Model]:
+    """One SCP solve from ``theta0``: its final state and model."""
+    model = Model(problem, settings)
+    run = Run(model, model.point(theta0 @ model.to_control.T, jacobians=True))
+    for k in range(settings.iterations):
+        entry = run.step()
+        callback(k, entry)
+        if run.finished:
+            break
+    return run, model
+
+
+def solve_scp_batch(
+    problem: MinTimeProblem, theta0: np.ndarray, settings: SCPSettings | None = None
+) -> list[Solution]:
+    """:func:`solve_scp` for every start of ``theta0`` (n_starts, n_joints, n_coeffs), side by
+    side on ``REDUNDANT_MBD_THREADS`` workers (default: the CPU count; forked processes where
+    that is safe, else threads: :func:`redundant_mbd.workers.map_parallel`); each start's
+    arithmetic is the same as alone."""
+    from ...workers import map_parallel
+
+    theta0 = np.asarray(theta0, dtype=float)
+    if theta0.ndim != 3:
+        raise InputError(
+            f"theta0 must have shape (n_starts, n_joints, n_coeffs), got {theta0.shape}"
+        )
+    return map_parallel(lambda t0: solve_scp(problem, t0, settings), list(theta0))

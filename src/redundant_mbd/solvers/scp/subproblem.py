@@ -1,0 +1,305 @@
+"""One convexified subproblem at an iterate: which rows it holds (screening, the working set,
+constraint generation), its assembly from the row builders (:mod:`.rows`) and its solves."""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import conic
+from .conic import Matrices, Rows
+from .constants import CONTACT_SCREEN, STATUS_FAILED
+from .model import Model, Point
+from .rows import (
+    LinearKind,
+    acceleration_kinds,
+    angle_rows,
+    clearance_rows,
+    error_cones,
+    jerk_kinds,
+    linear_rows,
+    position_kinds,
+    velocity_kinds,
+)
+from .selection import local_min, peaks, with_neighbours
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class WorkingSet:
+    """Masks of the rows a subproblem's solution held active, carried to the next subproblem."""
+
+    rows: list[np.ndarray]
+    cones: np.ndarray
+    angles: np.ndarray | None
+
+
+def linear_kinds(m: Model, c: np.ndarray, t_k: float) -> list[LinearKind]:
+    """Every linear row kind at control points ``c`` and duration ``t_k``: velocity,
+    acceleration, jerk (``jerk_limited``), the ends' velocity and acceleration with the reduced
+    limits (``reachable_from_rest``) and the joint positions."""
+    d1, d2 = c @ m.b1.T, c @ m.b2.T
+    every = m.candidates
+    kinds = velocity_kinds(m.b1, d1, t_k, m.vu, m.vl, every)
+    kinds += acceleration_kinds(m.b2, d2, t_k, m.au, m.al, every)
+    if m.jerk is not None:
+        kinds += jerk_kinds(m.b3, c @ m.b3.T, t_k, m.jerk, every)
+    if m.rest is not None:
+        rv, ra = m.rest
+        kinds += velocity_kinds(m.b1, d1, t_k, rv, -rv, m.ends, name="rest velocity")
+        kinds += acceleration_kinds(m.b2, d2, t_k, ra, -ra, m.ends, name="rest acceleration")
+    kinds += position_kinds(m.b0, c @ m.b0.T, m.problem.lower, m.problem.upper, every)
+    return kinds
+
+
+class Subproblem:
+    """One convexified subproblem at an iterate: its rows, built on demand, and its solves.
+
+    ``penalty`` None: the iterate is feasible, the error cones and angle rows are hard (at the
+    stage's level ``1 - margin``) and the objective is ``t``; otherwise they are elastic with the
+    l1 penalty ``penalty``.
+    """
+
+    def __init__(
+        self,
+        model: Model,
+        at: Point,
+        radius: float,
+        penalty: float | None,
+        margin: float,
+        working: WorkingSet | None = None,
+    ) -> None:
+        self.model, self.at, self.radius, self.penalty = model, at, radius, penalty
+        m, c = model, at.c
+        t_k = at.duration
+        self.n_theta = m.n * m.d
+        self.t_k = t_k
+        # Linear rows for every (kind, point, joint), kept as dense arrays over (n, N) per kind;
+        # only the selected ones become rows of the subproblem.
+        self.kinds = linear_kinds(m, c, t_k)
+        band = m.settings.screen
+        # Rows in from the start: the local maxima along the path of each row kind and joint
+        # within ``band`` of their limit (a row's neighbours follow it: the trajectory is a
+        # polynomial), and the rows the last subproblem's solution held active (``working``).
+        self.rows = [
+            (sl <= band * kind.scale[:, None]) & peaks(sl, kind.points, m.candidates)
+            for sl, kind in zip(
+                (kind.rhs - kind.t_coefficient[:, None] * t_k for kind in self.kinds),
+                self.kinds,
+                strict=True,
+            )
+        ]
+        keep = m.candidates
+        self.level = np.full(m.problem.n_points, 1.0 - margin)
+        self.clear_level = m.clear_level(margin) if m.collision is not None else 0.0
+        #: The contacts (linearised pair distances) in the subproblem: within ``screen`` times
+        #: the clearance unit of their level; the others join when the solution violates them.
+        self.contact_rows = np.zeros(0, dtype=bool)
+        if at.contacts is not None:
+            self.contact_rows = at.contacts[1] - self.clear_level <= CONTACT_SCREEN
+        self.cos_level = np.ones(m.problem.n_points)  # no orientation task: never used
+        gap = self.level - at.error / m.eps  # >= 0 inside the cone's level
+        self.cones = (gap <= band) & local_min(gap) & keep
+        self.angles = None
+        if m.problem.normals is not None:
+            self.cos_level = np.full(
+                m.problem.n_points, math.cos((1.0 - margin) * m.angle_tolerance)
+            )
+            gap_a = (at.cosines() - self.cos_level) / m.cos_scale
+            self.angles = (gap_a <= band) & local_min(gap_a) & keep
+        if working is not None:
+            for mask, old in zip(self.rows, working.rows, strict=True):
+                mask |= old
+            self.cones |= working.cones
+            if self.angles is not None and working.angles is not None:
+                self.angles |= working.angles
+        for mask, kind in zip(self.rows, self.kinds, strict=True):
+            if kind.points is m.candidates:  # a kind held at the ends only has no neighbours
+                with_neighbours(mask, m.candidate_index, m.settings.neighbours)
+
+    # --- assembly -----------------------------------------------------------------------------
+
+    def _build(self) -> Matrices:
+        """The subproblem's arrays: the linear rows (bounds included) and the error cones."""
+        m = self.model
+        nt = self.n_theta
+        col_t = nt
+        elastic = self.penalty is not None
+        cone_idx = np.flatnonzero(self.cones)
+        angle_idx = np.flatnonzero(self.angles) if self.angles is not None else np.zeros(0, int)
+        contacts = None
+        if self.at.contacts is not None:
+            contacts = tuple(a[self.contact_rows] for a in self.at.contacts)
+        n_contacts = 0 if contacts is None else len(contacts[0])
+        col_se = nt + 1
+        col_sa = col_se + (len(cone_idx) if elastic else 0)
+        col_sc = col_sa + (len(angle_idx) if elastic else 0)
+        nx = col_sc + (n_contacts if elastic else 0)
+        rows = Rows()
+        for kind, mask in zip(self.kinds, self.rows, strict=True):
+            linear_rows(rows, kind, mask, col_t)
+        if len(angle_idx):
+            angle_rows(
+                rows,
+                self.at.cosines()[angle_idx],
+                self.cos_level[angle_idx],
+                self.at.axis_jac()[angle_idx],
+                m.b0[angle_idx],
+                (col_sa, m.cos_scale) if elastic else None,
+            )
+        if contacts is not None and n_contacts:
+            basis, dist, grad = contacts
+            clearance_rows(rows, dist, self.clear_level, grad, basis, col_sc if elastic else None)
+        # Bounds as rows: the trust box on dc, t >= t_k / 2 (the tangent stays positive),
+        # slacks >= 0.
+        idx = rows.add(np.full(2 * nt, self.radius))
+        rows.put(idx, np.concatenate([np.arange(nt), np.arange(nt)]), np.repeat([1.0, -1.0], nt))
+        idx = rows.add(np.concatenate([[-0.5 * self.t_k], np.zeros(nx - nt - 1)]))
+        rows.put(idx, np.arange(nt, nx), -np.ones(nx - nt))
+        n_linear = rows.n
+        cost = np.zeros(nx)
+        cost[col_t] = 1.0
+        if elastic:
+            cost[col_se:] = self.penalty
+        size = error_cones(
+            rows,
+            self.at.jac()[:, :, cone_idx].transpose(2, 0, 1),
+            self.at.residual[:, cone_idx].T / m.eps,
+            self.level[cone_idx],
+            m.b0[cone_idx],
+            m.eps,
+            col_se if elastic else None,
+        )
+        hessian = np.zeros(nx)  # the proximal term (w t_k / 2) ||dc||^2
+        hessian[:nt] = m.settings.proximal_weight * self.t_k
+        return Matrices(
+            rows.matrix(nx),
+            np.concatenate(rows.rhs),
+            cost,
+            hessian,
+            n_linear,
+            (size, len(cone_idx)),
+        )
+
+    def linearised(self, dc: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The model's error (N,) in metres and tool-axis cosines (N,) after the step ``dc``."""
+        dq = dc @ self.model.b0.T  # (n, N)
+        lin = self.at.residual + np.einsum("tjn,jn->tn", self.at.jac(), dq)
+        cos = None
+        if self.at.axis_jacobian is not None:
+            cos = self.at.cos + np.einsum("nj,jn->n", self.at.axis_jacobian, dq)
+        return np.sqrt((lin**2).sum(axis=0)), cos
+
+    def _kind_values(self, dc: np.ndarray, t: float) -> list[np.ndarray]:
+        """Each row kind's value ``sign * basis dc + a_t t`` (n, N) at ``(dc, t)``; the kinds
+        of one basis (both signs) share its product."""
+        products: dict[int, np.ndarray] = {}
+        values = []
+        for kind in self.kinds:
+            if id(kind.basis) not in products:
+                products[id(kind.basis)] = dc @ kind.basis.T
+            values.append(kind.sign * products[id(kind.basis)] + kind.t_coefficient[:, None] * t)
+        return values
+
+    def _violated(self, dc: np.ndarray, t: float) -> int:
+        """Adds the rows and cones that the model's solution ``(dc, t)`` violates; their count."""
+        m = self.model
+        added = 0
+        tol = 1e-9
+        band = m.settings.generation_band
+        values = self._kind_values(dc, t)
+        for value, kind, mask in zip(values, self.kinds, self.rows, strict=True):
+            b, scale, where = kind.rhs, kind.scale, kind.points
+            bad = (value > b + tol * scale[:, None]) & ~mask & where
+            if bad.any():
+                added += int(bad.sum())
+                mask |= bad
+                if band > 0:  # the nearly active rows of the kind join too
+                    mask |= (value >= b - band * scale[:, None]) & where
+        error, cos = self.linearised(dc)
+        bad = (error / m.eps > self.level + tol) & ~self.cones & m.candidates
+        added += int(bad.sum())
+        self.cones |= bad
+        if self.angles is not None and cos is not None:
+            bad = (cos < self.cos_level - tol) & ~self.angles & m.candidates
+            added += int(bad.sum())
+            self.angles |= bad
+        if self.at.contacts is not None:
+            basis, dist, grad = self.at.contacts
+            model = dist + np.einsum("pj,pj->p", grad, basis @ dc.T)
+            bad = (model < self.clear_level - tol) & ~self.contact_rows
+            added += int(bad.sum())
+            self.contact_rows |= bad
+        return added
+
+    def solve(self) -> tuple[np.ndarray | None, float, int, int]:
+        """``(dc, model value, status, rows)``: the model's step, or None when it failed; the
+        model value is its t (or merit) without the proximal term."""
+        m = self.model
+        rows = 0
+        rounds = m.settings.generation_rounds
+        for k in range(rounds + 1):
+            mats = self._build()
+            rows += mats.rows
+            try:
+                x, status = conic.solve(mats, m.settings.solver, m.settings.solver_options)
+            except Exception as exc:  # a failing conic solve: the iterate is kept
+                logger.info("scp: the %s solve raised %s", m.settings.solver, exc)
+                return None, math.inf, STATUS_FAILED, rows
+            if x is None:
+                return None, math.inf, status, rows
+            dc = x[: self.n_theta].reshape(m.n, m.d)
+            t = float(x[self.n_theta])
+            # The last round's solution is kept even if it violates rows left out: the step is
+            # judged on the true trajectory, and those rows join the next subproblem.
+            if self._violated(dc, t) == 0 or k == rounds:
+                self.t = t
+                self.working = self._active(dc, t)
+                return dc, float(mats.cost @ x), status, rows
+        raise AssertionError("unreachable")
+
+    def learn(self, trial: Point) -> None:
+        """Adds to the working set the rows at any path point (not only the subproblem's) that
+        the step's true trajectory ``trial`` violates at the model's ``t``: what made the model
+        optimistic between its points."""
+        m, t = self.model, self.t
+        c = trial.c
+        # Excess of each row over the model's bound at the trial's control points (the row's
+        # value at the trial, less its right-hand side, at the model's t); its local maxima
+        # along the path join.
+        work = self.working
+        dc = c - self.at.c
+        values = self._kind_values(dc, t)
+        for value, mask, kind in zip(values, work.rows, self.kinds, strict=True):
+            ex = value - kind.rhs
+            # Any path point's row may join (a kind held at a few points: those points only).
+            joins = local_min(-ex) if kind.points is m.candidates else kind.points
+            mask |= (ex > 0) & joins
+        gap = trial.error / m.eps - self.level
+        work.cones |= (gap > 0) & local_min(-gap)
+        if work.angles is not None and trial.cos is not None:
+            gap_a = self.cos_level - trial.cos
+            work.angles |= (gap_a > 0) & local_min(-gap_a)
+        if trial.clear is not None:
+            gap_c = self.clear_level - trial.clear
+            m.add_collision_samples(m.problem.path.s[(gap_c > 0) & local_min(-gap_c)])
+        if trial.too_close is not None:
+            m.add_collision_samples(trial.too_close)
+
+    def _active(self, dc: np.ndarray, t: float) -> WorkingSet:
+        """The rows, cones and angle rows that the model's solution holds (nearly) active."""
+        m, tol = self.model, 1e-6
+        rows = []
+        values = self._kind_values(dc, t)
+        for value, kind, mask in zip(values, self.kinds, self.rows, strict=True):
+            rows.append(mask & (value >= kind.rhs - tol * kind.scale[:, None]))
+        error, cos = self.linearised(dc)
+        cones = self.cones & (error / m.eps >= self.level - tol)
+        angles = None
+        if cos is not None and self.angles is not None:
+            angles = self.angles & (cos <= self.cos_level + tol * m.cos_scale)
+        return WorkingSet(rows, cones, angles)
