@@ -152,6 +152,31 @@ def fanblade_copy(
 ALL_ANGLES = "tool_angles = [5.12, 0.00, 1.04, 0.56, 4.76, 1.22, 4.98, 6.01]"
 
 
+#: A post in the plane of the fan-blade arms where the fastest plan without collision checking
+#: swings the workpiece arm's first link through it, and theta0 of start 0 stays 0.3 m away.
+#: The workpiece arm stands 0.2 m higher than the tool arm: the planar links are 8 cm thick boxes,
+#: so arms in one plane would overlap wherever their links cross in the drawing.
+POST_SCENE = """
+[collision]
+clearance = 0.02
+geometry = "visual"
+
+[[collision.obstacle]]
+name = "post"
+shape = "cylinder"
+radius = 0.1
+length = 0.5
+xyz = [-0.45, 3.1, 0.1]
+"""
+RAISED = {"base_xyz = [0.0, 4.0, 0.0]": "base_xyz = [0.0, 4.0, 0.2]"}
+
+
+@pytest.fixture(scope="session")
+def post_scene(tmp_path_factory) -> Scene:
+    folder = tmp_path_factory.mktemp("post")
+    return Scene.load(fanblade_copy(folder, replace=RAISED, append=POST_SCENE))
+
+
 def assert_reverified(result, problem) -> None:
     """``result`` (a ``Solution``) carries the float64 verification of its own ``theta``."""
     ver = problem.verify(result.theta)

@@ -165,6 +165,12 @@ CASES = {
         None,
         r"\[solver.scp\] SCP setting proximal_weight=-0.01: must be a number >= 0",
     ),
+    "SCP key of an earlier version": (
+        {"seed = 0": "seed = 0\n[solver.scp]\npenalty_growth = 10.0"},
+        None,
+        None,
+        r"\[solver.scp\] penalty_growth was removed: an infeasible start now runs a feasibility",
+    ),
     "SCP unknown conic solver": (
         {"seed = 0": 'seed = 0\n[solver.scp]\nsolver = "gurobi"'},
         None,

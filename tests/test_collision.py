@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import FANBLADE, ROOT, fanblade_copy
+from conftest import FANBLADE, POST_SCENE, RAISED, ROOT, fanblade_copy
 from redundant_mbd import Scene
 from redundant_mbd.cli import main
 from redundant_mbd.collision import CollisionModel, CollisionSettings, Shape, covering_spheres
@@ -25,31 +25,6 @@ GJK_TOL = 1e-6
 def gjk_atol(distance: float) -> float:
     """How far two GJK answers for one pair may differ: each within the tolerance of the truth."""
     return 2 * GJK_TOL * max(1.0, abs(distance))
-
-
-#: A post in the plane of the fan-blade arms where the fastest plan without collision checking
-#: swings the workpiece arm's first link through it, and theta0 of start 0 stays 0.3 m away.
-#: The workpiece arm stands 0.2 m higher than the tool arm: the planar links are 8 cm thick boxes,
-#: so arms in one plane would overlap wherever their links cross in the drawing.
-POST_SCENE = """
-[collision]
-clearance = 0.02
-geometry = "visual"
-
-[[collision.obstacle]]
-name = "post"
-shape = "cylinder"
-radius = 0.1
-length = 0.5
-xyz = [-0.45, 3.1, 0.1]
-"""
-RAISED = {"base_xyz = [0.0, 4.0, 0.0]": "base_xyz = [0.0, 4.0, 0.2]"}
-
-
-@pytest.fixture(scope="module")
-def post_scene(tmp_path_factory) -> Scene:
-    folder = tmp_path_factory.mktemp("post")
-    return Scene.load(fanblade_copy(folder, replace=RAISED, append=POST_SCENE))
 
 
 def _model(scene: Scene, **settings) -> CollisionModel:

@@ -17,7 +17,7 @@ from conftest import (
     assert_reverified,
     make_orientation_problem,
 )
-from redundant_mbd import InputError
+from redundant_mbd import InputError, MinTimeProblem
 from redundant_mbd.solvers import SCPSettings, solve_scp
 from redundant_mbd.solvers.scp import conic, constants
 from redundant_mbd.solvers.scp.model import Model
@@ -215,13 +215,13 @@ def test_constraint_generation_reaches_the_optimum_of_every_row(problem, guesses
     screened = Subproblem(model, point, radius, None, 0.05)
     full = Subproblem(model, point, radius, None, 0.05)
     for mask, kind in zip(full.rows, full.kinds, strict=True):
-        mask[:] = kind.points
-    full.cones[:] = model.candidates
+        mask |= kind.points  # with the rows every subproblem holds (the iterate's merit)
+    full.cones |= model.candidates
     assert sum(m.sum() for m in screened.rows) < 0.5 * sum(m.sum() for m in full.rows)
     dc_s, value_s, status_s, _ = screened.solve()
     dc_f, value_f, status_f, _ = full.solve()
     assert status_s == status_f == constants.STATUS_SOLVED
-    assert screened._violated(dc_s, screened.t) == 0  # generation stopped by itself
+    assert screened._violated(dc_s, screened.t, screened.slack) == 0  # generation stopped by itself
     # clarabel's default tolerances: gaps of 1e-8 of objectives of order t_k.
     tol = 1e-6 * point.duration
     h = settings.proximal_weight * point.duration / 2
@@ -267,6 +267,63 @@ def test_a_step_over_a_position_limit_between_the_path_points_is_not_taken(probl
         assert (q[j] < level - constants.FEASIBILITY_MARGIN).all()  # the path points keep it
         assert tight_model.within_limits(c, q) is expected
         assert tight_model.point(c).feasible is expected
+
+
+def _merit_case(case, problem, guesses, spatial_urdf, post_scene):
+    """``(problem, theta)`` of an iterate for the merit tests, and the tolerances it misses."""
+    if case == "feasible":
+        return problem, guesses[0].theta0, ()
+    if case == "error":  # the fan-blade with 0.7 mm: theta0's 1.5-1.9 mm miss it everywhere
+        tight = MinTimeProblem(problem.dual_arm, problem.path, 0.0007)
+        return tight, guesses[0].theta0, ("error",)
+    if case == "angle":
+        oriented, theta_true, change = _reachable_orientation_problem(spatial_urdf, 0.02)
+        rng = np.random.default_rng(5)
+        theta = theta_true + rng.normal(scale=0.03, size=theta_true.shape) @ change.T
+        return oriented, theta, ("error", "angle")
+    # The fastest plan without collision checking drives a link through the post.
+    post = post_scene.problem
+    free = solve_scp(
+        post.without_collision(), post_scene.initial_guess(post_scene.starts[0]).theta0
+    )
+    return post, free.theta, ("clearance",)
+
+
+@pytest.mark.parametrize("case", ["feasible", "error", "angle", "collision"])
+def test_the_model_at_zero_step_is_the_true_merit(case, problem, guesses, spatial_urdf, post_scene):
+    """One merit, two evaluations: at the iterate, the subproblem's objective at zero step
+    (from the rows it holds: the rate rows for ``t``, the worst point of each tolerance for the
+    slacks) is the true merit on every path point (``t_f``, and the largest excess of each
+    tolerance over its level), hard and elastic, feasible and not, with the angle task and with
+    collisions; and the gain the model predicts in a box of radius ``r`` goes to zero with
+    ``r`` (linearly: a tenth of the box, a tenth of the gain)."""
+    target, theta, missed = _merit_case(case, problem, guesses, spatial_urdf, post_scene)
+    model = Model(target, SCPSettings())
+    point = model.point(theta @ model.to_control.T, jacobians=True)
+    run = Run(model, point)
+    excess = model.excess(point, 0.0)  # over the real tolerances
+    # The premise: the iterate misses exactly the tolerances the case is about.
+    for name in ("error", "angle", "clearance"):
+        assert (getattr(excess, name) > 0) == (name in missed), (name, excess)
+    assert point.feasible == (not missed)
+    # The clearance term compares coal distances of configurations that BLAS may round
+    # differently (q from two products): within GJK's tolerance, in clearance units.
+    slack = 2e-6 * max(1.0, float(np.abs(point.clear).max())) if point.clear is not None else 0.0
+    for elastic in (run.elastic(), None):
+        sub = Subproblem(model, point, run.radius, elastic, run.margin)
+        true = run.merit(point, elastic) if elastic is not None else point.duration
+        assert sub.value_at_zero() == pytest.approx(true, rel=1e-12, abs=slack)
+    elastic = run.elastic()
+    before = run.merit(point, elastic)
+    gains = []
+    for radius in (1e-5, 1e-6):
+        sub = Subproblem(model, point, radius, elastic, run.margin)
+        dc, value, status, _ = sub.solve()
+        assert dc is not None and status == constants.STATUS_SOLVED
+        gains.append(before - value)
+    # clarabel's accuracy: a relative gap of 1e-8 of the objective.
+    tol = 1e-7 * (1.0 + abs(before))
+    assert gains[0] > -tol and abs(gains[1]) <= 0.2 * abs(gains[0]) + tol, gains
 
 
 def test_feasible_theta0_is_never_returned_worse(problem, guesses):
@@ -368,7 +425,7 @@ def test_a_failing_conic_solve_keeps_the_iterate(problem, guesses, monkeypatch):
         ("trust_radius", 1.0, "must lie in [min_trust_radius, max_trust_radius]"),
         ("accept_ratio", 1.5, "must be in (0, 1)"),
         ("penalty", -1.0, "must be a number > 0"),
-        ("penalty_growth", 1.0, "must be a number > 1"),
+        ("feasibility_time_weight", -1.0, "must be a number >= 0"),
         ("margins", (0.01, 0.05), "decreasing"),
         ("solver", "gurobi", "must be one of ['clarabel']"),
         ("iterations", 0, "must be an integer > 0"),

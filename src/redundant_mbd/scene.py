@@ -100,8 +100,7 @@ _SCP_TYPES = {
     "shrink": "float",
     "expand": "float",
     "penalty": "float",
-    "penalty_growth": "float",
-    "max_penalty_increases": "int",
+    "feasibility_time_weight": "float",
     "min_improvement": "float",
     "margins": "floats",
     "screen": "float",
@@ -116,6 +115,13 @@ _SCP_TYPES = {
     "solver": "str",
     "solver_options": "table",
     "collision_first": "bool",
+}
+#: ``[solver.scp]`` keys of earlier versions: what replaced them (a one-line error, not "unknown").
+_SCP_REMOVED = {
+    "penalty_growth": "an infeasible start now runs a feasibility phase instead of raising the "
+    "penalty (docs/solvers.md#infeasible-starts); remove the key",
+    "max_penalty_increases": "an infeasible start now runs a feasibility phase instead of "
+    "raising the penalty (docs/solvers.md#infeasible-starts); remove the key",
 }
 
 
@@ -497,6 +503,9 @@ def _scp_settings(table: Any, file: Path) -> SCPSettings:
     """The ``[solver.scp]`` table: every key of :class:`SCPSettings`, typed and validated."""
     if not isinstance(table, dict):
         raise SceneError(f"{file}: solver.scp must be a table, got {table!r}")
+    for key in table:
+        if key in _SCP_REMOVED:
+            raise SceneError(f"{file}: [solver.scp] {key} was removed: {_SCP_REMOVED[key]}")
     _known(table, tuple(_SCP_TYPES), file, "solver.scp")
     values: dict[str, Any] = {}
     for key, value in table.items():

@@ -18,16 +18,21 @@ or m) of the joint trajectories, as a step ``dc`` from the current iterate, and 
   exact distances at every path point and on the re-verification's dense grid around close
   minima; with ``collision_first`` the problem is solved without collisions first.
 
-A box of half-width ``Delta`` on ``dc`` is the trust region (:class:`_Run`). From a feasible
+A box of half-width ``Delta`` on ``dc`` is the trust region (:class:`~.run.Run`). From a feasible
 iterate the subproblem is hard (cones and angle rows at the stage's level ``1 - margin``, objective
 ``t``) and a step is taken when its true trajectory, on every path point, still meets the real
 tolerances and is faster; the box then grows by ``expand``, else it shrinks by ``shrink``. The
 objective also holds a small proximal term ``(proximal_weight t_k / 2) ||dc||^2``: of the many
-steps that reach nearly the same ``t`` it picks the shortest. From
-an infeasible iterate the error and angle rows get slacks ``s >= 0`` with an l1 exact penalty
-``mu`` (TrajOpt, Schulman et al. 2014; reference code ``joschu/trajopt``, ``sco/optimizers.cpp``):
-merit ``t_f + mu * (sum of the excesses in units of the tolerances)``, ratio test against
-``accept_ratio``, ``mu`` times ``penalty_growth`` while a round ends infeasible. The margins run in
+steps that reach nearly the same ``t`` it picks the shortest. From an infeasible iterate a
+feasibility phase runs first: one slack per tolerance (error, angle, clearance), the largest
+excess of its rows over their level, and the objective is their sum with
+``feasibility_time_weight * t / t_0`` as a tie-break (IPOPT's restoration phase; TrajOpt,
+Schulman et al. 2014, reference code ``joschu/trajopt``, ``sco/optimizers.cpp``, for the
+penalty); a step is judged by the same measure on every path point (ratio test against
+``accept_ratio``), and the subproblem always holds the rows that set the iterate's own merit (the
+worst point of each tolerance, the rate rows that set ``t_k``), so its value at zero step is the
+true merit. A hard subproblem without a solution from a feasible iterate is solved again elastic
+with the exact penalty ``t + penalty * violation``. The margins run in
 stages (``margins``): room for the linearisation error, large first, small at the end. A
 rejected step from a feasible iterate (mostly: its trajectory left the tolerances) is restored
 (``restorations``): the subproblem linearised again at that trajectory and solved there in a
@@ -62,10 +67,10 @@ from .solve import solve_scp, solve_scp_batch
 __all__ = [
     "CONIC_SOLVERS",
     "HISTORY_KEYS",
-    "SCPSettings",
     "STATUS_FAILED",
     "STATUS_INACCURATE",
     "STATUS_SOLVED",
+    "SCPSettings",
     "solve_scp",
     "solve_scp_batch",
 ]

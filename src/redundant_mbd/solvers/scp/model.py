@@ -57,6 +57,28 @@ class Point:
         return self.axis_jacobian
 
 
+@dataclass(frozen=True)
+class Excess:
+    """The largest excess of an iterate over the model's levels (``1 - margin`` of each
+    tolerance, the clearance plus ``margin`` clearance units) on every path point, each in units
+    of its tolerance: 0 where the level holds everywhere.
+
+    Attributes:
+        error: Of the Cartesian error, per tolerance ``eps``.
+        angle: Of the tool-axis cosine, per ``cos_scale`` (about one angle tolerance).
+        clearance: Of the clearance, per clearance unit.
+    """
+
+    error: float
+    angle: float = 0.0
+    clearance: float = 0.0
+
+    @property
+    def total(self) -> float:
+        """The sum of the three: the violation the elastic subproblems' objective weighs."""
+        return self.error + self.angle + self.clearance
+
+
 class Model:
     """The problem as SCP sees it: the data its subproblems share (Bernstein rows at the path
     points, the candidate points, the dense grid of the re-verification) and the true values of an
@@ -134,16 +156,18 @@ class Model:
     def theta(self, c: np.ndarray) -> np.ndarray:
         return c @ self.to_theta.T
 
-    def excess(self, point: Point, margin: float) -> float:
-        """The tolerance excess of ``point`` over the levels ``(1 - margin)``, summed over the
-        path points in units of the tolerances (the l1 penalty's argument)."""
-        out = float(np.maximum(point.error / self.eps - (1.0 - margin), 0.0).sum())
+    def excess(self, point: Point, margin: float) -> Excess:
+        """How far ``point`` is above the model's levels with ``margin``: the largest excess of
+        each tolerance over all path points (the elastic subproblems' slacks at zero step), in
+        units of the tolerances."""
+        error = max(float((point.error / self.eps).max()) - (1.0 - margin), 0.0)
+        angle = clearance = 0.0
         if point.cos is not None:
             level = math.cos((1.0 - margin) * self.angle_tolerance)
-            out += float(np.maximum(level - point.cos, 0.0).sum() / self.cos_scale)
+            angle = max(level - float(point.cos.min()), 0.0) / self.cos_scale
         if point.clear is not None:
-            out += float(np.maximum(self.clear_level(margin) - point.clear, 0.0).sum())
-        return out
+            clearance = max(self.clear_level(margin) - float(point.clear.min()), 0.0)
+        return Excess(error, angle, clearance)
 
     def clear_level(self, margin: float) -> float:
         """The clearance the model asks for with ``margin``, in units of :attr:`clear_unit`."""
@@ -278,6 +302,10 @@ class Model:
                 dense, too_close = self.dense_low(c, clear)
                 ok = dense >= self.clearance + CLEARANCE_MARGIN
             if jacobians:
+                # The closest path point is always linearised (its pairs within the band): the
+                # elastic model's clearance slack at zero step is then the true excess.
+                closest = p.path.s[[int(np.argmin(distance))]]
+                self.collision_s = np.union1d(self.collision_s, closest)
                 contacts = self.contacts(c)
         return Point(
             c=c,

@@ -9,7 +9,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .model import Model, Point
-from .subproblem import Subproblem, WorkingSet
+from .subproblem import Elastic, Subproblem, WorkingSet
 
 #: The keys of ``Solution.history`` (one entry per subproblem).
 HISTORY_KEYS = (
@@ -19,6 +19,8 @@ HISTORY_KEYS = (
     "trust_radius",
     "margin",
     "penalty",
+    "violation",
+    "feasibility",
     "model_improvement",
     "true_improvement",
     "linearisation_error",
@@ -38,24 +40,34 @@ class _Iteration:
     dc: np.ndarray | None
     status: int
     rows: int
-    elastic: bool
+    elastic: Elastic | None
     before: float
     model_gain: float
     true_gain: float = math.nan
     linearisation: float = math.nan
     accepted: bool = False
     restorations: int = 0
+    feasibility: bool = False
 
 
 class Run:
     """The state of one SCP solve: the iterate, the trust region, the margin stage, the penalty.
 
-    While the iterate misses a tolerance the subproblems are elastic and a step is judged by the
-    l1 merit ``t_f + mu * excess`` (ratio test). Once it meets them the subproblems are hard
-    and a step is taken when its true trajectory still meets them and is faster (the model's
-    ``t`` is exact for the velocity rows and conservative for the acceleration rows, so the true
-    ``t_f`` is never above the model's); a hard subproblem without a solution (points above the
-    stage's level that the box cannot bring back) is solved again elastic.
+    Two phases. While the iterate misses a tolerance, the **feasibility phase**: elastic
+    subproblems whose objective is the violation (the largest excess of each tolerance over
+    the stage's level, in units of the tolerances) with ``t / t_0`` weighed by
+    ``feasibility_time_weight`` only to break ties (``t_0``: the duration where the phase
+    began), so that recovery does not depend on how slow the start is; a step is judged by the
+    same measure on every path point (ratio test), and one whose trajectory meets the
+    tolerances ends the phase (IPOPT's restoration phase, TrajOpt's penalty iterations). Once
+    the iterate meets them, the **optimisation phase**: hard subproblems (objective ``t``), a
+    step taken when its true trajectory still meets the tolerances and is faster (the model's
+    ``t`` is exact for the velocity rows and conservative for the acceleration rows, so the
+    true ``t_f`` is never above the model's); a hard subproblem without a solution (points
+    above the stage's level that the box cannot bring back) is solved again elastic with the
+    exact penalty ``t + mu * violation``. The model's value at zero step is the true merit at
+    the iterate in both (:meth:`Subproblem.value_at_zero`), so a predicted gain goes to zero
+    with the step.
     """
 
     def __init__(self, model: Model, current: Point) -> None:
@@ -66,7 +78,8 @@ class Run:
         self.radius = self.settings.trust_radius
         self.stage = 0
         self.penalty = self.settings.penalty
-        self.raises = 0
+        #: ``t_0`` of the feasibility phase: the duration where it began.
+        self.reference = current.duration
         self.evaluations = 1
         self.finished = False
         self.history: dict[str, list[float]] = {key: [] for key in HISTORY_KEYS}
@@ -76,33 +89,49 @@ class Run:
     def margin(self) -> float:
         return self.settings.margins[self.stage]
 
-    def merit(self, point: Point) -> float:
-        return point.duration + self.penalty * self.model.excess(point, self.margin)
+    @property
+    def feasibility_phase(self) -> bool:
+        """Whether the iterate misses a tolerance (the feasibility phase)."""
+        return not self.current.feasible
+
+    def elastic(self) -> Elastic:
+        """The objective of an elastic subproblem now: the violation first in the feasibility
+        phase, the exact penalty ``t + mu * violation`` from a feasible iterate."""
+        if self.feasibility_phase:
+            return Elastic(self.settings.feasibility_time_weight / self.reference, 1.0)
+        return Elastic(1.0, self.penalty)
+
+    def merit(self, point: Point, elastic: Elastic) -> float:
+        """The true value of the elastic objective at ``point`` (every path point)."""
+        violation = self.model.excess(point, self.margin).total
+        return elastic.time * point.duration + elastic.violation * violation
 
     def _judge(
-        self, trial: Point, before: float, model_gain: float, elastic: bool
+        self, trial: Point, before: float, model_gain: float, elastic: Elastic | None
     ) -> tuple[bool, float]:
         """(accepted, true gain) of a step to ``trial``."""
-        true_gain = before - (self.merit(trial) if elastic else trial.duration)
-        if elastic and not self.current.feasible:
-            return true_gain >= self.settings.accept_ratio * model_gain, true_gain
+        true_gain = before - (self.merit(trial, elastic) if elastic else trial.duration)
+        if elastic is not None and self.feasibility_phase:
+            # Meeting the tolerances ends the phase, whatever the ratio.
+            ratio_ok = true_gain >= self.settings.accept_ratio * model_gain
+            return trial.feasible or ratio_ok, true_gain
         return trial.feasible and true_gain > 0, true_gain  # a feasible iterate stays feasible
 
     def _solve(
         self, at: Point, radius: float, elastic: bool
-    ) -> tuple[Subproblem, np.ndarray | None, float, int, int, bool]:
+    ) -> tuple[Subproblem, np.ndarray | None, float, int, int, Elastic | None]:
         """The subproblem at ``at`` in a box of ``radius``, hard unless ``elastic``, and solved
         again elastic when the hard one has no solution. ``(subproblem, step or None, model
-        value, status, rows, elastic)``."""
-        penalty = self.penalty if elastic else None
-        sub = Subproblem(self.model, at, radius, penalty, self.margin, self.working)
+        value, status, rows, its elastic objective or None)``."""
+        objective = self.elastic() if elastic else None
+        sub = Subproblem(self.model, at, radius, objective, self.margin, self.working)
         dc, value, status, rows = sub.solve()
-        if dc is None and not elastic:
-            elastic = True
-            sub = Subproblem(self.model, at, radius, self.penalty, self.margin, self.working)
+        if dc is None and objective is None:
+            objective = self.elastic()
+            sub = Subproblem(self.model, at, radius, objective, self.margin, self.working)
             dc, value, status, more = sub.solve()
             rows += more
-        return sub, dc, value, status, rows, elastic
+        return sub, dc, value, status, rows, objective
 
     def _restore(self, trial: Point, duration: float) -> tuple[Point | None, int, int, int]:
         """Restoration of a rejected step from a feasible iterate whose duration is
@@ -153,8 +182,17 @@ class Run:
         )
         if dc is not None:
             self.working = sub.working
-        before = self.merit(current) if elastic else current.duration
-        return _Iteration(sub, dc, status, rows, elastic, before, before - model_value)
+        before = self.merit(current, elastic) if elastic else current.duration
+        return _Iteration(
+            sub,
+            dc,
+            status,
+            rows,
+            elastic,
+            before,
+            before - model_value,
+            feasibility=self.feasibility_phase,
+        )
 
     def _try(self, it: _Iteration) -> Point:
         """The step's true trajectory, judged; a rejected one teaches the working set."""
@@ -178,7 +216,7 @@ class Run:
                 self.model,
                 _shifted(current, it.sub, it.dc, trial),
                 self.radius,
-                self.penalty if it.elastic else None,
+                it.elastic,
                 self.margin,
                 self.working,
             )
@@ -199,7 +237,7 @@ class Run:
     def _restore_rejected(self, it: _Iteration, trial: Point) -> Point:
         """A rejected step from a feasible iterate, restored (:meth:`_restore`) when that gives
         a feasible trajectory faster than the iterate."""
-        if it.accepted or it.elastic or not self.settings.restorations:
+        if it.accepted or it.elastic is not None or not self.settings.restorations:
             return trial
         restored, it.restorations, status, more = self._restore(trial, self.current.duration)
         it.rows += more
@@ -234,6 +272,8 @@ class Run:
             "trust_radius": self.radius,
             "margin": self.margin,
             "penalty": self.penalty,
+            "violation": self.model.excess(self.current, self.margin).total,
+            "feasibility": float(it.feasibility),
             "model_improvement": it.model_gain,
             "true_improvement": it.true_gain,
             "linearisation_error": it.linearisation,
@@ -254,13 +294,10 @@ class Run:
         )
 
     def _next_round(self) -> None:
-        """A larger penalty while a tolerance is missed, else the next margin stage, else done."""
+        """The next margin stage from a feasible iterate, else done (a feasibility phase that
+        stops improving has no feasible point within reach)."""
         st = self.settings
-        if not self.current.feasible and self.raises < st.max_penalty_increases:
-            self.raises += 1
-            self.penalty *= st.penalty_growth
-            self.radius = max(self.radius, st.trust_radius)
-        elif self.current.feasible and self.stage + 1 < len(st.margins):
+        if self.current.feasible and self.stage + 1 < len(st.margins):
             self.stage += 1
             self.radius = max(self.radius, 0.1 * st.trust_radius)
         else:

@@ -26,7 +26,7 @@ class SCPSettings:
     """Settings of :func:`solve_scp`.
 
     Attributes:
-        iterations: Subproblems at most, over all penalty rounds (> 0).
+        iterations: Subproblems at most, over both phases and every margin stage (> 0).
         trust_radius: Initial half-width of the trust box on the control points, rad (or m).
         min_trust_radius: A round ends when the box is smaller than this.
         max_trust_radius: The box never grows beyond this.
@@ -34,9 +34,12 @@ class SCPSettings:
             of the model's, in (0, 1).
         shrink: Factor of the box after a rejected step, in (0, 1).
         expand: Factor of the box after an accepted step, >= 1.
-        penalty: Initial weight ``mu`` of the constraint excess, seconds per tolerance (> 0).
-        penalty_growth: Factor of ``mu`` when a round ends with a tolerance violated (> 1).
-        max_penalty_increases: Rounds with a larger ``mu`` at most (>= 0).
+        penalty: Weight ``mu`` of the violation in an elastic subproblem from a feasible
+            iterate (a hard one without a solution), seconds per tolerance (> 0).
+        feasibility_time_weight: In the feasibility phase (an iterate that misses a
+            tolerance) the objective is the violation plus this weight times ``t / t_0``
+            (``t_0``: the duration where the phase began), >= 0: ``t`` only breaks ties, so
+            that recovery does not depend on how slow the start is.
         min_improvement: A round ends when the model improves the merit by less than this
             fraction, in (0, 1).
         margins: The model's margins, one stage each, decreasing, in [0, 1): in a stage with
@@ -99,8 +102,7 @@ class SCPSettings:
     shrink: float = 0.3
     expand: float = 1.5
     penalty: float = 1.0
-    penalty_growth: float = 10.0
-    max_penalty_increases: int = 4
+    feasibility_time_weight: float = 0.01
     min_improvement: float = 1e-3
     margins: tuple[float, ...] = (0.2, 0.05, 0.01, 0.002)
     screen: float = 0.1
@@ -157,9 +159,9 @@ class SCPSettings:
         object.__setattr__(self, "margins", tuple(float(v) for v in margins))
         need(number("expand") and self.expand >= 1, "expand", "must be a number >= 1")
         need(
-            number("penalty_growth") and self.penalty_growth > 1,
-            "penalty_growth",
-            "must be a number > 1",
+            number("feasibility_time_weight") and self.feasibility_time_weight >= 0,
+            "feasibility_time_weight",
+            "must be a number >= 0",
         )
         need(
             self.stride is None or (integer("stride") and self.stride > 0),
@@ -172,7 +174,6 @@ class SCPSettings:
             "must be a number >= 0",
         )
         for key in (
-            "max_penalty_increases",
             "generation_rounds",
             "corrections",
             "restorations",

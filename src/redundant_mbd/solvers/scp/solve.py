@@ -40,7 +40,9 @@ def solve_scp(
     Returns:
         The re-verified result (the shared result type of every method), ``history`` with one
         entry per subproblem: ``duration``, ``max_error``, ``max_angle_error`` of the iterate,
-        ``trust_radius``, ``margin``, ``penalty``, ``model_improvement``, ``true_improvement``,
+        ``trust_radius``, ``margin``, ``penalty``, ``violation`` (the iterate's largest excess of
+        each tolerance over the stage's level, summed), ``feasibility`` (1 in the feasibility
+        phase), ``model_improvement``, ``true_improvement``,
         ``linearisation_error`` (units of the tolerance), ``accepted`` (1/0), ``status``
         (:data:`STATUS_SOLVED`, ...; the worst of the iteration's solves) and ``rows`` (summed
         over the iteration's solves); the solves of every phase one after the other.

@@ -6,6 +6,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -56,12 +57,25 @@ def linear_kinds(m: Model, c: np.ndarray, t_k: float) -> list[LinearKind]:
     return kinds
 
 
+class Elastic(NamedTuple):
+    """The objective of an elastic subproblem: ``time * t + violation * (s_e + s_a + s_c)``, the
+    slacks the largest excess of each tolerance over its level (error cones, angle rows,
+    contacts; units of the tolerances)."""
+
+    time: float
+    violation: float
+
+
 class Subproblem:
     """One convexified subproblem at an iterate: its rows, built on demand, and its solves.
 
-    ``penalty`` None: the iterate is feasible, the error cones and angle rows are hard (at the
-    stage's level ``1 - margin``) and the objective is ``t``; otherwise they are elastic with the
-    l1 penalty ``penalty``.
+    ``elastic`` None: the error cones, angle rows and contacts are hard (at the stage's levels)
+    and the objective is ``t``. Otherwise each of the three families has one slack, the largest
+    excess of its rows over their level (an l-infinity measure, as the tolerance itself), and
+    the objective is ``elastic.time * t + elastic.violation * (s_e + s_a + s_c)``. The rows
+    that decide the iterate's own merit are always held (the worst point of each tolerance, the
+    rate rows that set ``t_k``), so that the model at zero step is the true merit there
+    (:meth:`value_at_zero`).
     """
 
     def __init__(
@@ -69,11 +83,11 @@ class Subproblem:
         model: Model,
         at: Point,
         radius: float,
-        penalty: float | None,
+        elastic: Elastic | None,
         margin: float,
         working: WorkingSet | None = None,
     ) -> None:
-        self.model, self.at, self.radius, self.penalty = model, at, radius, penalty
+        self.model, self.at, self.radius, self.elastic = model, at, radius, elastic
         m, c = model, at.c
         t_k = at.duration
         self.n_theta = m.n * m.d
@@ -120,6 +134,22 @@ class Subproblem:
         for mask, kind in zip(self.rows, self.kinds, strict=True):
             if kind.points is m.candidates:  # a kind held at the ends only has no neighbours
                 with_neighbours(mask, m.candidate_index, m.settings.neighbours)
+        self._hold_the_merit()
+
+    def _hold_the_merit(self) -> None:
+        """Holds the rows that set the iterate's own merit, at any path point: each rate kind's
+        tightest row (the one that sets ``t_k``), the worst error and angle points; the closest
+        path point's contacts are always there (:meth:`Model.point`)."""
+        m, at = self.model, self.at
+        for kind, mask in zip(self.kinds, self.rows, strict=True):
+            if kind.t_coefficient.any():  # a rate row: it bounds t
+                slack = (kind.rhs - kind.t_coefficient[:, None] * at.duration) / kind.scale[:, None]
+                if kind.points is not m.candidates:  # a kind of a few points: those only
+                    slack = np.where(kind.points, slack, np.inf)
+                mask[np.unravel_index(int(np.argmin(slack)), slack.shape)] = True
+        self.cones[int(np.argmax(at.error))] = True
+        if self.angles is not None:
+            self.angles[int(np.argmin(at.cosines()))] = True
 
     # --- assembly -----------------------------------------------------------------------------
 
@@ -128,17 +158,16 @@ class Subproblem:
         m = self.model
         nt = self.n_theta
         col_t = nt
-        elastic = self.penalty is not None
+        elastic = self.elastic is not None
         cone_idx = np.flatnonzero(self.cones)
         angle_idx = np.flatnonzero(self.angles) if self.angles is not None else np.zeros(0, int)
         contacts = None
         if self.at.contacts is not None:
             contacts = tuple(a[self.contact_rows] for a in self.at.contacts)
         n_contacts = 0 if contacts is None else len(contacts[0])
-        col_se = nt + 1
-        col_sa = col_se + (len(cone_idx) if elastic else 0)
-        col_sc = col_sa + (len(angle_idx) if elastic else 0)
-        nx = col_sc + (n_contacts if elastic else 0)
+        # One slack per tolerance (elastic): error, angle, clearance.
+        self.slack_cols = (nt + 1, nt + 2, nt + 3)
+        nx = nt + 1 + (len(self.slack_cols) if elastic else 0)
         rows = Rows()
         for kind, mask in zip(self.kinds, self.rows, strict=True):
             linear_rows(rows, kind, mask, col_t)
@@ -149,11 +178,12 @@ class Subproblem:
                 self.cos_level[angle_idx],
                 self.at.axis_jac()[angle_idx],
                 m.b0[angle_idx],
-                (col_sa, m.cos_scale) if elastic else None,
+                (self.slack_cols[1], m.cos_scale) if elastic else None,
             )
         if contacts is not None and n_contacts:
             basis, dist, grad = contacts
-            clearance_rows(rows, dist, self.clear_level, grad, basis, col_sc if elastic else None)
+            col = self.slack_cols[2] if elastic else None
+            clearance_rows(rows, dist, self.clear_level, grad, basis, col)
         # Bounds as rows: the trust box on dc, t >= t_k / 2 (the tangent stays positive),
         # slacks >= 0.
         idx = rows.add(np.full(2 * nt, self.radius))
@@ -163,8 +193,9 @@ class Subproblem:
         n_linear = rows.n
         cost = np.zeros(nx)
         cost[col_t] = 1.0
-        if elastic:
-            cost[col_se:] = self.penalty
+        if self.elastic is not None:
+            cost[col_t] = self.elastic.time
+            cost[nt + 1 :] = self.elastic.violation
         size = error_cones(
             rows,
             self.at.jac()[:, :, cone_idx].transpose(2, 0, 1),
@@ -172,7 +203,7 @@ class Subproblem:
             self.level[cone_idx],
             m.b0[cone_idx],
             m.eps,
-            col_se if elastic else None,
+            self.slack_cols[0] if elastic else None,
         )
         hessian = np.zeros(nx)  # the proximal term (w t_k / 2) ||dc||^2
         hessian[:nt] = m.settings.proximal_weight * self.t_k
@@ -205,8 +236,9 @@ class Subproblem:
             values.append(kind.sign * products[id(kind.basis)] + kind.t_coefficient[:, None] * t)
         return values
 
-    def _violated(self, dc: np.ndarray, t: float) -> int:
-        """Adds the rows and cones that the model's solution ``(dc, t)`` violates; their count."""
+    def _violated(self, dc: np.ndarray, t: float, slack: np.ndarray) -> int:
+        """Adds the rows, cones and contacts that the model's solution ``(dc, t)`` with the
+        slacks ``slack`` (error, angle, clearance; zeros when hard) violates; their count."""
         m = self.model
         added = 0
         tol = 1e-9
@@ -221,24 +253,26 @@ class Subproblem:
                 if band > 0:  # the nearly active rows of the kind join too
                     mask |= (value >= b - band * scale[:, None]) & where
         error, cos = self.linearised(dc)
-        bad = (error / m.eps > self.level + tol) & ~self.cones & m.candidates
+        bad = (error / m.eps > self.level + slack[0] + tol) & ~self.cones & m.candidates
         added += int(bad.sum())
         self.cones |= bad
         if self.angles is not None and cos is not None:
-            bad = (cos < self.cos_level - tol) & ~self.angles & m.candidates
+            low = self.cos_level - slack[1] * m.cos_scale - tol
+            bad = (cos < low) & ~self.angles & m.candidates
             added += int(bad.sum())
             self.angles |= bad
         if self.at.contacts is not None:
             basis, dist, grad = self.at.contacts
             model = dist + np.einsum("pj,pj->p", grad, basis @ dc.T)
-            bad = (model < self.clear_level - tol) & ~self.contact_rows
+            bad = (model < self.clear_level - slack[2] - tol) & ~self.contact_rows
             added += int(bad.sum())
             self.contact_rows |= bad
         return added
 
     def solve(self) -> tuple[np.ndarray | None, float, int, int]:
         """``(dc, model value, status, rows)``: the model's step, or None when it failed; the
-        model value is its t (or merit) without the proximal term."""
+        model value is its objective (``t``, or the elastic objective) without the proximal
+        term."""
         m = self.model
         rows = 0
         rounds = m.settings.generation_rounds
@@ -254,13 +288,40 @@ class Subproblem:
                 return None, math.inf, status, rows
             dc = x[: self.n_theta].reshape(m.n, m.d)
             t = float(x[self.n_theta])
+            slack = np.zeros(3)
+            if self.elastic is not None:
+                slack = np.maximum(x[list(self.slack_cols)], 0.0)
             # The last round's solution is kept even if it violates rows left out: the step is
             # judged on the true trajectory, and those rows join the next subproblem.
-            if self._violated(dc, t) == 0 or k == rounds:
-                self.t = t
-                self.working = self._active(dc, t)
+            if self._violated(dc, t, slack) == 0 or k == rounds:
+                self.t, self.slack = t, slack
+                self.working = self._active(dc, t, slack)
                 return dc, float(mats.cost @ x), status, rows
         raise AssertionError("unreachable")
+
+    def value_at_zero(self) -> float:
+        """The model's objective at the zero step, from the rows it holds: the smallest ``t``
+        its rate rows allow there and, elastic, the smallest slacks its cones, angle rows and
+        contacts allow (without the trust box's or the proximal term's influence)."""
+        m, at = self.model, self.at
+        t = 0.5 * self.t_k  # the subproblem's own lower bound on t
+        for kind, mask in zip(self.kinds, self.rows, strict=True):
+            a = kind.t_coefficient  # a rate row at zero step: a_j t <= b_ji, a_j < 0
+            held = mask & (a < 0)[:, None]
+            if held.any():
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    t = max(t, float((kind.rhs / a[:, None])[held].max()))
+        if self.elastic is None:
+            return t
+        error = float((at.error[self.cones] / m.eps - self.level[self.cones]).max(initial=0.0))
+        angle = clearance = 0.0
+        if self.angles is not None:
+            gap = (self.cos_level - at.cosines())[self.angles]
+            angle = float(gap.max(initial=0.0)) / m.cos_scale
+        if at.contacts is not None:
+            gap_c = self.clear_level - at.contacts[1][self.contact_rows]
+            clearance = float(gap_c.max(initial=0.0))
+        return self.elastic.time * t + self.elastic.violation * (error + angle + clearance)
 
     def learn(self, trial: Point) -> None:
         """Adds to the working set the rows at any path point (not only the subproblem's) that
@@ -290,7 +351,7 @@ class Subproblem:
         if trial.too_close is not None:
             m.add_collision_samples(trial.too_close)
 
-    def _active(self, dc: np.ndarray, t: float) -> WorkingSet:
+    def _active(self, dc: np.ndarray, t: float, slack: np.ndarray) -> WorkingSet:
         """The rows, cones and angle rows that the model's solution holds (nearly) active."""
         m, tol = self.model, 1e-6
         rows = []
@@ -298,8 +359,8 @@ class Subproblem:
         for value, kind, mask in zip(values, self.kinds, self.rows, strict=True):
             rows.append(mask & (value >= kind.rhs - tol * kind.scale[:, None]))
         error, cos = self.linearised(dc)
-        cones = self.cones & (error / m.eps >= self.level - tol)
+        cones = self.cones & (error / m.eps >= self.level + slack[0] - tol)
         angles = None
         if cos is not None and self.angles is not None:
-            angles = self.angles & (cos <= self.cos_level + tol * m.cos_scale)
+            angles = self.angles & (cos <= self.cos_level - (slack[1] - tol) * m.cos_scale)
         return WorkingSet(rows, cones, angles)

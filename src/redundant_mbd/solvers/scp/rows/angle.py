@@ -1,5 +1,6 @@
 """The tool axis on the path's normals, ``n_i . a(q_i) + n_i . (da/dq) dq_i >= cos_level (- w s)``
-with the exact ``da/dq_j = w_j x a`` of the chain
+with the exact ``da/dq_j = w_j x a`` of the chain, in an elastic subproblem with the slack ``s`` of
+every angle row (units of the angle tolerance, ``w`` the cosine per unit)
 (:meth:`~redundant_mbd.kinematics.DualChain.relative_axis_jacobian_cm`)."""
 
 from __future__ import annotations
@@ -18,10 +19,10 @@ def angle_rows(
     basis: np.ndarray,
     slack: tuple[int, float] | None,
 ) -> None:
-    """Adds ``-g_i . dq_i (- scale s_i) <= n.a_i - level_i`` for ``P`` points: ``cosines`` and
+    """Adds ``-g_i . dq_i (- scale s) <= n.a_i - level_i`` for ``P`` points: ``cosines`` and
     ``level`` (P,), ``gradient = n_i^T da_i/dq`` (P, n), ``basis`` (P, d); ``slack``: None
-    (hard) or the first slack column and the slacks' scale (a cosine excess per unit of the
-    angle tolerance)."""
+    (hard) or the slack's column and its scale (a cosine excess per unit of the angle
+    tolerance)."""
     if not len(cosines):
         return
     weights = None if slack is None else (slack[0], np.full(len(cosines), slack[1]))

@@ -18,9 +18,10 @@ def clearance_rows(
     basis: np.ndarray,
     slack_col: int | None,
 ) -> None:
-    """Adds ``-g . dq_p (- s_p) <= d_p - level`` for ``P`` contacts: ``distance`` (P,),
+    """Adds ``-g . dq_p (- s) <= d_p - level`` for ``P`` contacts: ``distance`` (P,),
     ``gradient`` in q (P, n) and ``level`` in units of the clearance unit, ``basis`` (P, d) the
-    Bernstein rows of their samples; ``slack_col``: None (hard) or the first slack column."""
+    Bernstein rows of their samples; ``slack_col``: None (hard) or the column of the slack
+    ``s`` every contact shares."""
     if not len(distance):
         return
     slack = None if slack_col is None else (slack_col, np.ones(len(distance)))

@@ -1,6 +1,6 @@
-"""The Cartesian error at a path point, ``||k(q_i) - chi_i + J_i dq_i|| / eps <= level_i (+ s_i)``,
+"""The Cartesian error at a path point, ``||k(q_i) - chi_i + J_i dq_i|| / eps <= level_i (+ s)``,
 linearised with the relative Jacobian: one second-order cone per point, in units of the
-tolerance ``eps``."""
+tolerance ``eps``; in an elastic subproblem every cone has the same slack ``s``."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def error_cones(
         level: The cones' radii, in units of ``eps``, (P,).
         basis: The Bernstein rows of the points, (P, d).
         eps: The tolerance, m.
-        slack_col: The first slack column of an elastic subproblem, or None.
+        slack_col: The column of the slack of an elastic subproblem, or None.
     """
     k, task, n = jacobian.shape
     d = basis.shape[1]
@@ -37,7 +37,7 @@ def error_cones(
         body = -(jacobian[:, :, :, None] * basis[:, None, None, :]) / eps
         head = rows.add(np.column_stack([level, residual]).ravel())[::size]
         if slack_col is not None:
-            rows.put(head, slack_col + np.arange(k), -np.ones(k))
+            rows.put(head, np.full(k, slack_col), -np.ones(k))
         rows_body = (head[:, None] + 1 + np.arange(task)[None, :]).ravel()
         rows.put(np.repeat(rows_body, n * d), np.tile(np.arange(n * d), k * task), body.ravel())
     return size

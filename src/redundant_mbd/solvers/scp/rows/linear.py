@@ -59,14 +59,14 @@ def gradient_rows(
     basis: np.ndarray,
     slack: tuple[int, np.ndarray] | None,
 ) -> None:
-    """Rows ``-g_p . dq_p (- w_p s_p) <= rhs_p`` of a scalar of ``q`` linearised at samples
+    """Rows ``-g_p . dq_p (- w_p s) <= rhs_p`` of a scalar of ``q`` linearised at samples
     ``p``: ``gradient`` (P, n) its gradient in q, ``basis`` (P, d) the Bernstein rows of the
-    samples (``dq_p = dc @ basis_p``), ``slack``: None (hard) or the first slack column and the
-    slacks' weights ``w`` (P,)."""
+    samples (``dq_p = dc @ basis_p``), ``slack``: None (hard) or the column of the slack ``s``
+    the rows share and their weights ``w`` (P,)."""
     n, d = gradient.shape[1], basis.shape[1]
     idx = rows.add(rhs)
     vals = -(gradient[:, :, None] * basis[:, None, :])  # (P, n, d)
     rows.put(np.repeat(idx, n * d), np.tile(np.arange(n * d), len(idx)), vals.ravel())
     if slack is not None:
-        first, weight = slack
-        rows.put(idx, first + np.arange(len(idx)), -weight)
+        column, weight = slack
+        rows.put(idx, np.full(len(idx), column), -weight)
