@@ -796,3 +796,56 @@ def test_a_problems_program_checks_the_run_up_and_run_out_for_collisions(post_sc
     assert by_problem.clearance is not None and by_problem.clearance == by_scene.clearance
     assert by_problem.speed_scale == by_scene.speed_scale
     assert fastest_program(result, post_scene.dual_arm).clearance is None
+
+
+def _obstacle_on_the_path(post_scene, tmp_path, clearance: float):
+    """The post scene's arms with a 6 cm sphere in the tool arm's plane at the path's middle
+    point (every theta0 drives the tool arm's last link into it), and ``clearance`` (m)."""
+    from redundant_mbd.initial_guess import tool_path_in_world
+
+    problem = post_scene.problem
+    guess = post_scene.initial_guess(post_scene.starts[0])
+    middle = tool_path_in_world(problem, guess.q_workpiece)[problem.n_points // 2]
+    block = f"""
+[collision]
+clearance = {clearance}
+geometry = "visual"
+
+[[collision.obstacle]]
+name = "block"
+shape = "sphere"
+radius = 0.06
+xyz = [{middle[0]}, {middle[1]}, 0.0]
+"""
+    return fanblade_copy(tmp_path, f"block{clearance}.toml", replace=RAISED, append=block)
+
+
+def test_a_colliding_theta0_is_reported_and_solved_clear(post_scene, tmp_path, capsys):
+    """A 6 cm sphere where the tool's last link passes at the path's middle: both elbows' theta0
+    collide. ``solve`` says so before solving (the start, the depth, the pair), and the
+    feasibility phase turns the link around it: a plan that keeps the clearance."""
+    scene_file = _obstacle_on_the_path(post_scene, tmp_path, 0.02)
+    out = tmp_path / "r.json"
+    code = main(["solve", str(scene_file), "--start", "0", "--output", str(out)])
+    captured = capsys.readouterr()
+    notes = [line for line in captured.err.splitlines() if "collides" in line]
+    assert len(notes) == 1 and notes[0].startswith("redundant-mbd: note: start 0: theta0 (elbow")
+    assert "mm deep: clearance" in notes[0] and "short (" in notes[0]
+    assert "obstacle/block" in notes[0]
+    doc = json.loads(out.read_text())
+    assert code == 0 and doc["feasible"] is True and doc["initial"]["branch"].startswith("elbow ")
+    assert doc["min_clearance"] >= 0.02
+
+
+def test_a_plan_that_cannot_exist_says_what_it_misses(post_scene, tmp_path, capsys):
+    """A clearance of 3 m between bodies of arms that hold one part: no plan keeps it; the answer
+    is not feasible (exit 1) and the table says which constraint it misses and by how much."""
+    scene_file = _obstacle_on_the_path(post_scene, tmp_path, 3.0)
+    out = tmp_path / "r.json"
+    code = main(
+        ["solve", str(scene_file), "--start", "0", "--iterations", "10", "--output", str(out)]
+    )
+    captured = capsys.readouterr()
+    assert code == 1 and json.loads(out.read_text())["feasible"] is False
+    row = [line for line in captured.out.splitlines() if str(out) in line]
+    assert len(row) == 1 and "clearance " in row[0] and " mm short (" in row[0]

@@ -85,3 +85,94 @@ def test_unreachable_path_names_index_and_angle(problem):
 def test_unreachable_workpiece_pose(problem):
     with pytest.raises(IKError, match="workpiece TCP pose"):
         initial_guess(problem, 0.3, np.array([0.0, 20.0, 0.0]), np.array([0.0, 0.0, np.pi]))
+
+
+def _elbows(problem, scene, phi):
+    """Both elbow branches' theta0 for tool angle ``phi``, built here from the planar IK and
+    the fit (the reference the choice is checked against)."""
+    from redundant_mbd.initial_guess import fit_start, hold_workpiece
+
+    q_work = hold_workpiece(
+        problem.dual_arm.workpiece,
+        np.asarray(scene.workpiece_tcp_xyz),
+        np.asarray(scene.workpiece_tcp_rpy),
+    )
+    world = tool_path_in_world(problem, q_work)
+    ik = PlanarArmIK(problem.dual_arm.tool)
+    out = {}
+    for elbow in (1, -1):
+        q = np.unwrap(ik.solve(world[:, :2], phi, elbow), axis=0)
+        q -= 2 * np.pi * np.round(q.mean(axis=0) / (2 * np.pi))  # whole turns towards zero
+        out[elbow] = fit_start(problem, q_work, q)
+    return out
+
+
+def test_the_elbow_that_meets_the_tolerance_wins_else_the_faster(scene, problem):
+    """Both elbows within the tolerance (the shipped 5 mm): the smaller t_f(theta0), as before.
+    A tolerance between the two branches' errors: the branch within it, whatever its t_f, and
+    ``tried`` says what the other misses."""
+    from redundant_mbd import MinTimeProblem
+
+    phi = scene.tool_angles[0]
+    guess = scene.initial_guess(phi)
+    errors = {e: float(problem.max_error(t)) for e, t in _elbows(problem, scene, phi).items()}
+    durations = {e: float(problem.duration(t)) for e, t in _elbows(problem, scene, phi).items()}
+    assert guess.elbow == min(durations, key=durations.get)
+    assert guess.branch == f"elbow {guess.elbow:+d}" and guess.verification.feasible
+    low, high = sorted(errors.values())
+    assert high - low > 1e-5  # the premise: the branches' fit errors differ
+    tight = MinTimeProblem(problem.dual_arm, problem.path, 0.5 * (low + high))
+    chosen = initial_guess(
+        tight, phi, np.asarray(scene.workpiece_tcp_xyz), np.asarray(scene.workpiece_tcp_rpy)
+    )
+    assert chosen.elbow == min(errors, key=errors.get)
+    assert chosen.verification.feasible
+    ((branch, why),) = chosen.tried
+    assert branch == f"elbow {-chosen.elbow:+d}" and why.startswith("error ") and "over" in why
+    # Neither within the tolerance: the nearer one.
+    tighter = MinTimeProblem(problem.dual_arm, problem.path, 0.5 * low)
+    nearest = initial_guess(
+        tighter, phi, np.asarray(scene.workpiece_tcp_xyz), np.asarray(scene.workpiece_tcp_rpy)
+    )
+    assert nearest.elbow == min(errors, key=errors.get) and not nearest.verification.feasible
+
+
+def test_shortfalls_say_what_feasible_says(scene, problem, guesses, spatial_urdf):
+    """A verification's shortfalls are empty exactly when it is feasible, and each amount is its
+    definition: the error over the tolerance, the angle over the angle tolerance, the clearance
+    missing (the pair named), the position limit passed."""
+    from conftest import make_orientation_problem
+    from redundant_mbd import MinTimeProblem
+
+    ver = problem.verify(guesses[0].theta0)
+    assert ver.feasible and ver.shortfalls() == () and ver.violation == 0.0
+    tight = MinTimeProblem(problem.dual_arm, problem.path, 0.001)
+    ver = tight.verify(guesses[0].theta0)
+    ((error,),) = [ver.shortfalls()]
+    assert not ver.feasible and error.constraint == "error"
+    assert error.amount == pytest.approx(ver.max_error - 0.001, rel=1e-12)
+    assert ver.violation == pytest.approx(error.amount / 0.001, rel=1e-12)
+    assert str(error) == f"error {1e3 * error.amount:.3g} mm over"
+    oriented, theta = make_orientation_problem(spatial_urdf, tol=0.05)
+    const = int(np.flatnonzero(np.all(np.isclose(oriented.p0, 1.0), axis=0))[0])
+    bent = theta.copy()
+    bent[-1, const] += 0.4  # the last joint turned: the tool axis leaves the normals
+    ver = oriented.verify(bent)
+    names = [s.constraint for s in ver.shortfalls()]
+    assert not ver.feasible and "angle" in names
+    angle = ver.shortfalls()[names.index("angle")]
+    assert angle.amount == pytest.approx(ver.max_angle_error - 0.05, rel=1e-12)
+    theta = guesses[0].theta0  # within every position limit (the fan-blade's start 0)
+    const = int(np.flatnonzero(np.all(np.isclose(problem.p0, 1.0), axis=0))[0])
+    past = theta.copy()
+    j = 0
+    past[j, const] += (problem.upper[j] - problem_joint_max(problem, theta, j)) + 0.01
+    ver = problem.verify(past)
+    limit = [s for s in ver.shortfalls() if s.constraint == "position limit"]
+    assert limit and limit[0].amount == pytest.approx(ver.position_violation, rel=1e-12)
+    assert limit[0].amount == pytest.approx(0.01, abs=1e-9)
+
+
+def problem_joint_max(problem, theta, j):
+    """The largest position of joint ``j`` at the path points."""
+    return float(problem.joint_positions(theta)[j].max())

@@ -79,9 +79,8 @@ def test_panda_with_locked_fingers_is_a_serial_arm():
 @needs_erd
 def test_two_ur5_initial_guess_and_reduced_solve():
     scene = Scene.load(ROOT / "robots" / "two_ur5_helix.toml")
-    # Start 0's theta0 already brings the tool arm's upper arm into the workpiece arm's wrist,
-    # and MBD's box around theta0 does not reach a plan clear of it: the scene's [collision]
-    # table is the subject of test_collision.py, not of this test.
+    # The scene's [collision] table is the subject of test_collision.py and of the test of the
+    # alternatives below, not of this test.
     problem = scene.problem.without_collision()
     guess = scene.initial_guess(scene.starts[0])
     # The IK reaches every path point with the target orientation (the start's, turned onto the
@@ -147,7 +146,7 @@ def test_orientation_inputs(spatial_urdf, tmp_path):
 @needs_erd
 def test_two_ur5_orientation_task_solve():
     scene = Scene.load(ROOT / "robots" / "two_ur5_helix.toml")
-    problem = scene.problem.without_collision()  # start 0 collides from theta0 on (see above)
+    problem = scene.problem.without_collision()  # collisions: test_collision.py
     assert problem.angle_tolerance == pytest.approx(0.05)
     guess = scene.initial_guess(scene.starts[0])
     assert problem.verify(guess.theta0).max_angle_error < 1e-4  # IK puts the axis on the normals
@@ -179,3 +178,30 @@ def test_example_pairs_chain_and_jacobian_match_pinocchio(scene_name, rng):
     for k in range(len(q)):
         np.testing.assert_allclose(pos[k], dual.relative_position(q[k]), atol=1e-12)
         np.testing.assert_allclose(jac[k], dual.relative_jacobian(q[k])[:3], atol=1e-12)
+
+
+@needs_erd
+def test_a_colliding_start_is_replaced_by_a_clear_branch():
+    """The two-UR5 scene's start 0 as given brings the tool arm's upper arm into the workpiece
+    arm's wrist; with alternatives (the default) the start's other IK branches and twists are
+    tried and a clear one is returned, which follows the same path within the tolerances and
+    says what the start as given missed; without them the colliding theta0 comes back."""
+    import dataclasses
+
+    scene = Scene.load(ROOT / "robots" / "two_ur5_helix.toml")
+    problem = scene.problem
+    as_given = dataclasses.replace(scene, alternatives=False).initial_guess(scene.starts[0])
+    ver = problem.verify(as_given.theta0)
+    assert as_given.branch == "as given" and ver.min_clearance < 0  # the premise: it collides
+    guess = scene.initial_guess(scene.starts[0])
+    chosen = problem.verify(guess.theta0)
+    assert guess.branch != "as given" and chosen.feasible
+    assert chosen.min_clearance >= problem.collision.clearance
+    tried = dict(guess.tried)
+    assert tried["as given"].startswith("clearance ") and "short" in tried["as given"]
+    # The chosen branch still follows the path with the start's orientation on the normals.
+    world = tool_path_in_world(problem, guess.q_workpiece)
+    for i in range(0, problem.n_points, 15):
+        placement = problem.dual_arm.tool.tcp_placement(guess.q_ik[i])
+        assert np.linalg.norm(placement.translation - world[i]) < 1e-6
+    assert chosen.max_angle_error < 1e-4

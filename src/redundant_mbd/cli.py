@@ -465,6 +465,10 @@ def _solve(args: argparse.Namespace) -> int:
 
     problem = scene.problem
     guesses = [(k, phi, scene.initial_guess(phi)) for k, phi in starts]  # fail fast on IK errors
+    for k, phi, guess in guesses:
+        note = _start_note(k, phi, guess)
+        if note:
+            print(f"redundant-mbd: note: {note}", file=sys.stderr)
     label = f"{len(starts)} starts" if len(starts) > 1 else _start_label(starts[0][1])
     method = "mbd-paper" if args.paper else args.method
     if problem.collision is not None and method not in COLLISION_METHODS:
@@ -484,7 +488,7 @@ def _solve(args: argparse.Namespace) -> int:
         method_settings=_method_settings(args, method, scene),
         callback=_Progress(label, settings.steps),
     )
-    rows: list[tuple[str, Solution, Path]] = []
+    rows: list[tuple[str, Solution, Path, str]] = []
     for (k, phi, guess), result in zip(guesses, results, strict=True):
         if args.output is not None:
             out = args.output
@@ -500,14 +504,44 @@ def _solve(args: argparse.Namespace) -> int:
             seed,
             method=method,
         )
+        doc["initial"]["branch"] = guess.branch
         if planar:
             doc["initial"]["elbow"] = guess.elbow
         else:
             doc["tool_rpy"] = [float(v) for v in phi]
+            if guess.tool_rpy is not None:
+                doc["initial"]["tool_rpy"] = list(guess.tool_rpy)
         write_json_atomic(doc, out)
-        rows.append((_start_label(phi), result, out))
+        rows.append((_start_label(phi), result, out, guess.branch))
     print(_table(rows, problem, time.perf_counter() - began))
-    return EXIT_OK if all(r.feasible for _, r, _ in rows) else EXIT_MISSED
+    return EXIT_OK if all(r.feasible for _, r, _, _ in rows) else EXIT_MISSED
+
+
+def _start_note(k: int | None, start: Any, guess: Any) -> str:
+    """What the solve table cannot say about a start's theta0 before the solve: that the start
+    as given collides or misses a tolerance and which branch or twist replaced it, or that the
+    theta0 it solves from collides (the pair and the depth)."""
+    name = f"start {k}" if k is not None else f"tool angle {_start_label(start)}"
+    given = dict(guess.tried).get("as given")
+    ver = guess.verification
+    if given is not None and guess.branch != "as given":
+        now = "meets the tolerances" if ver is not None and ver.feasible else _missed(ver)
+        return f"{name}: theta0 as given misses: {given}; {guess.branch} {now}: solving from it"
+    if ver is not None and any(s.constraint == "clearance" for s in ver.shortfalls()):
+        depth = (
+            f", {1e3 * -ver.min_clearance:.1f} mm deep"
+            if ver.min_clearance is not None and ver.min_clearance < 0
+            else ""
+        )
+        return f"{name}: theta0 ({guess.branch}) collides{depth}: {_missed(ver)}"
+    return ""
+
+
+def _missed(ver: Any) -> str:
+    """A verification's shortfalls in one cell, or ``-`` when it is feasible."""
+    if ver is None:
+        return "-"
+    return "; ".join(str(s) for s in ver.shortfalls()) or "-"
 
 
 def _start_label(start: Any) -> str:
@@ -524,6 +558,7 @@ class _Column:
     name: str
     values: list[Any]
     digits: int = 3
+    label: bool = False  # the first column: its summary cells say Avg / Std
 
     def cell(self, value: Any) -> str:
         if isinstance(value, (bool, np.bool_)):
@@ -534,30 +569,31 @@ class _Column:
 
     def summary(self, which: str) -> str:
         if isinstance(self.values[0], str):
-            return which
+            return which if self.label else ""
         if isinstance(self.values[0], (bool, np.bool_)):
             return f"{sum(self.values)}/{len(self.values)}" if which == "Avg" else ""
         stat = np.mean if which == "Avg" else np.std
         return self.cell(float(stat(np.asarray(self.values, dtype=float))))
 
 
-def _table(rows: list[tuple[str, Solution, Path]], problem: Any, wall: float) -> str:
+def _table(rows: list[tuple[str, Solution, Path, str]], problem: Any, wall: float) -> str:
     """The solve table: each start's theta0 (its error and whether it met the tolerances) and its
     answer; with several starts, their mean and spread and the t_f reduction over the starts whose
     theta0 was feasible (a reduction from an infeasible start is no reduction)."""
     from .program import fastest_program
 
-    results = [r for _, r, _ in rows]
+    results = [r for _, r, _, _ in rows]
     initial = [problem.verify(r.theta0) for r in results]  # float64, like every answer
     programs = [fastest_program(r, problem) for r in results]  # with its collision check
     cycles = [
         (math.nan, math.nan) if p is None else (p.cycle_time, p.speed_scale) for p in programs
     ]
     angles = problem.angle_tolerance is not None  # an orientation task
-    labels = [label for label, _, _ in rows]
+    labels = [label for label, _, _, _ in rows]
     first = "phi (rad)" if max(map(len, labels)) <= 9 else "tool rpy (rad)"
     columns = [
-        _Column(first, labels),
+        _Column(first, labels, label=True),
+        _Column("theta0 from", [branch for _, _, _, branch in rows]),
         _Column("initial t_f (s)", [v.duration for v in initial]),
         _Column("initial error (mm)", [1e3 * v.max_error for v in initial], 2),
         *(
@@ -588,6 +624,7 @@ def _table(rows: list[tuple[str, Solution, Path]], problem: Any, wall: float) ->
             else []
         ),
         _Column("feasible", [r.feasible for r in results]),
+        _Column("missed", [_missed(r.verification) for r in results]),
         _Column("cycle (s)", [c[0] for c in cycles]),
         _Column("speed scale", [c[1] for c in cycles]),
         _Column("runtime (s)", [r.runtime_s for r in results], 2),
@@ -600,7 +637,7 @@ def _table(rows: list[tuple[str, Solution, Path]], problem: Any, wall: float) ->
 
     header = line([c.name for c in columns], "result")
     lines = [header, "-" * len(header)]
-    for k, (_, _, out) in enumerate(rows):
+    for k, (_, _, out, _) in enumerate(rows):
         lines.append(line([c.cell(c.values[k]) for c in columns], str(out)))
     if len(rows) == 1:
         return "\n".join([*lines, _CYCLE_NOTE])

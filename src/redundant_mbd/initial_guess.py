@@ -15,14 +15,14 @@ analytic IK implemented here; :class:`PlanarArmIK` refuses other models with a c
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
 
 from .exceptions import IKError, UnsupportedModelError
 from .kinematics import SerialChain
-from .problem import MinTimeProblem
+from .problem import MinTimeProblem, Verification
 from .robot import Arm, placement_from_xyz_rpy
 
 logger = logging.getLogger(__name__)
@@ -131,6 +131,13 @@ class InitialGuess:
         q_ik: The tool arm's IK solution at the path points, shape (N, n_tool).
         duration: ``t_f(theta0)``, seconds.
         max_error: ``E(theta0)``, metres (the basis fit error).
+        branch: Which IK branch or tool twist gave ``theta0`` (``elbow +1``; ``as given``,
+            ``IK branch 2``, ``twist +30 deg``).
+        tool_rpy: The tool orientation of the first path point the numerical IK used (the
+            start's, or twisted about the tool axis), or None (planar IK).
+        verification: ``theta0``'s float64 re-verification (tolerances, clearance), or None
+            where the start was not checked.
+        tried: The candidates checked before this one and why they lost, ``(branch, what)``.
     """
 
     theta0: np.ndarray
@@ -140,6 +147,10 @@ class InitialGuess:
     q_ik: np.ndarray
     duration: float
     max_error: float
+    branch: str = ""
+    tool_rpy: tuple[float, float, float] | None = None
+    verification: Verification | None = None
+    tried: tuple[tuple[str, str], ...] = ()
 
 
 def hold_workpiece(arm: Arm, tcp_xyz: np.ndarray, tcp_rpy: np.ndarray) -> np.ndarray:
@@ -248,6 +259,7 @@ def initial_guess(
                 q_ik=q_tool,
                 duration=float(np.sqrt(ev.speed_bound)),
                 max_error=float(ev.max_error),
+                branch=f"elbow {elbow:+d}",
             )
         )
     if not candidates:
@@ -260,7 +272,8 @@ def initial_guess(
         raise IKError(
             f"no elbow branch stays within the joint limits for tool angle {tool_angle:g}"
         )
-    best = min(candidates, key=lambda g: g.duration)
+    checked = [replace(g, verification=problem.verify(g.theta0)) for g in candidates]
+    best = min(checked, key=_preference)
     logger.debug(
         "phi=%g: elbow %+d, t_f=%.4f s, E=%.3g m",
         tool_angle,
@@ -268,7 +281,26 @@ def initial_guess(
         best.duration,
         best.max_error,
     )
-    return best
+    return replace(best, tried=tuple((g.branch, _verdict(g)) for g in checked if g is not best))
+
+
+def _preference(guess: InitialGuess) -> tuple[bool, float, float]:
+    """The order of candidate starts: those whose theta0 meets every tolerance and the clearance
+    first, then the least violation (:attr:`Verification.violation`), then the smaller
+    ``t_f(theta0)``."""
+    ver = guess.verification
+    assert ver is not None
+    return (not ver.feasible, ver.violation, guess.duration)
+
+
+def _verdict(guess: InitialGuess) -> str:
+    """What a candidate start's theta0 misses, or that it meets everything."""
+    ver = guess.verification
+    if ver is None:
+        return "not checked"
+    if ver.feasible:
+        return f"meets the tolerances, t_f(theta0) {guess.duration:.3f} s"
+    return ", ".join(str(s) for s in ver.shortfalls())
 
 
 # --- numerical IK, for arms without an analytic solution ---------------------------------------
@@ -401,6 +433,15 @@ def _tool_rotations(
     return out
 
 
+#: Twists about the tool axis (degrees from the start's own) tried in this order when a start's
+#: theta0 misses a tolerance or collides and the path's normals leave the twist free.
+TWISTS_DEG = (30, -30, 60, -60, 90, -90, 120, -120, 150, -150, 180)
+#: IK solutions of the first path point further apart than this (rad or m, any joint) are
+#: different branches; at most :data:`MAX_BRANCHES` of them are followed.
+BRANCH_DISTANCE = 0.1
+MAX_BRANCHES = 4
+
+
 def initial_guess_numerical(
     problem: MinTimeProblem,
     tool_rpy: np.ndarray,
@@ -408,6 +449,7 @@ def initial_guess_numerical(
     workpiece_tcp_rpy: np.ndarray,
     seed: int = 0,
     tries: int = 20,
+    alternatives: bool = True,
 ) -> InitialGuess:
     """theta0 for spatial arms: the workpiece arm holds the part still (numerical IK), the tool arm
     follows the path point to point by warm-started numerical IK with a constant TCP orientation
@@ -415,30 +457,118 @@ def initial_guess_numerical(
     axis on each point's direction with the least rotation from the previous point — then the
     basis fit.
 
+    With ``alternatives``, a theta0 that misses a tolerance or collides (its float64
+    re-verification) is not the end: the other IK branches of the first path point are followed,
+    then, when the path's normals leave the rotation about the tool axis free, the start twisted
+    about it by :data:`TWISTS_DEG`; the first candidate that meets everything is returned, else
+    the one nearest to it (:attr:`~redundant_mbd.problem.Verification.violation`). ``branch``
+    and ``tried`` say which and why.
+
     Raises:
         IKError: The holding pose or a path point cannot be reached (the message names the path
-            index and the residual).
+            index and the residual), by every candidate.
     """
     rng = np.random.default_rng(seed)
     dual = problem.dual_arm
     q_work = hold_workpiece_numerical(dual.workpiece, workpiece_tcp_xyz, workpiece_tcp_rpy, rng)
     world = tool_path_in_world(problem, q_work)
-    rotations = _tool_rotations(problem, q_work, np.asarray(tool_rpy, dtype=float))
-    tool = dual.tool
+    given = np.asarray(tool_rpy, dtype=float)
+    tried: list[tuple[str, str]] = []
+    checked: list[InitialGuess] = []
+    failure: IKError | None = None
+    for branch, rpy, q_first in _candidate_starts(problem, q_work, world, given, rng, tries):
+        try:
+            if q_first is None:  # the first path point is out of reach with this orientation
+                raise _unreachable_first_point(rpy)
+            guess = _guess_from(problem, q_work, world, rpy, q_first, branch)
+        except IKError as exc:
+            failure = failure or exc
+            tried.append((branch, str(exc)))
+            if not alternatives:
+                raise
+            continue
+        checked.append(guess)
+        if not alternatives or guess.verification is None or guess.verification.feasible:
+            break
+        tried.append((branch, _verdict(guess)))
+    if not checked:
+        assert failure is not None
+        raise failure
+    best = min(checked, key=_preference) if alternatives else checked[0]
+    return replace(best, tried=tuple(t for t in tried if t[0] != best.branch))
+
+
+def _unreachable_first_point(rpy: np.ndarray) -> IKError:
+    """The IK error of a tool orientation whose first path point nothing reaches."""
+    return IKError(
+        f"path point 0 is out of reach of the tool arm with tool_rpy {_fmt(rpy)}", index=0
+    )
+
+
+def _candidate_starts(
+    problem: MinTimeProblem,
+    q_work: np.ndarray,
+    world: np.ndarray,
+    given: np.ndarray,
+    rng: np.random.Generator,
+    tries: int,
+):
+    """``(branch, tool_rpy, first-point configuration or None)`` in the order they are tried:
+    the start itself on the IK branch nearest the middle of the joint ranges, its other
+    branches, then (normals: the twist is free) the start twisted about the tool axis."""
+    solutions = _first_point_solutions(problem, q_work, world, given, rng, tries)
+    if not solutions:
+        yield "as given", given, None
+    for k, q in enumerate(solutions[:MAX_BRANCHES]):
+        yield ("as given" if k == 0 else f"IK branch {k + 1}"), given, q
+    if problem.normals is None:
+        return
+    rotation = placement_from_xyz_rpy((0.0, 0.0, 0.0), given).rotation
+    for degrees in TWISTS_DEG:
+        twisted = rotation @ pin.exp3(np.radians(degrees) * problem.tool_axis)
+        rpy = np.asarray(pin.rpy.matrixToRpy(twisted))
+        found = _first_point_solutions(problem, q_work, world, rpy, rng, tries)
+        yield f"twist {degrees:+d} deg", rpy, (found[0] if found else None)
+
+
+def _first_point_solutions(
+    problem: MinTimeProblem,
+    q_work: np.ndarray,
+    world: np.ndarray,
+    tool_rpy: np.ndarray,
+    rng: np.random.Generator,
+    tries: int,
+) -> list[np.ndarray]:
+    """The tool arm's distinct IK solutions at the first path point (several seeds), nearest
+    to the middle of the joint ranges first."""
+    tool = problem.dual_arm.tool
     mid = 0.5 * (tool.lower + tool.upper)
-    # First point: several seeds, the solution nearest mid-range; then warm starts along the path.
+    rotations = _tool_rotations(problem, q_work, tool_rpy)
     first = pin.SE3(rotations[0], world[0])
     starts = [mid] + [rng.uniform(tool.lower, tool.upper) for _ in range(tries - 1)]
     solutions = [numerical_ik(tool, first, s) for s in starts]
-    good = [q for q, res in solutions if res < 1e-6]
-    if not good:
-        res = min(r for _, r in solutions)
-        raise IKError(
-            f"path point 0 is out of reach of the tool arm with tool_rpy {_fmt(tool_rpy)} "
-            f"(smallest residual {res:.3g})",
-            index=0,
-        )
-    q = min(good, key=lambda x: float(np.linalg.norm(x - mid)))
+    good = sorted(
+        (q for q, res in solutions if res < 1e-6), key=lambda x: float(np.linalg.norm(x - mid))
+    )
+    distinct: list[np.ndarray] = []
+    for q in good:
+        if all(np.abs(q - other).max() > BRANCH_DISTANCE for other in distinct):
+            distinct.append(q)
+    return distinct
+
+
+def _guess_from(
+    problem: MinTimeProblem,
+    q_work: np.ndarray,
+    world: np.ndarray,
+    tool_rpy: np.ndarray,
+    q_first: np.ndarray,
+    branch: str,
+) -> InitialGuess:
+    """The start that follows the path from ``q_first`` (warm-started IK), fitted, checked."""
+    tool = problem.dual_arm.tool
+    rotations = _tool_rotations(problem, q_work, tool_rpy)
+    q = q_first
     q_tool = np.empty((problem.n_points, tool.n_joints))
     # With normals only the tool axis is prescribed: the rotation about it stays free (5-DoF IK).
     axis = problem.tool_axis if problem.normals is not None else None
@@ -461,4 +591,7 @@ def initial_guess_numerical(
         q_ik=q_tool,
         duration=float(np.sqrt(ev.speed_bound)),
         max_error=float(ev.max_error),
+        branch=branch,
+        tool_rpy=(float(tool_rpy[0]), float(tool_rpy[1]), float(tool_rpy[2])),
+        verification=problem.verify(theta0),
     )

@@ -89,6 +89,7 @@ _GUESS_TYPES = {
     "tool_angles": "floats",
     "tool_rpys": "vec3s",
     "ik_seed": "int",
+    "alternatives": "bool",
 }
 #: Keys of the ``[solver.scp]`` table and their TOML types.
 _SCP_TYPES = {
@@ -194,6 +195,10 @@ class Scene:
         tool_rpys: Tool TCP orientations of the starts (any arms, numerical IK), roll-pitch-yaw
             in the world frame, radians.
         ik_seed: Seed of the numerical IK's random restarts.
+        alternatives: A start whose theta0 misses a tolerance or collides tries the other IK
+            branches and, where the path's normals leave it free, other twists about the tool
+            axis (:func:`~redundant_mbd.initial_guess.initial_guess_numerical`; planar scenes:
+            the better elbow branch, always).
         solver: MBD settings (``[solver]``, every key optional).
         scp: SCP settings (``[solver.scp]``, every key optional).
         seed: Random seed of the solver.
@@ -217,6 +222,7 @@ class Scene:
     tool_angles: tuple[float, ...] = ()
     tool_rpys: tuple[tuple[float, float, float], ...] = ()
     ik_seed: int = 0
+    alternatives: bool = True
     solver: MBDSettings = field(default_factory=MBDSettings)
     scp: SCPSettings = field(default_factory=SCPSettings)
     seed: int = 0
@@ -339,6 +345,9 @@ class Scene:
                 for k, v in enumerate(value)
             )
         ik_seed = _typed(guess.get("ik_seed", 0), "int", file, "initial_guess.ik_seed")
+        alternatives = _typed(
+            guess.get("alternatives", True), "bool", file, "initial_guess.alternatives"
+        )
 
         solver_table = dict(raw.get("solver", {}))
         _known(solver_table, (*_SOLVER_TYPES, "seed", "scp"), file, "solver")
@@ -377,6 +386,7 @@ class Scene:
             tool_angles=angles,
             tool_rpys=rpys,
             ik_seed=ik_seed,
+            alternatives=alternatives,
             solver=settings,
             scp=scp,
             seed=seed,
@@ -437,7 +447,12 @@ class Scene:
         if np.ndim(start) == 0:
             return initial_guess(self.problem, float(start), xyz, rpy)  # type: ignore[arg-type]
         return initial_guess_numerical(
-            self.problem, np.asarray(start, dtype=float), xyz, rpy, seed=self.ik_seed
+            self.problem,
+            np.asarray(start, dtype=float),
+            xyz,
+            rpy,
+            seed=self.ik_seed,
+            alternatives=self.alternatives,
         )
 
 
