@@ -80,3 +80,61 @@ def seven_dof_urdf(name: str) -> str:
         '<origin xyz="0 0 0.126" rpy="0 0 0"/></joint>'
     )
     return f'<?xml version="1.0"?><robot name="{name}">{links}{joints}{tcp}</robot>'
+
+
+def _toml_value(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return repr(value)
+    if isinstance(value, str):
+        import json
+
+        return json.dumps(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"no TOML form for {value!r}")
+
+
+def toml_text(table: dict, path: str = "") -> str:
+    """A TOML document of ``table`` (nested dicts become tables, lists of dicts arrays of
+    tables): what the benchmarks write their scene variants with."""
+    lines: list[str] = []
+    nested = lambda v: isinstance(v, dict)  # noqa: E731
+    array = lambda v: isinstance(v, list) and v and all(isinstance(x, dict) for x in v)  # noqa: E731
+    scalars = [(k, v) for k, v in table.items() if not nested(v) and not array(v)]
+    if path:
+        lines.append(f"[{path}]")
+    lines += [f"{k} = {_toml_value(v)}" for k, v in scalars]
+    for key, value in table.items():
+        name = f"{path}.{key}" if path else key
+        if nested(value):
+            lines += ["", toml_text(value, name).rstrip()]
+        elif array(value):
+            for item in value:
+                lines += ["", f"[[{name}]]", *(f"{k} = {_toml_value(v)}" for k, v in item.items())]
+    return "\n".join(lines).lstrip() + "\n"
+
+
+def write_scene_variant(source: Path, out: Path, change) -> Path:
+    """The scene ``source`` with ``change(table)`` applied (in place, on the parsed TOML), written
+    to ``out`` with its URDF and path files relative to ``out``'s folder; returns ``out``."""
+    import copy
+    import os
+    import tomllib
+
+    table = tomllib.loads(source.read_text())
+    table = copy.deepcopy(table)
+    for arm in ("tool_arm", "workpiece_arm"):
+        urdf = table[arm]["urdf"]
+        if not urdf.startswith("example-robot-data:"):
+            table[arm]["urdf"] = os.path.relpath((source.parent / urdf).resolve(), out.parent)
+    table["path"]["file"] = os.path.relpath(
+        (source.parent / table["path"]["file"]).resolve(), out.parent
+    )
+    change(table)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(
+        f"# Written by benchmarks/ from {source.name}: do not edit.\n" + toml_text(table)
+    )
+    return out
