@@ -45,11 +45,14 @@ def _subproblem(problem, theta, radius=0.01, margin=0.05, penalty=None, **settin
 
 
 def _rows_at(sub, mats, dc, t):
-    """``b - A x`` (the cone's slack) at the step ``dc`` and time ``t`` (slacks 0)."""
+    """``b - A x`` (the cone's slack) at the step ``dc`` and time ``t`` (slacks 0; every copy of
+    ``t`` equal to it), without the equalities that tie the copies to ``t``: the linear rows
+    first, then the cones."""
     x = np.zeros(mats.a.shape[1])
     x[: dc.size] = dc.ravel()
     x[dc.size] = t
-    return mats.b - mats.a @ x
+    x[sub.t_columns] = t
+    return (mats.b - mats.a @ x)[mats.n_zero :]
 
 
 def test_linear_rows_match_the_problem(problem, guesses, rng):
@@ -239,6 +242,30 @@ def test_constraint_generation_reaches_the_optimum_of_every_row(problem, guesses
     plain = Subproblem(plain_model, point, radius, None, 0.05)
     dc_p, value_p, _, _ = plain.solve()
     assert abs((value_p + h * (dc_p**2).sum()) - (value_s + h * (dc_s**2).sum())) <= tol
+
+
+def test_a_copy_of_t_per_joint_is_the_same_subproblem(problem, guesses, monkeypatch):
+    """With many rate rows the subproblem gives each joint its own copy of ``t`` (an equality
+    per joint, for the solver's factorisation); the program is the same: the same optimum and
+    step (the proximal term makes it unique), within clarabel's tolerances."""
+    from redundant_mbd.solvers.scp import subproblem as module
+
+    model = Model(problem, SCPSettings())
+    point = model.point(guesses[0].theta0 @ model.to_control.T, jacobians=True)
+    answers = {}
+    for threshold in (10**9, 0):  # never, always
+        monkeypatch.setattr(module, "SPLIT_T_ROWS", threshold)
+        sub = Subproblem(model, point, 0.05, None, 0.05)
+        mats = sub._build()
+        assert (mats.n_zero > 0) == (threshold == 0)
+        dc, value, status, _ = sub.solve()
+        assert dc is not None and status == constants.STATUS_SOLVED
+        answers[threshold] = (dc, value)
+    (dc_shared, t_shared), (dc_split, t_split) = answers.values()
+    tol = 1e-6 * point.duration  # a relative gap of 1e-8 of objectives of order t_k
+    assert abs(t_split - t_shared) <= tol
+    h = SCPSettings().proximal_weight * point.duration / 2  # strong convexity 2h in dc
+    np.testing.assert_allclose(dc_split, dc_shared, rtol=0, atol=np.sqrt(2 * tol / h))
 
 
 def test_a_step_over_a_position_limit_between_the_path_points_is_not_taken(problem, guesses):

@@ -55,8 +55,8 @@ class Rows:
 @dataclass
 class Matrices:
     """``min cost . x + x . diag(hessian) x / 2`` s.t. ``b - a x`` in the cones: the first
-    ``n_linear`` rows nonnegative, then ``cones = (size, count)`` second-order cones of
-    dimension ``size``."""
+    ``n_zero`` rows zero (equalities), the next ``n_linear`` nonnegative, then ``cones =
+    (size, count)`` second-order cones of dimension ``size``."""
 
     a: sp.csc_matrix
     b: np.ndarray
@@ -64,6 +64,7 @@ class Matrices:
     hessian: np.ndarray
     n_linear: int
     cones: tuple[int, int]
+    n_zero: int = 0
 
     @property
     def rows(self) -> int:
@@ -77,7 +78,8 @@ def clarabel_solve(mats: Matrices, options: Mapping[str, Any]) -> tuple[np.ndarr
 
     nx = len(mats.cost)
     size, count = mats.cones
-    cones = [clarabel.NonnegativeConeT(mats.n_linear)]
+    cones = [clarabel.ZeroConeT(mats.n_zero)] if mats.n_zero else []
+    cones += [clarabel.NonnegativeConeT(mats.n_linear)]
     cones += [clarabel.SecondOrderConeT(size)] * count
     settings = clarabel.DefaultSettings()
     settings.verbose = False

@@ -29,6 +29,12 @@ from .selection import local_min, peaks, with_neighbours
 
 logger = logging.getLogger(__name__)
 
+#: A subproblem whose rate rows (velocity, acceleration, jerk) are at least this many gives every
+#: joint its own copy of ``t``: measured on recorded subproblems, a ``t`` column shared by 400-600
+#: rows costs clarabel twice the time of the copies, by 800 or more three times, while below 200
+#: the copies cost 5 % more (docs/benchmarks.md#where-a-spatial-starts-time-goes).
+SPLIT_T_ROWS = 400
+
 
 @dataclass
 class WorkingSet:
@@ -167,10 +173,30 @@ class Subproblem:
         n_contacts = 0 if contacts is None else len(contacts[0])
         # One slack per tolerance (elastic): error, angle, clearance.
         self.slack_cols = (nt + 1, nt + 2, nt + 3)
-        nx = nt + 1 + (len(self.slack_cols) if elastic else 0)
+        first_copy = nt + 1 + (len(self.slack_cols) if elastic else 0)
         rows = Rows()
+        rate_rows = sum(
+            int(mask.sum())
+            for kind, mask in zip(self.kinds, self.rows, strict=True)
+            if kind.t_coefficient.any()
+        )
+        if rate_rows >= SPLIT_T_ROWS:
+            # One copy of t per joint, t_j = t (a zero cone), for the joint's rate rows: a
+            # column of t shared by this many rows makes clarabel's factorisation dearer than
+            # the equalities (docs/benchmarks.md#where-a-spatial-starts-time-goes).
+            self.t_columns = first_copy + np.arange(m.n)
+            idx = rows.add(np.zeros(m.n))
+            rows.put(
+                np.repeat(idx, 2),
+                np.column_stack([self.t_columns, np.full(m.n, col_t)]).ravel(),
+                np.tile([1.0, -1.0], m.n),
+            )
+        else:
+            self.t_columns = np.full(m.n, col_t)
+        nx = first_copy + (m.n if rate_rows >= SPLIT_T_ROWS else 0)
+        n_zero = rows.n
         for kind, mask in zip(self.kinds, self.rows, strict=True):
-            linear_rows(rows, kind, mask, col_t)
+            linear_rows(rows, kind, mask, self.t_columns)
         if len(angle_idx):
             angle_rows(
                 rows,
@@ -188,14 +214,14 @@ class Subproblem:
         # slacks >= 0.
         idx = rows.add(np.full(2 * nt, self.radius))
         rows.put(idx, np.concatenate([np.arange(nt), np.arange(nt)]), np.repeat([1.0, -1.0], nt))
-        idx = rows.add(np.concatenate([[-0.5 * self.t_k], np.zeros(nx - nt - 1)]))
-        rows.put(idx, np.arange(nt, nx), -np.ones(nx - nt))
-        n_linear = rows.n
+        idx = rows.add(np.concatenate([[-0.5 * self.t_k], np.zeros(first_copy - nt - 1)]))
+        rows.put(idx, np.arange(nt, first_copy), -np.ones(first_copy - nt))
+        n_linear = rows.n - n_zero
         cost = np.zeros(nx)
         cost[col_t] = 1.0
         if self.elastic is not None:
             cost[col_t] = self.elastic.time
-            cost[nt + 1 :] = self.elastic.violation
+            cost[nt + 1 : first_copy] = self.elastic.violation
         size = error_cones(
             rows,
             self.at.jac()[:, :, cone_idx].transpose(2, 0, 1),
@@ -214,6 +240,7 @@ class Subproblem:
             hessian,
             n_linear,
             (size, len(cone_idx)),
+            n_zero,
         )
 
     def linearised(self, dc: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:

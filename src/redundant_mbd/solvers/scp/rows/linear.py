@@ -35,9 +35,10 @@ class LinearKind(NamedTuple):
     points: np.ndarray
 
 
-def linear_rows(rows: Rows, kind: LinearKind, mask: np.ndarray, col_t: int) -> None:
+def linear_rows(rows: Rows, kind: LinearKind, mask: np.ndarray, t_columns: np.ndarray) -> None:
     """Adds the rows of ``kind`` selected by ``mask`` (n, N) to ``rows`` (joint-major, in
-    ``np.nonzero`` order); ``col_t``: the column of ``t``."""
+    ``np.nonzero`` order); ``t_columns`` (n,): the column of ``t`` in each joint's rows (the
+    subproblem gives every joint its own copy of ``t``)."""
     joints, points = np.nonzero(mask)
     if not len(joints):
         return
@@ -49,7 +50,7 @@ def linear_rows(rows: Rows, kind: LinearKind, mask: np.ndarray, col_t: int) -> N
         (kind.sign * kind.basis[points]).ravel(),
     )
     if np.any(kind.t_coefficient != 0):
-        rows.put(idx, np.full(len(idx), col_t), kind.t_coefficient[joints])
+        rows.put(idx, t_columns[joints], kind.t_coefficient[joints])
 
 
 def gradient_rows(
