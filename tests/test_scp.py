@@ -353,6 +353,35 @@ def test_the_model_at_zero_step_is_the_true_merit(case, problem, guesses, spatia
     assert gains[0] > -tol and abs(gains[1]) <= 0.2 * abs(gains[0]) + tol, gains
 
 
+def test_a_stage_that_a_shrunk_box_ends_gets_a_normal_box_once(problem, guesses):
+    """A small gain from a step that fills a box shrunk below the stages' starting box does
+    not end the stage the first time: the box goes back to ``trust_radius``; the second time,
+    or with a step inside its box, or a box that had not shrunk, the stage ends."""
+    from redundant_mbd.solvers.scp import run as run_module
+
+    settings = SCPSettings()
+    model = Model(problem, settings)
+    run = Run(model, model.point(guesses[0].theta0 @ model.to_control.T, jacobians=True))
+    small = 0.5 * settings.min_improvement * run.current.duration
+
+    def iteration(radius, fill):
+        dc = np.zeros((model.n, model.d))
+        dc[0, 0] = fill * radius
+        return run_module._Iteration(None, dc, 0, 0, None, run.current.duration, small)
+
+    shrunk = 0.5 * run_module.STAGE_FLOOR * settings.trust_radius
+    run.radius = shrunk
+    assert not run._converged(iteration(shrunk, 1.0))
+    assert run.radius == settings.trust_radius
+    run.radius = shrunk
+    assert run._converged(iteration(shrunk, 1.0))  # once per stage
+    run._next_round()  # the next stage: a reset is allowed again
+    run.radius = shrunk
+    assert run._converged(iteration(shrunk, 0.5))  # the model's own optimum, inside its box
+    run.radius = 2 * run_module.STAGE_FLOOR * settings.trust_radius
+    assert run._converged(iteration(run.radius, 1.0))  # a box that had not shrunk
+
+
 def test_feasible_theta0_is_never_returned_worse(problem, guesses):
     for guess in guesses[:2]:
         result = solve_scp(problem, guess.theta0, SHORT)

@@ -11,6 +11,12 @@ import numpy as np
 from .model import Model, Point
 from .subproblem import Elastic, Subproblem, WorkingSet
 
+#: A stage starts with a box of at least this fraction of ``trust_radius``; a stage whose box
+#: shrank below it before its gain became small is given a box of ``trust_radius`` once.
+STAGE_FLOOR = 0.1
+#: A step whose largest control-point change is at least this fraction of the box fills it.
+BOX_FILLED = 0.99
+
 #: The keys of ``Solution.history`` (one entry per subproblem).
 HISTORY_KEYS = (
     "duration",
@@ -82,6 +88,9 @@ class Run:
         self.reference = current.duration
         self.evaluations = 1
         self.finished = False
+        #: Whether this stage's box was reset to ``trust_radius`` already (:meth:`_converged`).
+        #: Whether this stage's box was reset already (:meth:`_converged`).
+        self.reset_in_stage = False
         self.history: dict[str, list[float]] = {key: [] for key in HISTORY_KEYS}
         self.working: WorkingSet | None = None
 
@@ -287,11 +296,25 @@ class Run:
         return entry
 
     def _converged(self, it: _Iteration) -> bool:
-        """Whether the round ends: the model improves too little, or the box is too small."""
+        """Whether the stage ends: the model improves too little, or the box is too small.
+
+        A small gain from a step that fills a box shrunk (by rejected steps) below the box a
+        stage starts with says more about the box than about the iterate: once per stage the
+        box is then reset to ``trust_radius`` and the stage goes on (measured: the answers of
+        the spatial examples that a shrunk box had ended early, docs/benchmarks.md#scp)."""
         st = self.settings
-        return (it.dc is not None and it.model_gain <= st.min_improvement * it.before) or (
-            self.radius < st.min_trust_radius
-        )
+        small = it.dc is not None and it.model_gain <= st.min_improvement * it.before
+        if (
+            small
+            and not self.reset_in_stage
+            and self.current.feasible
+            and self.radius < STAGE_FLOOR * st.trust_radius
+            and float(np.abs(it.dc).max()) >= BOX_FILLED * self.radius
+        ):
+            self.reset_in_stage = True
+            self.radius = st.trust_radius
+            return False
+        return small or self.radius < st.min_trust_radius
 
     def _next_round(self) -> None:
         """The next margin stage from a feasible iterate, else done (a feasibility phase that
@@ -299,7 +322,8 @@ class Run:
         st = self.settings
         if self.current.feasible and self.stage + 1 < len(st.margins):
             self.stage += 1
-            self.radius = max(self.radius, 0.1 * st.trust_radius)
+            self.reset_in_stage = False
+            self.radius = max(self.radius, STAGE_FLOOR * st.trust_radius)
         else:
             self.finished = True
 
