@@ -152,7 +152,7 @@ def test_ctrl_c_stops_the_workers():
         import os, sys, time
         from redundant_mbd.workers import map_parallel
         def slow(_):
-            print(os.getpid(), flush=True)
+            os.write(1, f"{os.getpid()}\\n".encode())  # one write: lines of two workers never interleave
             time.sleep(60)
         try:
             map_parallel(slow, range(4), workers=2)
