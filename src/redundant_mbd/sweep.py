@@ -644,10 +644,11 @@ def _start_local_ray(ray: Any, cpus: int, options: dict[str, Any]) -> None:
     ``address="local"``: a new Ray, never one that ``RAY_ADDRESS`` or an earlier ``ray start``
     on this machine points to.
     """
-    try:
-        from ray._private import ray_constants
-    except ImportError:  # a Ray without the module: the check below decides
-        ray_constants = None
+    import importlib
+
+    ray_constants: Any = None
+    with contextlib.suppress(ImportError):  # a Ray without the module: the check below decides
+        ray_constants = importlib.import_module("ray._private.ray_constants")
     single_machine = getattr(ray_constants, "ENABLE_RAY_CLUSTER", None)
     if single_machine is not None:
         ray_constants.ENABLE_RAY_CLUSTER = False

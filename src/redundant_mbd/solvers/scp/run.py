@@ -306,6 +306,7 @@ class Run:
         small = it.dc is not None and it.model_gain <= st.min_improvement * it.before
         if (
             small
+            and it.dc is not None
             and not self.reset_in_stage
             and self.current.feasible
             and self.radius < STAGE_FLOOR * st.trust_radius
