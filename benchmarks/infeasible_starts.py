@@ -20,8 +20,8 @@ with ``[collision]``, the clearance on ten times the path points). For the fan-b
 the whole CLI command is timed too (``redundant-mbd solve VARIANT --all-starts``, start-up
 included).
 
-Run: ``python benchmarks/infeasible_starts.py [--only fanblade|spatial]`` (the spatial variants
-need the ``robots`` extra, ``mbd-polish`` the ``baselines`` extra). Output:
+Run: ``python benchmarks/infeasible_starts.py [--only fanblade|spatial] [--methods scp,mbd-scp]``
+(the spatial variants need the ``robots`` extra, ``mbd-polish`` the ``baselines`` extra). Output:
 ``benchmarks/results/infeasible_starts.txt``.
 """
 
@@ -180,11 +180,17 @@ def cli_wall(file: Path) -> tuple[float, int]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--only", choices=("fanblade", "spatial"), default=None)
+    parser.add_argument(
+        "--methods",
+        default=None,
+        help="comma-separated methods to run (of each variant's); the others' rows are left out",
+    )
     args = parser.parse_args()
+    keep = None if args.methods is None else set(args.methods.split(","))
     out = [f"machine: {machine()}", f"default method: {DEFAULT_METHOD}"]
     print(out[0], flush=True)
     for name, file, methods in variants(args.only):
-        run_variant(name, file, methods, out)
+        run_variant(name, file, tuple(m for m in methods if keep is None or m in keep), out)
         if name.startswith("fanblade"):
             wall, code = cli_wall(file)
             out.append(

@@ -1,6 +1,8 @@
 """The SCP solver and the pipelines built on it, on the fan-blade scene's eight starts and on the
 shipped spatial examples: mean t_f, feasibility, wall time, and the time to within 1 % of the
-final t_f (mean and worst over the starts).
+final t_f (mean and worst over the starts); the spread of each start's ``scp`` answer under 1e-9
+rad perturbations of theta0; the best t_f known per start (any method, any run recorded in
+``benchmarks/results/best_known.json``).
 
 Rows (every answer re-verified in float64):
 - ``mbd``: the MBD solver (defaults, all starts in one batched call).
@@ -24,6 +26,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import ROOT, machine
 from redundant_mbd import Scene, solve_mbd_batch
 from redundant_mbd.solvers import SCPSettings, solve_scp
+
+#: The perturbation of theta0 (rad) of the reproducibility check: what another CPU, BLAS build
+#: or thread count does to the initial guess's arithmetic.
+PERTURBATION = 1e-9
 
 
 def _time_to_within(history_times: list[tuple[float, float]], final: float, start: float) -> float:
@@ -82,7 +88,45 @@ def run_scene(name: str, out: list[str]) -> None:
             f"{max(to1) if to1 else float('nan'):5.2f}  "
             + " ".join(f"{r.duration:.4f}" for r in results)
         )
-    print("\n".join(out[-5:]), flush=True)
+    # Reproducibility: each start's scp answer with theta0 moved by 1e-9 rad (two seeds).
+    spreads = []
+    for k, t0 in enumerate(theta0):
+        answers = [rows["scp"][k][0].duration]
+        for seed in (1, 2):
+            moved = t0 + PERTURBATION * np.random.default_rng(seed).standard_normal(t0.shape)
+            answers.append(_scp(problem, moved, SCPSettings())[0].duration)
+        spreads.append((max(answers) - min(answers)) / min(answers))
+    out.append(
+        f"scp under {PERTURBATION:g} rad perturbations (two seeds): largest spread of a start "
+        f"{100 * max(spreads):.1f} %, per start " + " ".join(f"{100 * v:.1f}" for v in spreads)
+    )
+    best = _best_known(
+        name,
+        [
+            min(e[0].duration for e in (rows[m][k] for m in rows) if e[0].feasible)
+            for k in range(len(theta0))
+        ],
+    )
+    out.append(
+        "best t_f known per start (any method, any recorded run): "
+        + " ".join(f"{v:.4f}" for v in best)
+        + f", mean {np.mean(best):.4f}"
+    )
+    print("\n".join(out[-7:]), flush=True)
+
+
+def _best_known(scene: str, found: list[float]) -> list[float]:
+    """The best feasible t_f per start of ``scene`` that any recorded run has produced
+    (``benchmarks/results/best_known.json``), updated with this run's ``found``."""
+    import json
+
+    file = ROOT / "benchmarks" / "results" / "best_known.json"
+    table = json.loads(file.read_text()) if file.exists() else {}
+    known = table.get(scene, [float("inf")] * len(found))
+    best = [min(a, b) for a, b in zip(known, found, strict=True)]
+    table[scene] = best
+    file.write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
+    return best
 
 
 def main() -> None:
