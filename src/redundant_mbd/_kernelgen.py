@@ -285,22 +285,49 @@ def _load_coeffs(em: _Emitter, joints: range, d: int) -> None:
         )
 
 
+# fdlibm: pi/2 in three parts for the Cody-Waite reduction, and the sin/cos kernels on [-pi/4, pi/4].
+_INV_PIO2 = 6.36619772367581382433e-01
+_PIO2_1 = 1.57079632673412561417e00
+_PIO2_2 = 6.07710050630396597660e-11
+_PIO2_3 = 2.02226624871116645580e-21
+_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+_PIO2, _SIN, _COS = (
+    (_PIO2_1, _PIO2_2, _PIO2_3),
+    (_S1, _S2, _S3, _S4, _S5, _S6),
+    (_C1, _C2, _C3, _C4, _C5, _C6),
+)
+
+
+# Cephes sinf/cosf: pi/2 in three parts (exact products with k up to 2^12) and the kernels.
+_F = np.float32
+_INV_PIO2_F = _F(0.636619772367581343)
+_DP1_F, _DP2_F, _DP3_F = _F(1.5703125), _F(4.837512969970703125e-4), _F(7.54978995489188216e-8)
+_SF1, _SF2, _SF3 = _F(-1.6666654611e-1), _F(8.3321608736e-3), _F(-1.9515295891e-4)
+_CF1, _CF2, _CF3 = _F(4.166664568298827e-2), _F(-1.388731625493765e-3), _F(2.443315711809948e-5)
+_FLOAT32_PIO2, _FLOAT32_SIN, _FLOAT32_COS = (
+    (_DP1_F, _DP2_F, _DP3_F),
+    (_SF1, _SF2, _SF3),
+    (_CF1, _CF2, _CF3),
+)
+
+
 def _constants(float32: bool) -> list[tuple[str, float]]:
     """Named constants of the generated code: 0, 1, ... and the sin/cos kernels' coefficients."""
-    from . import fast
-
     out = [("ZERO", 0.0), ("ONE", 1.0), ("TWO", 2.0), ("FOUR", 4.0), ("HALF", 0.5)]
     out.append(("QUARTER", 0.25))
     if float32:
-        out += [("INV_PIO2", float(fast._INV_PIO2_F))]
-        out += [(f"PIO2_{j}", float(getattr(fast, f"_DP{j}_F"))) for j in (1, 2, 3)]
-        out += [(f"S{j}", float(getattr(fast, f"_SF{j}"))) for j in (1, 2, 3)]
-        out += [(f"C{j}", float(getattr(fast, f"_CF{j}"))) for j in (1, 2, 3)]
+        out += [("INV_PIO2", float(_INV_PIO2_F))]
+        out += [(f"PIO2_{j}", float(_FLOAT32_PIO2[j - 1])) for j in (1, 2, 3)]
+        out += [(f"S{j}", float(_FLOAT32_SIN[j - 1])) for j in (1, 2, 3)]
+        out += [(f"C{j}", float(_FLOAT32_COS[j - 1])) for j in (1, 2, 3)]
     else:
-        out += [("INV_PIO2", fast._INV_PIO2)]
-        out += [(f"PIO2_{j}", getattr(fast, f"_PIO2_{j}")) for j in (1, 2, 3)]
-        out += [(f"S{j}", getattr(fast, f"_S{j}")) for j in range(1, 7)]
-        out += [(f"C{j}", getattr(fast, f"_C{j}")) for j in range(1, 7)]
+        out += [("INV_PIO2", _INV_PIO2)]
+        out += [(f"PIO2_{j}", _PIO2[j - 1]) for j in (1, 2, 3)]
+        out += [(f"S{j}", _SIN[j - 1]) for j in range(1, 7)]
+        out += [(f"C{j}", _COS[j - 1]) for j in range(1, 7)]
     return out
 
 

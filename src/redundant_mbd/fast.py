@@ -74,17 +74,6 @@ def shutdown_pool() -> None:
         _POOL = None
 
 
-# fdlibm: pi/2 in three parts for the Cody-Waite reduction, and the sin/cos kernels on [-pi/4, pi/4].
-_INV_PIO2 = 6.36619772367581382433e-01
-_PIO2_1 = 1.57079632673412561417e00
-_PIO2_2 = 6.07710050630396597660e-11
-_PIO2_3 = 2.02226624871116645580e-21
-_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
-_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
-_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
-_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
-
-
 def chain_arrays(
     chain: SerialChain, dtype: type = np.float64, offset: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, tuple]:
@@ -102,14 +91,6 @@ def chain_arrays(
         np.ascontiguousarray(translations, dtype=dtype),
         chain_structure(chain.rotations, translations, chain.prismatic),
     )
-
-
-# Cephes sinf/cosf: pi/2 in three parts (exact products with k up to 2^12) and the kernels.
-_F = np.float32
-_INV_PIO2_F, _HALF_F, _ONE_F = _F(0.636619772367581343), _F(0.5), _F(1.0)
-_DP1_F, _DP2_F, _DP3_F = _F(1.5703125), _F(4.837512969970703125e-4), _F(7.54978995489188216e-8)
-_SF1, _SF2, _SF3 = _F(-1.6666654611e-1), _F(8.3321608736e-3), _F(-1.9515295891e-4)
-_CF1, _CF2, _CF3 = _F(4.166664568298827e-2), _F(-1.388731625493765e-3), _F(2.443315711809948e-5)
 
 
 def kernel_directory() -> Path:
