@@ -16,9 +16,9 @@ import pytest
 
 from conftest import FANBLADE, cli_process, ctrl_c_reaches_children
 from redundant_mbd import fast, workers
-from redundant_mbd.exceptions import InputError
+from redundant_mbd.exceptions import InputError, WorkerDied
 from redundant_mbd.solvers import SCPSettings, solve_scp, solve_scp_batch
-from redundant_mbd.workers import WorkerDied, can_fork, map_parallel
+from redundant_mbd.workers import can_fork, map_parallel
 
 LINUX = sys.platform.startswith("linux")
 

@@ -66,3 +66,8 @@ class IKError(RedundantMBDError):
 
 class UnsupportedModelError(InputError):
     """The model has a feature this part of the library does not handle (named in the message)."""
+
+
+class WorkerDied(RedundantMBDError):
+    """A worker process ended without returning its result (killed by a signal, out of memory):
+    not a fault of the input; the command line exits with its own code (3)."""

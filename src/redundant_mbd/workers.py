@@ -26,7 +26,7 @@ from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
-from .exceptions import InputError, RedundantMBDError
+from .exceptions import InputError, WorkerDied
 from .fast import POOL_THREAD_PREFIX, THREADS, shutdown_pool
 
 T = TypeVar("T")
@@ -41,10 +41,6 @@ POOLS = ("processes", "threads")
 
 #: The function and items of the forked batch in flight; the workers inherit them at the fork.
 _TASK: tuple[Callable[[Any], Any], Sequence[Any]] | None = None
-
-
-class WorkerDied(RedundantMBDError):
-    """A worker process ended without returning its result (killed, out of memory)."""
 
 
 def map_parallel(fn: Callable[[T], R], items: Sequence[T], workers: int | None = None) -> list[R]:
