@@ -119,7 +119,7 @@ def load_sweep(file: str | Path) -> Sweep:
             glob that matches nothing, an unknown method; one line naming the file and key.
     """
     from .scene import Scene
-    from .solvers.registry import METHODS
+    from .solvers.methods import METHODS
 
     file = Path(file)
     try:
@@ -375,7 +375,7 @@ def run_job(job: Job) -> dict[str, Any]:
     with a one-line ``reason``). Errors of the job's own input (an invalid scene, IK that
     fails, a method whose extra is missing) are failures, not exceptions."""
     from .scene import Scene
-    from .solvers.registry import DEFAULT_METHOD
+    from .solvers.methods import DEFAULT_METHOD
     from .solvers.registry import solve as solve_method
 
     began = time.perf_counter()
@@ -809,7 +809,7 @@ def _warm_up(sweep: Sweep) -> None:
     (the workers then load them from numba's cache; other chain structures are compiled by the
     first worker that needs them, under :mod:`redundant_mbd.fast`'s lock)."""
     from .scene import Scene
-    from .solvers.registry import DEFAULT_METHOD
+    from .solvers.methods import DEFAULT_METHOD
 
     method = DEFAULT_METHOD if sweep.method == DEFAULT else sweep.method
     if method in ("scp", "bilevel", "ipopt"):

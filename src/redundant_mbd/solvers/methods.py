@@ -1,0 +1,256 @@
+"""Every method of the upper-level problem as data: one :class:`MethodSpec` per name in
+:data:`METHOD_TABLE`, the one place that says what a method is (qpsolvers' table of backends is
+the model). The registry (:func:`~redundant_mbd.solvers.registry.solve`), the command line, the
+scene and the sweep read it.
+
+====================  ==========================================================================
+``scp``               sequential convex programming from theta0 (:mod:`.scp`; the default)
+``mbd-scp``           MBD, then SCP from its answers (:mod:`.pipeline`)
+``mbd``               the library's MBD solver (:func:`~redundant_mbd.solvers.mbd.solve_mbd_batch`)
+``mbd-paper``         Algorithm 1 as printed (:meth:`~redundant_mbd.solvers.mbd.MBDSettings.paper`)
+``bilevel``           the predecessor's primal-dual method (:mod:`redundant_mbd.baselines.bilevel`)
+``ipopt``             IPOPT on the full NLP (:mod:`redundant_mbd.baselines.ipopt`, ``baselines``
+                      extra)
+``cmaes``             CMA-ES on MBD's objective and budget (:mod:`redundant_mbd.baselines.cmaes`,
+                      ``baselines`` extra)
+``mbd-polish``        MBD, then IPOPT with an L-BFGS Hessian from its answer
+                      (:mod:`redundant_mbd.baselines.polish`, ``baselines`` extra)
+====================  ==========================================================================
+
+Importing this module imports no solver: each ``run`` imports its method when called, so the
+command line can list the methods without loading them, and ``solvers`` never imports
+``baselines`` at module level.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+#: ``run(problem, theta0, mbd_settings, rng, method_settings, callback) -> list[Solution]``.
+Runner = Callable[..., list[Any]]
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """What one method is.
+
+    Attributes:
+        name: The method's name (``--method``, a sweep's ``method``, :func:`solve`'s first
+            argument).
+        summary: One line for listings.
+        run: Solves every start: ``run(problem, theta0, mbd_settings, rng, method_settings,
+            callback)``, theta0 of shape (n_starts, n_joints, n_coeffs); one re-verified
+            ``Solution`` per start. ``method_settings`` None: the method's defaults.
+        avoids_collisions: Whether the method keeps a scene's clearance while it optimises
+            (the others' answers are only checked for it).
+        reads_mbd_settings: Whether MBD's settings (a scene's ``[solver]``, the CLI's MBD
+            options) change what the method does.
+        extra: The install extra the method needs (``pip install '.[EXTRA]'``), or None.
+        from_scene: The method's settings from a scene, or None where a scene has none.
+        defaults: The method's default settings (to apply the CLI's overrides to), or None.
+        iterations_field: The field of its settings that ``--iterations`` sets, or None.
+        wall_time_field: The field of its settings that ``--max-wall-time`` sets, or None.
+    """
+
+    name: str
+    summary: str
+    run: Runner
+    avoids_collisions: bool = False
+    reads_mbd_settings: bool = False
+    extra: str | None = None
+    from_scene: Callable[[Any], Any] | None = None
+    defaults: Callable[[], Any] | None = None
+    iterations_field: str | None = None
+    wall_time_field: str | None = None
+
+
+def _scp(
+    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
+) -> list[Any]:
+    from .scp import solve_scp_batch
+
+    return solve_scp_batch(problem, theta0, method_settings)
+
+
+def _mbd_scp(
+    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
+) -> list[Any]:
+    from .pipeline import solve_mbd_scp
+
+    return solve_mbd_scp(problem, theta0, settings, method_settings, rng=rng, callback=callback)
+
+
+def _mbd(
+    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
+) -> list[Any]:
+    from .mbd import solve_mbd_batch
+
+    return solve_mbd_batch(problem, theta0, settings, rng=rng, callback=callback)
+
+
+def _mbd_paper(
+    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
+) -> list[Any]:
+    from .mbd import MBDSettings, solve_mbd_batch
+
+    paper = settings if settings is not None else MBDSettings.paper()
+    return solve_mbd_batch(problem, theta0, paper, rng=rng, callback=callback)
+
+
+def _bilevel(
+    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
+) -> list[Any]:
+    from ..baselines.bilevel import solve_bilevel
+
+    return [solve_bilevel(problem, t0, method_settings) for t0 in theta0]
+
+
+def _ipopt(
+    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
+) -> list[Any]:
+    from ..baselines.ipopt import IpoptNLP, IpoptSettings, solve_ipopt
+
+    nlp = IpoptNLP(problem, method_settings or IpoptSettings())
+    return [solve_ipopt(problem, t0, nlp=nlp) for t0 in theta0]
+
+
+def _cmaes(
+    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
+) -> list[Any]:
+    from ..baselines.cmaes import CMAESSettings, solve_cmaes
+    from .mbd import MBDSettings
+
+    seed = rng if isinstance(rng, int) or rng is None else 0
+    cma = method_settings or CMAESSettings.matching(settings or MBDSettings())
+    return [
+        solve_cmaes(problem, t0, replace(cma, seed=(seed or 0) + k)) for k, t0 in enumerate(theta0)
+    ]
+
+
+def _mbd_polish(
+    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
+) -> list[Any]:
+    from ..baselines.polish import POLISH, solve_mbd_polish
+
+    return solve_mbd_polish(problem, theta0, settings, rng=rng, polish=method_settings or POLISH)
+
+
+def _bilevel_defaults() -> Any:
+    from ..baselines.bilevel import BilevelSettings
+
+    return BilevelSettings()
+
+
+def _ipopt_defaults() -> Any:
+    from ..baselines.ipopt import IpoptSettings
+
+    return IpoptSettings()
+
+
+def _polish_defaults() -> Any:
+    from ..baselines.polish import POLISH
+
+    return POLISH
+
+
+def _scene_scp(scene: Any) -> Any:
+    return scene.scp
+
+
+#: Every method, by name, in the order the listings show them.
+METHOD_TABLE: dict[str, MethodSpec] = {
+    spec.name: spec
+    for spec in (
+        MethodSpec(
+            "scp",
+            "sequential convex programming from theta0 (the default)",
+            _scp,
+            avoids_collisions=True,
+            from_scene=_scene_scp,
+            iterations_field="iterations",
+        ),
+        MethodSpec(
+            "mbd-scp",
+            "MBD, then SCP from its answers; the better of the two per start",
+            _mbd_scp,
+            avoids_collisions=True,
+            reads_mbd_settings=True,
+            from_scene=_scene_scp,
+            iterations_field="iterations",
+        ),
+        MethodSpec(
+            "mbd",
+            "the library's model-based diffusion",
+            _mbd,
+            avoids_collisions=True,
+            reads_mbd_settings=True,
+        ),
+        MethodSpec(
+            "mbd-paper",
+            "Algorithm 1 of the paper as printed",
+            _mbd_paper,
+            avoids_collisions=True,
+            reads_mbd_settings=True,
+        ),
+        MethodSpec(
+            "bilevel",
+            "the predecessor's primal-dual bi-level method",
+            _bilevel,
+            defaults=_bilevel_defaults,
+            iterations_field="iterations",
+        ),
+        MethodSpec(
+            "ipopt",
+            "IPOPT on the full NLP from theta0",
+            _ipopt,
+            extra="baselines",
+            defaults=_ipopt_defaults,
+            iterations_field="max_iterations",
+            wall_time_field="max_wall_time",
+        ),
+        MethodSpec(
+            "cmaes",
+            "CMA-ES on MBD's objective, box and budget",
+            _cmaes,
+            reads_mbd_settings=True,
+            extra="baselines",
+        ),
+        MethodSpec(
+            "mbd-polish",
+            "MBD, then IPOPT with an L-BFGS Hessian from its answer",
+            _mbd_polish,
+            reads_mbd_settings=True,
+            extra="baselines",
+            defaults=_polish_defaults,
+            iterations_field="max_iterations",
+            wall_time_field="max_wall_time",
+        ),
+    )
+}
+
+#: The method of ``redundant-mbd solve`` and of :func:`~redundant_mbd.solvers.registry.solve`
+#: when none is named.
+DEFAULT_METHOD = "scp"
+#: Every method's name.
+METHODS = tuple(METHOD_TABLE)
+
+
+def method_spec(name: str) -> MethodSpec:
+    """The method called ``name``.
+
+    Raises:
+        InputError: No method has that name (the message lists them).
+    """
+    try:
+        return METHOD_TABLE[name]
+    except KeyError:
+        from ..exceptions import InputError
+
+        raise InputError(f"unknown method {name!r}; choose one of {', '.join(METHODS)}") from None
+
+
+def in_words(names: list[str]) -> str:
+    """``a, b and c``: method names in a sentence."""
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
