@@ -23,14 +23,13 @@ from pathlib import Path
 import numpy as np
 
 from _common import ROOT, SCENE, machine
-from redundant_mbd import MBDSettings, Scene, solve_mbd_batch
+from redundant_mbd import MBDSettings, Scene, solve, solve_mbd_batch
 from redundant_mbd.baselines import (
     POLISH,
     POLISH_BILEVEL,
     BilevelSettings,
     CMAESSettings,
     IpoptSettings,
-    solve,
 )
 from redundant_mbd.cli import FAST_PRESET
 from redundant_mbd.program import fastest_program

@@ -204,9 +204,22 @@ def test_penalty_cost_is_the_papers_cost_plus_the_angle_term(spatial_urdf, probl
     np.testing.assert_allclose(got, expected + 7.0 * np.array([0.0, 0.25]), rtol=1e-12)
 
 
-def test_the_former_module_and_result_name_still_import():
-    import redundant_mbd
-    from redundant_mbd import mbd, solvers
+def test_the_former_module_and_result_name_are_gone_and_the_new_ones_resolve():
+    """0.1.0's shims are gone (CHANGELOG.md): ``redundant_mbd.mbd``, ``MBDResult``,
+    ``redundant_mbd.baselines.methods``; every name the package lists resolves, lazily."""
+    import importlib
 
-    assert mbd.MBDResult is solvers.Solution is redundant_mbd.MBDResult
-    assert mbd.solve_mbd_batch is solvers.solve_mbd_batch
+    import redundant_mbd
+    from redundant_mbd import solvers
+
+    for gone in ("redundant_mbd.mbd", "redundant_mbd.baselines.methods"):
+        with pytest.raises(ModuleNotFoundError):
+            importlib.import_module(gone)
+    with pytest.raises(AttributeError, match=r"MBDResult.*its names"):
+        _ = redundant_mbd.MBDResult
+    for name in redundant_mbd.__all__:
+        assert getattr(redundant_mbd, name) is not None
+    assert redundant_mbd.solve_scp is solvers.solve_scp and redundant_mbd.solve is solvers.solve
+    assert sorted(dir(redundant_mbd)) == sorted(
+        n for n in redundant_mbd.__all__ if n != "__version__"
+    )

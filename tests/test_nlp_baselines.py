@@ -17,12 +17,11 @@ from redundant_mbd import CartesianPath, MinTimeProblem
 pytest.importorskip("casadi", reason="needs casadi: pip install '.[baselines]'")
 pytest.importorskip("cma", reason="needs cma: pip install '.[baselines]'")
 
+from redundant_mbd import METHODS, solve
 from redundant_mbd.baselines import (
-    METHODS,
     CMAESSettings,
     IpoptNLP,
     IpoptSettings,
-    solve,
     solve_cmaes,
     solve_ipopt,
 )

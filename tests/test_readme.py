@@ -20,7 +20,7 @@ def test_readme_has_the_three_snippets():
     snippets = readme_snippets()
     assert len(snippets) == 3
     assert "Scene.load" in snippets[0] and "Arm.from_urdf" in snippets[1]
-    assert "baselines import" in snippets[2]
+    assert "import METHODS, solve" in snippets[2]
 
 
 def test_readme_snippets_run(monkeypatch, capsys):
