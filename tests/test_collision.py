@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import FANBLADE, POST_SCENE, RAISED, ROOT, fanblade_copy
+from conftest import FANBLADE, PLANAR_URDF, POST_SCENE, RAISED, ROOT, fanblade_copy
 from redundant_mbd import Scene
 from redundant_mbd.cli import main
 from redundant_mbd.collision import CollisionModel, CollisionSettings, Shape, covering_spheres
@@ -598,6 +598,66 @@ def test_bad_collision_tables_are_one_line_errors(append, message, tmp_path, cap
     assert main(["collisions", str(scene)]) == 2
     err = capsys.readouterr().err
     assert message in err and str(scene) in err and len(err.strip().splitlines()) == 1
+
+
+def test_package_uris_resolve_through_the_scenes_package_dirs(tmp_path):
+    """A user's URDF whose collision mesh is ``package://myarm/meshes/link1.stl``: the tool arm's
+    ``package_dirs`` (relative to the scene) holds ``myarm/``, and the mesh's hull is the body
+    (its distance to a sphere obstacle is coal's, from the mesh's extent)."""
+    trimesh = pytest.importorskip("trimesh")
+    meshes = tmp_path / "packages" / "myarm" / "meshes"
+    meshes.mkdir(parents=True)
+    trimesh.creation.box(extents=(2.0, 0.12, 0.08)).export(meshes / "link1.stl")
+    urdf = PLANAR_URDF.read_text().replace(
+        '<visual><origin xyz="1.0 0 0" rpy="0 0 0"/><geometry><box size="2.0 0.12 0.08"/>',
+        '<collision><origin xyz="1.0 0 0" rpy="0 0 0"/><geometry>'
+        '<mesh filename="package://myarm/meshes/link1.stl"/></geometry></collision>'
+        '<visual><origin xyz="1.0 0 0" rpy="0 0 0"/><geometry><box size="2.0 0.12 0.08"/>',
+    )
+    (tmp_path / "arm.urdf").write_text(urdf)
+    replace = {
+        f'urdf = "{PLANAR_URDF}"\ntcp_frame = "tcp"\nbase_xyz = [0.0, 0.0, 0.0]': (
+            'urdf = "arm.urdf"\ntcp_frame = "tcp"\npackage_dirs = ["packages"]\n'
+            "base_xyz = [0.0, 0.0, 0.0]"
+        )
+    }
+    append = (
+        "[collision]\nclearance = 0.0\n[[collision.obstacle]]\nname = 'ball'\n"
+        "shape = 'sphere'\nradius = 0.1\nxyz = [1.0, 0.5, 0.0]\n"
+    )
+    scene = Scene.load(fanblade_copy(tmp_path, replace=replace, append=append))
+    model = scene.problem.collision
+    assert "tool/link1" in model.body_names()
+    q = np.zeros((1, scene.dual_arm.n_joints))  # link1 along +x from the origin
+    pair = next(
+        p
+        for p in range(len(model.pairs))
+        if set(model.pair_names(p)) == {"tool/link1", "obstacle/ball"}
+    )
+    rot, pos = model.body_placements(model.joint_placements(q))
+    assert model.pair_distance(pair, rot[0], pos[0]) == pytest.approx(0.5 - 0.06 - 0.1, abs=1e-6)
+
+    missing = {**replace}
+    missing[next(iter(replace))] = replace[next(iter(replace))].replace('"packages"', '"nowhere"')
+    with pytest.raises(InputError, match=r"tool_arm\.package_dirs: .*nowhere.* is not a folder"):
+        Scene.load(fanblade_copy(tmp_path, name="bad.toml", replace=missing, append=append))
+
+
+def test_a_junk_mesh_file_is_a_one_line_error(tmp_path, capsys):
+    """A file that is no mesh (here: text and NUL bytes named ``.stl``) as an obstacle: one line
+    that names the file and gives assimp's reason, none of the C++ loader's location lines."""
+    junk = tmp_path / "junk.stl"
+    junk.write_bytes(b"not a mesh\x00\x01\x02")
+    append = (
+        "[collision]\ngeometry = 'visual'\n[[collision.obstacle]]\nname = 'junk'\n"
+        f"shape = 'mesh'\nfile = '{junk}'\n"
+    )
+    scene = fanblade_copy(tmp_path, append=append)
+    assert main(["collisions", str(scene)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert str(junk) in err and "cannot read the mesh" in err
+    assert "From file" not in err and "in function" not in err and ".cpp" not in err
 
 
 def test_urdf_without_collision_elements_uses_visuals_with_a_warning(tmp_path, caplog):

@@ -285,3 +285,32 @@ def test_unwritable_kernel_directory_falls_back_to_a_temporary_one(tmp_path, mon
     monkeypatch.setenv("REDUNDANT_MBD_KERNEL_DIR", str(tmp_path / "mine"))
     monkeypatch.setattr(fast, "_KERNEL_DIR", None)
     assert fast.kernel_directory() == tmp_path / "mine" and (tmp_path / "mine").is_dir()
+
+
+def test_a_damaged_kernel_cache_is_recompiled_with_one_warning_line(tmp_path):
+    """What a crashed machine leaves: every numba file under the kernel folder truncated to 100
+    bytes. ``solve --method mbd`` then says so in one line, recompiles and solves (the same
+    answer as before the damage); the next run loads the healed cache and says nothing."""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}  # next to the kernels
+    env["REDUNDANT_MBD_KERNEL_DIR"] = str(tmp_path / "kernels")
+    command = [sys.executable, "-m", "redundant_mbd.cli", "solve", str(FANBLADE), "--method"]
+    command += ["mbd", "--steps", "3", "--samples", "16", "--output-dir", str(tmp_path)]
+
+    def solve() -> tuple[str, float]:
+        run = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+        assert run.returncode == 0, run.stderr
+        doc = json.loads((tmp_path / "fanblade_start0.json").read_text())
+        return run.stderr, doc["t_f"]
+
+    _, before = solve()
+    damaged = [f for f in (tmp_path / "kernels").rglob("*") if f.suffix in (".nbi", ".nbc")]
+    assert damaged  # numba cached the kernels there
+    for f in damaged:
+        f.write_bytes(f.read_bytes()[:100])
+    healing, after = solve()
+    assert "Traceback" not in healing
+    warnings = [line for line in healing.splitlines() if "kernel cache" in line]
+    assert len(warnings) == 1 and "recompiling" in warnings[0], healing
+    assert after == before  # the same machine code, the same seed
+    quiet, again = solve()
+    assert "kernel cache" not in quiet and again == before

@@ -32,7 +32,7 @@ from conftest import (
 from redundant_mbd import Scene
 from redundant_mbd.cli import main
 from redundant_mbd.exceptions import SweepError
-from redundant_mbd.fast import _exclusive
+from redundant_mbd.fast import exclusive
 from redundant_mbd.solvers.registry import solve as solve_method
 from redundant_mbd.sweep import (
     FAULT_ENV,
@@ -490,8 +490,8 @@ def test_kernel_compile_lock_is_exclusive_across_processes(tmp_path):
     log = tmp_path / "log"
     code = (
         "import time\n"
-        "from redundant_mbd.fast import _exclusive\n"
-        f"with _exclusive({str(lock)!r}):\n"
+        "from redundant_mbd.fast import exclusive\n"
+        f"with exclusive({str(lock)!r}):\n"
         f"    open({str(log)!r}, 'a').write('in\\n')\n"
         "    time.sleep(0.4)\n"
         f"    open({str(log)!r}, 'a').write('out\\n')\n"
@@ -499,7 +499,7 @@ def test_kernel_compile_lock_is_exclusive_across_processes(tmp_path):
     procs = [subprocess.Popen([sys.executable, "-c", code]) for _ in range(3)]
     assert [p.wait(timeout=60) for p in procs] == [0, 0, 0]
     assert log.read_text().split() == ["in", "out"] * 3  # never two inside at once
-    with _exclusive(lock):  # and a process may hold it again afterwards
+    with exclusive(lock):  # and a process may hold it again afterwards
         pass
 
 

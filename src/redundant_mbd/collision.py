@@ -24,91 +24,18 @@ from __future__ import annotations
 import logging
 import threading
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from .exceptions import InputError
+from .shapes import Shape
 
 logger = logging.getLogger(__name__)
 
-#: Shapes of parts and obstacles and the keys each needs.
-SHAPES = {
-    "box": ("size",),
-    "sphere": ("radius",),
-    "cylinder": ("radius", "length"),
-    "capsule": ("radius", "length"),
-    "mesh": ("file",),
-}
 #: ``geometry`` choices: which URDF elements the arms' bodies come from.
 GEOMETRY_TYPES = ("collision", "visual")
-
-
-@dataclass(frozen=True)
-class Shape:
-    """A part or obstacle body: a primitive or a mesh at a placement.
-
-    Attributes:
-        kind: One of :data:`SHAPES`.
-        size: Box edge lengths (x, y, z), m.
-        radius: Sphere, cylinder or capsule radius, m.
-        length: Cylinder or capsule length along its z axis, m.
-        file: Mesh file (any format assimp reads), already resolved.
-        scale: Mesh scale per axis.
-        xyz: Position in its frame (part: the workpiece TCP frame; obstacle: the world), m.
-        rpy: Orientation, roll-pitch-yaw, rad.
-    """
-
-    kind: str
-    size: tuple[float, float, float] | None = None
-    radius: float | None = None
-    length: float | None = None
-    file: Path | None = None
-    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-    def __post_init__(self) -> None:
-        if self.kind not in SHAPES:
-            raise InputError(f"shape {self.kind!r}: choose one of {', '.join(SHAPES)}")
-        for key in SHAPES[self.kind]:
-            if getattr(self, key) is None:
-                raise InputError(f"a {self.kind} needs {key!r}")
-        positive = {
-            "size": self.size,
-            "radius": self.radius,
-            "length": self.length,
-            "scale": self.scale if self.kind == "mesh" else None,
-        }
-        for key, value in positive.items():
-            if value is not None and not np.all(np.asarray(value, dtype=float) > 0):
-                raise InputError(f"{key} must be > 0, got {value!r}")
-        if self.file is not None and not Path(self.file).is_file():
-            raise InputError(f"file {str(self.file)!r} not found")
-
-    def geometry(self) -> Any:
-        """The coal geometry (meshes: their convex hull)."""
-        import coal
-
-        if self.kind == "box":
-            return coal.Box(*self.size)  # type: ignore[misc]
-        if self.kind == "sphere":
-            return coal.Sphere(self.radius)
-        if self.kind == "cylinder":
-            return coal.Cylinder(self.radius, self.length)
-        if self.kind == "capsule":
-            return coal.Capsule(self.radius, self.length)
-        try:
-            mesh = coal.MeshLoader().load(str(self.file), np.asarray(self.scale, dtype=float))
-        except Exception as exc:  # assimp cannot read it
-            raise InputError(f"file {str(self.file)!r}: cannot read the mesh ({exc})") from None
-        return mesh
-
-    @property
-    def placement(self) -> pin.SE3:
-        return pin.SE3(pin.rpy.rpyToMatrix(np.asarray(self.rpy, float)), np.asarray(self.xyz))
 
 
 @dataclass(frozen=True)
@@ -837,8 +764,11 @@ def _pair_bounds_kernel() -> Any:
             chains = (a3, a2, i1, types.Array(types.boolean, 1, "C"), i1, i1, i1)
             spheres = (i1, a2, a1, a1)  # centres' frames and centres, radii
             pairs = (i1, i1, i1, i1, i1)
-            with fast._exclusive(fast.kernel_directory() / "pair_bounds.lock"):
-                function.compile((a2, *chains, *spheres, *pairs, f8, a2))
+            signature = (a2, *chains, *spheres, *pairs, f8, a2)
+            with fast.exclusive(fast.kernel_directory() / "pair_bounds.lock"):
+                fast.compile_or_heal(
+                    (function,), lambda: function.compile(signature), "pair_bounds"
+                )
         _KERNEL = function
     return _KERNEL
 

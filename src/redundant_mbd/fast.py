@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import itertools
+import logging
 import os
 import pickle
 import subprocess
@@ -46,6 +47,7 @@ from .basis import _bernstein
 from .kinematics import DualChain, SerialChain
 
 AVAILABLE = importlib.util.find_spec("numba") is not None
+_LOG = logging.getLogger(__name__)
 
 #: Threads that evaluate candidates (disjoint ranges, the kernels release the GIL).
 THREADS = max(1, int(os.environ.get("REDUNDANT_MBD_THREADS", os.cpu_count() or 1)))
@@ -151,23 +153,53 @@ class Kernels:
         sig_e = tuple(typeof(a) for a in evaluate_args)
         if (sig_p, sig_e) in self.compiled:
             return
-        with _exclusive(self.path.with_suffix(".lock")):
+        with exclusive(self.path.with_suffix(".lock")):
             helper = None
             if self.new and sig_p not in self.project.signatures:
                 helper = _compile_helper(self.path, "project_block", sig_p)
-            self.evaluate.compile(sig_e)
-            if helper is not None:
-                try:
-                    helper.wait(timeout=HELPER_TIMEOUT)
-                except subprocess.TimeoutExpired:
-                    helper.kill()
-                    helper.wait()
-            self.project.compile(sig_p)
+
+            def both() -> None:
+                self.evaluate.compile(sig_e)
+                if helper is not None:
+                    try:
+                        helper.wait(timeout=HELPER_TIMEOUT)
+                    except subprocess.TimeoutExpired:
+                        helper.kill()
+                        helper.wait()
+                self.project.compile(sig_p)
+
+            compile_or_heal((self.evaluate, self.project), both, self.path.name)
         self.compiled.add((sig_p, sig_e))
 
 
+def compile_or_heal(dispatchers: tuple[Any, ...], compile: Callable[[], object], what: str) -> None:
+    """Run ``compile`` (numba compiles ``dispatchers``, or loads them from its on-disk cache);
+    where that cache cannot be read (a crash or a full disk left a file of it truncated), the
+    dispatchers' cache indexes are emptied, one warning line says so, and ``compile`` runs again:
+    the functions are recompiled and cached anew. A compile error of numba's own (a bug, not a
+    damaged file) is raised as it is."""
+    try:
+        compile()
+    except Exception as exc:
+        from numba.core.errors import NumbaError
+
+        caches: list[Any] = [getattr(d, "_cache", None) for d in dispatchers]
+        if isinstance(exc, NumbaError) or not any(hasattr(c, "flush") for c in caches):
+            raise
+        _LOG.warning(
+            "warning: the compiled-kernel cache of %s could not be read (%s: %s); recompiling it",
+            what,
+            type(exc).__name__,
+            exc,
+        )
+        for cache in caches:
+            if hasattr(cache, "flush"):
+                cache.flush()  # numba's index of the cached functions, now empty
+        compile()
+
+
 @contextmanager
-def _exclusive(lock_file: Path) -> Iterator[None]:
+def exclusive(lock_file: Path) -> Iterator[None]:
     """Hold an exclusive advisory lock on ``lock_file`` (POSIX ``flock``; where that is missing
     or the file cannot be opened, no lock)."""
     try:
