@@ -514,9 +514,9 @@ def test_every_conic_solver_named_in_the_settings_has_a_backend():
 
 
 def test_every_setting_is_a_scene_key():
-    from redundant_mbd.scene import _SCP_TYPES
+    from redundant_mbd.scene_keys import SCP_TYPES
 
-    assert set(_SCP_TYPES) == {f.name for f in dataclasses.fields(SCPSettings)}
+    assert set(SCP_TYPES) == {f.name for f in dataclasses.fields(SCPSettings)}
 
 
 def test_settings_round_trip_as_a_dict():

@@ -7,9 +7,8 @@ scene are relative to the scene file. Unknown keys, missing required keys and wr
 
 from __future__ import annotations
 
-import math
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -17,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from .basis import make_basis
-from .collision import SHAPES, CollisionModel, CollisionSettings, Shape
+from .collision import CollisionModel, CollisionSettings
 from .constants import DEFAULT_REST_VELOCITY_FRACTION, DEFAULT_TOLERANCE
 from .dual_arm import DualArm
 from .exceptions import InputError, SceneError
@@ -25,105 +24,25 @@ from .initial_guess import InitialGuess, initial_guess, initial_guess_numerical
 from .path import CartesianPath
 from .problem import MinTimeProblem
 from .robot import Arm, resolve_urdf
+from .scene_keys import (
+    ARM_KEYS,
+    ARM_REQUIRED,
+    COLLISION_TYPES,
+    GUESS_TYPES,
+    PROBLEM_TYPES,
+    SCP_REMOVED,
+    SCP_TYPES,
+    SECTIONS,
+    SHAPE_TYPES,
+    SOLVER_TYPES,
+    check_known,
+    check_scene_value,  # noqa: F401 (the sweep's import)
+    solver_kind,
+    typed_value,
+)
+from .shapes import SHAPES, Shape
 from .solvers.mbd import MBDSettings
 from .solvers.scp import SCPSettings
-
-_ARM_KEYS = {
-    "urdf": "str",
-    "tcp_frame": "str",
-    "base_xyz": "vec3",
-    "base_rpy": "vec3",
-    "acceleration_limits": "floats",
-    "velocity_limits": "floats",
-    "jerk_limits": "floats",
-    "home": "floats",
-    "position_lower": "floats",
-    "position_upper": "floats",
-    "locked_joints": "table_floats",
-}
-_ARM_REQUIRED = ("urdf", "tcp_frame", "acceleration_limits")
-_SECTIONS = (
-    "tool_arm",
-    "workpiece_arm",
-    "path",
-    "problem",
-    "initial_guess",
-    "solver",
-    "collision",
-)
-#: Keys of the ``[collision]`` table and of its ``[[collision.part]]`` / ``[[collision.obstacle]]``
-#: entries, with their TOML types.
-_COLLISION_TYPES = {
-    "clearance": "float",
-    "geometry": "str",
-    "self_collision": "bool",
-    "allowed": "pairs",
-    "part": "shapes",
-    "obstacle": "shapes",
-}
-_SHAPE_TYPES = {
-    "shape": "str",
-    "size": "vec3",
-    "radius": "float",
-    "length": "float",
-    "file": "str",
-    "scale": "vec3",
-    "xyz": "vec3",
-    "rpy": "vec3",
-}
-_SOLVER_TYPES = {f.name: f.type for f in fields(MBDSettings)}
-#: Keys of ``[problem]`` and ``[initial_guess]`` with their TOML types.
-_PROBLEM_TYPES = {
-    "tolerance": "float",
-    "basis": "str",
-    "degree": "int",
-    "tool_axis": "str",
-    "angle_tolerance": "float",
-    "reachable_from_rest": "bool",
-    "jerk_limited": "bool",
-    "rest_velocity_fraction": "float",
-}
-_GUESS_TYPES = {
-    "workpiece_tcp_xyz": "vec3",
-    "workpiece_tcp_rpy": "vec3",
-    "tool_angles": "floats",
-    "tool_rpys": "vec3s",
-    "ik_seed": "int",
-    "alternatives": "bool",
-}
-#: Keys of the ``[solver.scp]`` table and their TOML types.
-_SCP_TYPES = {
-    "iterations": "int",
-    "trust_radius": "float",
-    "min_trust_radius": "float",
-    "max_trust_radius": "float",
-    "accept_ratio": "float",
-    "shrink": "float",
-    "expand": "float",
-    "penalty": "float",
-    "feasibility_time_weight": "float",
-    "min_improvement": "float",
-    "margins": "floats",
-    "screen": "float",
-    "neighbours": "int",
-    "generation_band": "float",
-    "stride": "int",
-    "proximal_weight": "float",
-    "corrections": "int",
-    "restorations": "int",
-    "restoration_radius": "float",
-    "generation_rounds": "int",
-    "solver": "str",
-    "solver_options": "table",
-    "collision_first": "bool",
-}
-#: ``[solver.scp]`` keys of earlier versions: what replaced them (a one-line error, not "unknown").
-_SCP_REMOVED = {
-    "penalty_growth": "an infeasible start now runs a feasibility phase instead of raising the "
-    "penalty (docs/solvers.md#infeasible-starts); remove the key",
-    "max_penalty_increases": "an infeasible start now runs a feasibility phase instead of "
-    "raising the penalty (docs/solvers.md#infeasible-starts); remove the key",
-}
 
 
 @dataclass(frozen=True)
@@ -248,46 +167,29 @@ class Scene:
     def from_dict(cls, raw: dict[str, Any], file: Path) -> Scene:
         """Validate a parsed TOML document; ``file`` anchors relative paths and messages."""
         base = file.parent
-        _known(raw, _SECTIONS, file, "")
+        check_known(raw, SECTIONS, file, "")
         for section in ("tool_arm", "workpiece_arm", "path", "initial_guess"):
             if section not in raw:
                 raise SceneError(f"{file}: missing table [{section}]")
-        for section in _SECTIONS:
+        for section in SECTIONS:
             if section in raw and not isinstance(raw[section], dict):
                 raise SceneError(f"{file}: [{section}] must be a table")
 
-        def arm(section: str) -> ArmSpec:
-            table = raw[section]
-            _known(table, tuple(_ARM_KEYS), file, section)
-            for key in _ARM_REQUIRED:
-                if key not in table:
-                    raise SceneError(f"{file}: [{section}] missing key {key!r}")
-            values = {
-                k: _typed(table[k], kind, file, f"{section}.{k}")
-                for k, kind in _ARM_KEYS.items()
-                if k in table
-            }
-            try:
-                values["urdf"], values["package_dirs"] = resolve_urdf(values["urdf"], base)
-            except InputError as exc:
-                raise exc.prefixed(f"{file}: [{section}] urdf: ") from exc
-            return ArmSpec(**values)
-
         path_table = raw["path"]
-        _known(path_table, ("file",), file, "path")
+        check_known(path_table, ("file",), file, "path")
         if "file" not in path_table:
             raise SceneError(f"{file}: [path] missing key 'file'")
-        path_file = (base / _typed(path_table["file"], "str", file, "path.file")).resolve()
+        path_file = (base / typed_value(path_table["file"], "str", file, "path.file")).resolve()
 
         problem = raw.get("problem", {})
-        _known(problem, tuple(_PROBLEM_TYPES), file, "problem")
-        rest = _typed(
+        check_known(problem, tuple(PROBLEM_TYPES), file, "problem")
+        rest = typed_value(
             problem.get("reachable_from_rest", False), "bool", file, "problem.reachable_from_rest"
         )
-        jerk_limited = _typed(
+        jerk_limited = typed_value(
             problem.get("jerk_limited", False), "bool", file, "problem.jerk_limited"
         )
-        fraction = _typed(
+        fraction = typed_value(
             problem.get("rest_velocity_fraction", DEFAULT_REST_VELOCITY_FRACTION),
             "float",
             file,
@@ -297,19 +199,19 @@ class Scene:
             raise SceneError(
                 f"{file}: problem.rest_velocity_fraction must be in (0, 1), got {fraction}"
             )
-        tool_axis = _typed(problem.get("tool_axis", "z"), "str", file, "problem.tool_axis")
+        tool_axis = typed_value(problem.get("tool_axis", "z"), "str", file, "problem.tool_axis")
         angle_tolerance = None
         if "angle_tolerance" in problem:
-            angle_tolerance = _typed(
+            angle_tolerance = typed_value(
                 problem["angle_tolerance"], "float", file, "problem.angle_tolerance"
             )
-        tolerance = _typed(
+        tolerance = typed_value(
             problem.get("tolerance", DEFAULT_TOLERANCE), "float", file, "problem.tolerance"
         )
         if not tolerance > 0:
             raise SceneError(f"{file}: problem.tolerance must be > 0 (metres), got {tolerance}")
-        basis = _typed(problem.get("basis", "monomial"), "str", file, "problem.basis")
-        degree = _typed(problem.get("degree", 9), "int", file, "problem.degree")
+        basis = typed_value(problem.get("basis", "monomial"), "str", file, "problem.basis")
+        degree = typed_value(problem.get("degree", 9), "int", file, "problem.degree")
         try:
             make_basis(basis, degree)
         except InputError as exc:
@@ -321,7 +223,7 @@ class Scene:
             )
 
         guess = raw["initial_guess"]
-        _known(guess, tuple(_GUESS_TYPES), file, "initial_guess")
+        check_known(guess, tuple(GUESS_TYPES), file, "initial_guess")
         if "workpiece_tcp_xyz" not in guess:
             raise SceneError(f"{file}: [initial_guess] missing key 'workpiece_tcp_xyz'")
         if ("tool_angles" in guess) == ("tool_rpys" in guess):
@@ -332,7 +234,7 @@ class Scene:
         angles: tuple[float, ...] = ()
         rpys: tuple[tuple[float, float, float], ...] = ()
         if "tool_angles" in guess:
-            angles = _typed(guess["tool_angles"], "floats", file, "initial_guess.tool_angles")
+            angles = typed_value(guess["tool_angles"], "floats", file, "initial_guess.tool_angles")
         else:
             value = guess["tool_rpys"]
             if not isinstance(value, list) or not value:
@@ -341,21 +243,21 @@ class Scene:
                     f"{value!r}"
                 )
             rpys = tuple(
-                _typed(v, "vec3", file, f"initial_guess.tool_rpys[{k}]")
+                typed_value(v, "vec3", file, f"initial_guess.tool_rpys[{k}]")
                 for k, v in enumerate(value)
             )
-        ik_seed = _typed(guess.get("ik_seed", 0), "int", file, "initial_guess.ik_seed")
-        alternatives = _typed(
+        ik_seed = typed_value(guess.get("ik_seed", 0), "int", file, "initial_guess.ik_seed")
+        alternatives = typed_value(
             guess.get("alternatives", True), "bool", file, "initial_guess.alternatives"
         )
 
         solver_table = dict(raw.get("solver", {}))
-        _known(solver_table, (*_SOLVER_TYPES, "seed", "scp"), file, "solver")
-        seed = _typed(solver_table.pop("seed", 0), "int", file, "solver.seed")
+        check_known(solver_table, (*SOLVER_TYPES, "seed", "scp"), file, "solver")
+        seed = typed_value(solver_table.pop("seed", 0), "int", file, "solver.seed")
         scp = _scp_settings(solver_table.pop("scp", {}), file)
         solver_values = {}
         for key, value in solver_table.items():
-            solver_values[key] = _typed(value, _solver_kind(key), file, f"solver.{key}")
+            solver_values[key] = typed_value(value, solver_kind(key), file, f"solver.{key}")
         try:
             settings = MBDSettings(**solver_values)
         except InputError as exc:
@@ -363,16 +265,16 @@ class Scene:
 
         return cls(
             file=file,
-            tool_arm=arm("tool_arm"),
-            workpiece_arm=arm("workpiece_arm"),
+            tool_arm=_arm_spec(raw, "tool_arm", file, base),
+            workpiece_arm=_arm_spec(raw, "workpiece_arm", file, base),
             path_file=path_file,
             tolerance=tolerance,
             basis=basis,
             degree=degree,
-            workpiece_tcp_xyz=_typed(
+            workpiece_tcp_xyz=typed_value(
                 guess["workpiece_tcp_xyz"], "vec3", file, "initial_guess.workpiece_tcp_xyz"
             ),
-            workpiece_tcp_rpy=_typed(
+            workpiece_tcp_rpy=typed_value(
                 guess.get("workpiece_tcp_rpy", [0.0, 0.0, 0.0]),
                 "vec3",
                 file,
@@ -456,15 +358,39 @@ class Scene:
         )
 
 
+def _arm_spec(raw: dict[str, Any], section: str, file: Path, base: Path) -> ArmSpec:
+    """One arm's table: its keys checked, its URDF and package folders resolved."""
+    table = raw[section]
+    check_known(table, tuple(ARM_KEYS), file, section)
+    for key in ARM_REQUIRED:
+        if key not in table:
+            raise SceneError(f"{file}: [{section}] missing key {key!r}")
+    values = {
+        k: typed_value(table[k], kind, file, f"{section}.{k}")
+        for k, kind in ARM_KEYS.items()
+        if k in table
+    }
+    try:
+        values["urdf"], shipped = resolve_urdf(values["urdf"], base)
+    except InputError as exc:
+        raise exc.prefixed(f"{file}: [{section}] urdf: ") from exc
+    mine = tuple((base / d).resolve() for d in values.get("package_dirs", ()))
+    for d in mine:
+        if not d.is_dir():
+            raise SceneError(f"{file}: {section}.package_dirs: {str(d)!r} is not a folder")
+    values["package_dirs"] = (*shipped, *(str(d) for d in mine))
+    return ArmSpec(**values)
+
+
 def _collision_settings(table: Any, file: Path) -> CollisionSettings:
     """The ``[collision]`` table: typed, shapes checked, mesh files resolved."""
     if not isinstance(table, dict):
         raise SceneError(f"{file}: [collision] must be a table")
-    _known(table, tuple(_COLLISION_TYPES), file, "collision")
+    check_known(table, tuple(COLLISION_TYPES), file, "collision")
     values: dict[str, Any] = {}
     for key in ("clearance", "geometry", "self_collision"):
         if key in table:
-            values[key] = _typed(table[key], _COLLISION_TYPES[key], file, f"collision.{key}")
+            values[key] = typed_value(table[key], COLLISION_TYPES[key], file, f"collision.{key}")
     allowed = table.get("allowed", [])
     if not isinstance(allowed, list) or not all(
         isinstance(p, list) and len(p) == 2 and all(isinstance(n, str) and n for n in p)
@@ -491,15 +417,15 @@ def _shapes(entries: Any, file: Path, key: str, named: bool = True) -> list[tupl
     out = []
     for k, entry in enumerate(entries):
         where = f"{key}[{k}]"
-        keys = (*_SHAPE_TYPES, "name") if named else tuple(_SHAPE_TYPES)
-        _known(entry, keys, file, where)
+        keys = (*SHAPE_TYPES, "name") if named else tuple(SHAPE_TYPES)
+        check_known(entry, keys, file, where)
         if "shape" not in entry:
             raise SceneError(f"{file}: {where} missing key 'shape' (one of {', '.join(SHAPES)})")
         if named and "name" not in entry:
             raise SceneError(f"{file}: {where} missing key 'name'")
         values = {
-            name: _typed(entry[name], kind, file, f"{where}.{name}")
-            for name, kind in _SHAPE_TYPES.items()
+            name: typed_value(entry[name], kind, file, f"{where}.{name}")
+            for name, kind in SHAPE_TYPES.items()
             if name in entry
         }
         kind = values.pop("shape")
@@ -509,7 +435,7 @@ def _shapes(entries: Any, file: Path, key: str, named: bool = True) -> list[tupl
             shape = Shape(kind, **values)
         except InputError as exc:
             raise SceneError(f"{file}: {where}: {exc}") from None
-        name = _typed(entry["name"], "str", file, f"{where}.name") if named else "part"
+        name = typed_value(entry["name"], "str", file, f"{where}.name") if named else "part"
         out.append((name, shape))
     return out
 
@@ -519,123 +445,19 @@ def _scp_settings(table: Any, file: Path) -> SCPSettings:
     if not isinstance(table, dict):
         raise SceneError(f"{file}: solver.scp must be a table, got {table!r}")
     for key in table:
-        if key in _SCP_REMOVED:
-            raise SceneError(f"{file}: [solver.scp] {key} was removed: {_SCP_REMOVED[key]}")
-    _known(table, tuple(_SCP_TYPES), file, "solver.scp")
+        if key in SCP_REMOVED:
+            raise SceneError(f"{file}: [solver.scp] {key} was removed: {SCP_REMOVED[key]}")
+    check_known(table, tuple(SCP_TYPES), file, "solver.scp")
     values: dict[str, Any] = {}
     for key, value in table.items():
-        kind = _SCP_TYPES[key]
+        kind = SCP_TYPES[key]
         if kind == "table":
             if not isinstance(value, dict):
                 raise SceneError(f"{file}: solver.scp.{key} must be a table, got {value!r}")
             values[key] = dict(value)
         else:
-            values[key] = _typed(value, kind, file, f"solver.scp.{key}")
+            values[key] = typed_value(value, kind, file, f"solver.scp.{key}")
     try:
         return SCPSettings(**values)
     except InputError as exc:
         raise SceneError(f"{file}: [solver.scp] {exc}") from None
-
-
-def _solver_kind(key: str) -> str:
-    if key == "seed":
-        return "int"
-    return {"int": "int", "float": "float", "bool": "bool"}.get(str(_SOLVER_TYPES[key]), "str")
-
-
-def _key_tables() -> dict[str, dict[str, str]]:
-    """Every scene key a value can be given to, by table, with its TOML type."""
-    solver = {k: _solver_kind(k) for k in (*_SOLVER_TYPES, "seed")}
-    return {
-        "tool_arm": _ARM_KEYS,
-        "workpiece_arm": _ARM_KEYS,
-        "path": {"file": "str"},
-        "problem": _PROBLEM_TYPES,
-        "initial_guess": _GUESS_TYPES,
-        "solver": solver,
-        "solver.scp": _SCP_TYPES,
-        "collision": _COLLISION_TYPES,
-    }
-
-
-def check_scene_value(key: str, value: Any, file: Path) -> None:
-    """Check that ``key`` (a dotted scene key path such as ``workpiece_arm.base_xyz`` or
-    ``solver.scp.stride``) names a scene key and that ``value`` has its TOML type; the rules of
-    a value's range are the scene's own (checked when the scene is read).
-
-    Raises:
-        SceneError: An unknown table or key (the message lists the valid ones), or a value of
-            the wrong type; the message names ``file`` and ``key``.
-    """
-    tables = _key_tables()
-    table, _, name = key.rpartition(".")
-    if table not in tables:
-        raise SceneError(
-            f"{file}: {key!r} is not a scene key: tables are {sorted(tables)} (write table.key)"
-        )
-    if name not in tables[table]:
-        raise SceneError(
-            f"{file}: {key!r} is not a scene key; valid keys of [{table}]: {sorted(tables[table])}"
-        )
-    kind = tables[table][name]
-    if kind in _TYPED_KINDS:
-        _typed(value, kind, file, key)
-    elif kind == "vec3s":
-        if not isinstance(value, list) or not value:
-            raise SceneError(f"{file}: {key} must be a list of [x, y, z], got {value!r}")
-        for k, v in enumerate(value):
-            _typed(v, "vec3", file, f"{key}[{k}]")
-    elif kind == "table" and not isinstance(value, dict):
-        raise SceneError(f"{file}: {key} must be a table, got {value!r}")
-    elif kind in ("pairs", "shapes") and not isinstance(value, list):
-        raise SceneError(f"{file}: {key} must be a list, got {value!r}")
-
-
-#: The kinds :func:`_typed` checks.
-_TYPED_KINDS = ("str", "int", "bool", "float", "floats", "vec3", "table_floats")
-
-
-def _known(table: dict[str, Any], keys: tuple[str, ...], file: Path, section: str) -> None:
-    for key in table:
-        if key not in keys:
-            where = f"[{section}] " if section else ""
-            raise SceneError(f"{file}: {where}unknown key {key!r}; valid keys: {sorted(keys)}")
-
-
-def _typed(value: Any, kind: str, file: Path, key: str) -> Any:
-    """Check a TOML value's type; numbers are returned as Python floats/ints, lists as tuples."""
-
-    def fail(what: str) -> SceneError:
-        return SceneError(f"{file}: {key} must be {what}, got {value!r}")
-
-    def number(v: Any) -> float:
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise fail("a finite number" if kind == "float" else "a list of finite numbers")
-        return float(v)
-
-    if kind == "str":
-        if not isinstance(value, str) or not value:
-            raise fail("a non-empty string")
-        return value
-    if kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise fail("an integer")
-        return value
-    if kind == "bool":
-        if not isinstance(value, bool):
-            raise fail("true or false")
-        return value
-    if kind == "float":
-        return number(value)
-    if kind == "table_floats":
-        if not isinstance(value, dict) or not value:
-            raise fail("a table of joint = value")
-        return {str(k): number(v) for k, v in value.items()}
-    if kind in ("floats", "vec3"):
-        if not isinstance(value, list) or not value:
-            raise fail("a non-empty list of numbers")
-        out = tuple(number(v) for v in value)
-        if kind == "vec3" and len(out) != 3:
-            raise fail("a list of 3 numbers")
-        return out
-    raise AssertionError(kind)

@@ -34,7 +34,7 @@ import numpy as np
 from ._network import is_loopback
 from .exceptions import InputError, RedundantMBDError, SweepError
 from .results import result_to_dict, write_json_atomic, write_text_atomic
-from .scene import check_scene_value
+from .scene_keys import check_scene_value
 
 #: Schema of a job record (``DIR/jobs/<id>.json``).
 JOB_SCHEMA = "redundant_mbd.sweep-job/1"
