@@ -18,7 +18,7 @@ PACKAGE = ROOT / "src" / "redundant_mbd"
 #: The floors of the house, bottom first: a module imports only modules of its floor or below
 #: (by its first name under the package; ``__init__`` of the package itself is the top).
 LAYERS = [
-    ["exceptions", "constants", "_network", "_lazy", "basis", "path"],
+    ["exceptions", "constants", "_network", "_lazy", "basis", "path", "shapes"],
     [
         "robot",
         "urdf",
@@ -29,17 +29,18 @@ LAYERS = [
         "fast",
         "collision",
         "workers",
+        "progress",
     ],
     ["problem", "initial_guess"],
     ["solvers", "baselines"],
-    ["scene", "results", "trajectory", "program", "sweep", "viz"],
+    ["scene", "scene_keys", "results", "trajectory", "program", "sweep", "viz"],
     ["cli"],
 ]
 
 #: Functions over :data:`MAX_FUNCTION` lines still to be split, with their length today.
 LONG_FUNCTIONS = {
     ("_kernelgen.py", "_project_source"): 121,
-    ("scene.py", "from_dict"): 147,
+    ("scene.py", "from_dict"): 130,
     ("solvers/mbd.py", "solve_mbd_batch"): 276,
     ("sweep.py", "load_sweep"): 109,
     ("viz/meshcat_replay.py", "_build"): 130,
@@ -49,10 +50,9 @@ MAX_FUNCTION = 100
 #: Files over :data:`MAX_FILE` lines still to be split, with their length today.
 LONG_FILES = {
     "_kernelgen.py": 673,
-    "collision.py": 856,
+    "collision.py": 786,
     "problem.py": 810,
     "program.py": 836,
-    "scene.py": 641,
     "solvers/mbd.py": 626,
     "sweep.py": 1117,
     "viz/meshcat_replay.py": 651,

@@ -3,6 +3,7 @@ errors and dead workers reported, Ctrl-C stops the workers, no fork under live t
 
 from __future__ import annotations
 
+import itertools
 import os
 import signal
 import subprocess
@@ -228,3 +229,49 @@ def test_ctrl_c_during_a_batch_solve_of_the_cli(tmp_path):
         while _alive(pid) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert not _alive(pid)
+
+
+@pytest.mark.parametrize("pool", ["processes", "serial"])
+def test_scp_batch_progress_shows_every_starts_iterations(problem, guesses, pool, monkeypatch):
+    """The progress board sees every iteration of every start, from forked workers (shared
+    memory, read by the caller's poll) and in this process (one worker): its last view has
+    every start done at the iteration count of the start's history, and its t_f is the
+    answer's last iterate."""
+    if pool == "serial":
+        monkeypatch.setattr(workers, "WORKERS", 1)
+    views: list[tuple[list, float]] = []
+    theta0 = np.stack([g.theta0 for g in guesses[:2]])
+    results = solve_scp_batch(
+        problem, theta0, SCPSettings(iterations=5), progress=lambda s, t: views.append((s, t))
+    )
+    assert views
+    last, elapsed = views[-1]
+    assert elapsed > 0 and all(s.done for s in last)
+    for state, result in zip(last, results, strict=True):
+        assert state.iteration == len(result.history["duration"])
+        assert state.duration == result.history["duration"][-1]
+    for a, b in itertools.pairwise(views):  # iterations only grow
+        assert all(x.iteration <= y.iteration for x, y in zip(a[0], b[0], strict=True))
+
+
+def test_the_cli_progress_line_names_the_running_starts():
+    import io
+
+    from redundant_mbd.cli.solve import _StartsProgress
+    from redundant_mbd.progress import StartProgress
+
+    out = io.StringIO()
+    line = _StartsProgress("8 starts", enabled=True, stream=out)
+    running = StartProgress(3, 12, 0.1452, 6.1e-4, 0.0, True, False)
+    waiting = StartProgress(4, 0, 0.0, 0.0, 0.0, False, False)
+    missing = StartProgress(5, 2, 0.4, 2e-3, 0.35, False, False)
+    line([running, waiting, missing], 4.2)
+    text = out.getvalue()
+    assert "scp 0/3 starts done" in text and "start 4" not in text
+    assert "start 3: iteration 12, t_f 0.1452 s, E 0.61 mm, meets the tolerances" in text
+    assert "start 5: iteration 2, t_f 0.4000 s, E 2.00 mm, violation 0.35" in text
+    line([StartProgress(k, 5, 0.1, 0.0, 0.0, True, True) for k in range(3)], 9.0)
+    assert out.getvalue().endswith("\r\033[K")  # cleared when all are done
+    quiet = io.StringIO()
+    _StartsProgress("x", enabled=False, stream=quiet)([running], 1.0)
+    assert quiet.getvalue() == ""

@@ -22,7 +22,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
@@ -43,11 +43,19 @@ POOLS = ("processes", "threads")
 _TASK: tuple[Callable[[Any], Any], Sequence[Any]] | None = None
 
 
-def map_parallel(fn: Callable[[T], R], items: Sequence[T], workers: int | None = None) -> list[R]:
+def map_parallel(
+    fn: Callable[[T], R],
+    items: Sequence[T],
+    workers: int | None = None,
+    poll: Callable[[], None] | None = None,
+) -> list[R]:
     """``[fn(x) for x in items]``, in order, on up to ``workers`` workers (default
     :data:`WORKERS`): forked processes where :func:`can_fork`, else threads, serially for one.
 
-    An exception of ``fn`` reaches the caller as it is; Ctrl-C stops every worker at once.
+    ``poll``, where given, is called in this thread every :data:`POLL_SECONDS` while workers run
+    and once when all are done (a progress display; not called for one worker, whose work runs
+    in this thread). An exception of ``fn`` reaches the caller as it is; Ctrl-C stops every
+    worker at once.
     """
     _pool_kind()  # a bad setting is an error whatever the batch's size
     items = list(items)
@@ -55,9 +63,25 @@ def map_parallel(fn: Callable[[T], R], items: Sequence[T], workers: int | None =
     if workers == 1:
         return [fn(x) for x in items]
     if can_fork():
-        return _map_forked(fn, items, workers)
+        return _map_forked(fn, items, workers, poll)
     with ThreadPoolExecutor(workers) as pool:
-        return list(pool.map(fn, items))
+        futures = [pool.submit(fn, x) for x in items]
+        _wait(futures, poll)
+        return [f.result() for f in futures]
+
+
+#: How often :func:`map_parallel` calls its ``poll`` while the workers run, s.
+POLL_SECONDS = 0.5
+
+
+def _wait(futures: list[Future], poll: Callable[[], None] | None) -> None:
+    """Until every future is done, calling ``poll`` every :data:`POLL_SECONDS` (if given)."""
+    if poll is None:
+        return
+    pending = set(futures)
+    while pending:
+        _, pending = wait(pending, timeout=POLL_SECONDS)
+        poll()
 
 
 def can_fork() -> bool:
@@ -96,7 +120,9 @@ def _ignore_ctrl_c() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _map_forked(fn: Callable[[T], R], items: list[T], workers: int) -> list[R]:
+def _map_forked(
+    fn: Callable[[T], R], items: list[T], workers: int, poll: Callable[[], None] | None = None
+) -> list[R]:
     global _TASK
     _TASK = (fn, items)
     pool = ProcessPoolExecutor(
@@ -105,6 +131,7 @@ def _map_forked(fn: Callable[[T], R], items: list[T], workers: int) -> list[R]:
     try:
         # Every worker is forked at the first submit, before the pool starts its own threads.
         futures = [pool.submit(_call, k) for k in range(len(items))]
+        _wait(futures, poll)
         results = [f.result() for f in futures]
     except BrokenProcessPool as exc:
         stop(pool)

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .. import __version__
-from ..solvers.methods import DEFAULT_METHOD, METHODS
+from ..solvers.methods import DEFAULT_METHOD, METHOD_TABLE, METHODS, in_words
 from .common import EXIT_INPUT
 
 #: The first line of ``redundant-mbd --help``.
@@ -111,13 +111,18 @@ def _solve_command(sub: Any) -> None:
         "--method",
         choices=list(METHODS),
         default=DEFAULT_METHOD,
-        help="scp (default: sequential convex programming from theta0, docs/solvers.md), "
-        "mbd-scp (mbd, then scp from its answers), mbd (model-based diffusion), "
-        "mbd-paper (Algorithm 1 as printed, like --paper), bilevel "
-        "(the predecessor's primal-dual method), ipopt (IPOPT on the full NLP), cmaes (CMA-ES on "
-        "mbd's objective and budget) or mbd-polish (mbd, then IPOPT with an L-BFGS Hessian from "
-        "its answer until it stops improving); ipopt, cmaes and mbd-polish need the 'baselines' "
-        "extra",
+        help="; ".join(f"{m.name}: {m.summary}" for m in METHOD_TABLE.values())
+        + " (docs/solvers.md)"
+        + "".join(
+            f"; {in_words([m.name for m in METHOD_TABLE.values() if m.extra == extra])} need "
+            f"the '{extra}' extra"
+            for extra in sorted({m.extra for m in METHOD_TABLE.values() if m.extra})
+        ),
+    )
+    solve.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress display (shown only on a terminal anyway)",
     )
     solve.add_argument(
         "--paper",
@@ -144,8 +149,9 @@ def _solve_command(sub: Any) -> None:
         help=f"the smallest budget measured to stay within 1 %% of the default's mean t_f: "
         f"{FAST_PRESET['steps']} steps x {FAST_PRESET['samples']} samples (docs/benchmarks.md)",
     )
+    others = [m.name for m in METHOD_TABLE.values() if m.iterations_field or m.wall_time_field]
     base = solve.add_argument_group(
-        "overrides of the other methods (--method scp, mbd-scp, bilevel, ipopt, mbd-polish)"
+        f"overrides of the other methods (--method {', '.join(others)})"
     )
     base.add_argument(
         "--iterations",

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import RedundantMBDError
+from ..progress import StartProgress
 from ..results import result_to_dict, write_json_atomic
 from ..scene import Scene
 from ..solvers.mbd import MBDSettings
@@ -76,11 +77,11 @@ def _method_settings(args: argparse.Namespace, method: str, scene: Scene) -> Any
 
 
 class _Progress:
-    """A one-line progress bar on stderr, shown only when stderr is a terminal."""
+    """MBD's one-line progress bar on stderr, shown only when stderr is a terminal."""
 
-    def __init__(self, label: str, steps: int) -> None:
+    def __init__(self, label: str, steps: int, enabled: bool) -> None:
         self.label, self.steps = label, steps
-        self.enabled = sys.stderr.isatty()
+        self.enabled = enabled
 
     def __call__(self, step: int, entries: list[dict[str, float]]) -> None:
         if not self.enabled:
@@ -95,6 +96,35 @@ class _Progress:
         if step + 1 == self.steps:
             sys.stderr.write("\r\033[K")
         sys.stderr.flush()
+
+
+class _StartsProgress:
+    """SCP's progress line on stderr (``scp``, and ``mbd-scp`` after its MBD bar): how many
+    starts are done and, for each start running, its iteration, t_f, error and whether its
+    iterate meets the tolerances yet."""
+
+    def __init__(self, label: str, enabled: bool, stream: Any = None) -> None:
+        self.label, self.enabled = label, enabled
+        self.stream = sys.stderr if stream is None else stream
+
+    def __call__(self, states: list[StartProgress], elapsed: float) -> None:
+        if not self.enabled:
+            return
+        done = sum(s.done for s in states)
+        if done == len(states):
+            self.stream.write("\r\033[K")
+            self.stream.flush()
+            return
+        parts = [f"{self.label}: scp {done}/{len(states)} starts done, {elapsed:.0f} s"]
+        for s in states:
+            if s.iteration and not s.done:
+                meets = "meets the tolerances" if s.feasible else f"violation {s.violation:.3g}"
+                parts.append(
+                    f"start {s.start}: iteration {s.iteration}, t_f {s.duration:.4f} s, "
+                    f"E {1e3 * s.max_error:.2f} mm, {meets}"
+                )
+        self.stream.write("\r" + " | ".join(parts) + "\033[K")
+        self.stream.flush()
 
 
 def run(args: argparse.Namespace) -> int:
@@ -138,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     stacked = np.stack([g.theta0 for _, _, g in guesses])
+    shown = sys.stderr.isatty() and not args.quiet
     began = time.perf_counter()
     results = solve_method(
         method,
@@ -146,7 +177,8 @@ def run(args: argparse.Namespace) -> int:
         settings,
         rng=seed,
         method_settings=_method_settings(args, method, scene),
-        callback=_Progress(label, settings.steps),
+        callback=_Progress(label, settings.steps, shown),
+        progress=_StartsProgress(label, shown),
     )
     rows: list[tuple[str, Solution, Path, str]] = []
     for (k, phi, guess), result in zip(guesses, results, strict=True):

@@ -28,8 +28,33 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
-#: ``run(problem, theta0, mbd_settings, rng, method_settings, callback) -> list[Solution]``.
-Runner = Callable[..., list[Any]]
+
+@dataclass(frozen=True)
+class MethodCall:
+    """What :func:`~redundant_mbd.solvers.registry.solve` hands a method's run function.
+
+    Attributes:
+        problem: The problem.
+        theta0: Initial coefficients per start, shape (n_starts, n_joints, n_coeffs).
+        settings: MBD's settings (None: the method's default) for the methods that read them.
+        rng: Seed of the random methods.
+        method_settings: The method's own settings, or None for its defaults.
+        callback: MBD's per-step callback, or None.
+        progress: Where SCP shows every start's state while it runs
+            (:data:`redundant_mbd.progress.Show`), or None.
+    """
+
+    problem: Any
+    theta0: Any
+    settings: Any = None
+    rng: Any = 0
+    method_settings: Any = None
+    callback: Any = None
+    progress: Any = None
+
+
+#: ``run(call) -> list[Solution]``: one re-verified solution per start.
+Runner = Callable[[MethodCall], list[Any]]
 
 
 @dataclass(frozen=True)
@@ -40,9 +65,8 @@ class MethodSpec:
         name: The method's name (``--method``, a sweep's ``method``, :func:`solve`'s first
             argument).
         summary: One line for listings.
-        run: Solves every start: ``run(problem, theta0, mbd_settings, rng, method_settings,
-            callback)``, theta0 of shape (n_starts, n_joints, n_coeffs); one re-verified
-            ``Solution`` per start. ``method_settings`` None: the method's defaults.
+        run: Solves every start of a :class:`MethodCall`; one re-verified ``Solution`` per
+            start.
         avoids_collisions: Whether the method keeps a scene's clearance while it optimises
             (the others' answers are only checked for it).
         reads_mbd_settings: Whether MBD's settings (a scene's ``[solver]``, the CLI's MBD
@@ -66,75 +90,76 @@ class MethodSpec:
     wall_time_field: str | None = None
 
 
-def _scp(
-    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
-) -> list[Any]:
+def _scp(call: MethodCall) -> list[Any]:
     from .scp import solve_scp_batch
 
-    return solve_scp_batch(problem, theta0, method_settings)
+    return solve_scp_batch(call.problem, call.theta0, call.method_settings, call.progress)
 
 
-def _mbd_scp(
-    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
-) -> list[Any]:
+def _mbd_scp(call: MethodCall) -> list[Any]:
     from .pipeline import solve_mbd_scp
 
-    return solve_mbd_scp(problem, theta0, settings, method_settings, rng=rng, callback=callback)
+    return solve_mbd_scp(
+        call.problem,
+        call.theta0,
+        call.settings,
+        call.method_settings,
+        rng=call.rng,
+        callback=call.callback,
+        progress=call.progress,
+    )
 
 
-def _mbd(
-    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
-) -> list[Any]:
+def _mbd(call: MethodCall) -> list[Any]:
     from .mbd import solve_mbd_batch
 
-    return solve_mbd_batch(problem, theta0, settings, rng=rng, callback=callback)
+    return solve_mbd_batch(
+        call.problem, call.theta0, call.settings, rng=call.rng, callback=call.callback
+    )
 
 
-def _mbd_paper(
-    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
-) -> list[Any]:
+def _mbd_paper(call: MethodCall) -> list[Any]:
     from .mbd import MBDSettings, solve_mbd_batch
 
-    paper = settings if settings is not None else MBDSettings.paper()
-    return solve_mbd_batch(problem, theta0, paper, rng=rng, callback=callback)
+    paper = call.settings if call.settings is not None else MBDSettings.paper()
+    return solve_mbd_batch(call.problem, call.theta0, paper, rng=call.rng, callback=call.callback)
 
 
-def _bilevel(
-    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
-) -> list[Any]:
+def _bilevel(call: MethodCall) -> list[Any]:
     from ..baselines.bilevel import solve_bilevel
 
-    return [solve_bilevel(problem, t0, method_settings) for t0 in theta0]
+    return [solve_bilevel(call.problem, t0, call.method_settings) for t0 in call.theta0]
 
 
-def _ipopt(
-    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
-) -> list[Any]:
+def _ipopt(call: MethodCall) -> list[Any]:
     from ..baselines.ipopt import IpoptNLP, IpoptSettings, solve_ipopt
 
-    nlp = IpoptNLP(problem, method_settings or IpoptSettings())
-    return [solve_ipopt(problem, t0, nlp=nlp) for t0 in theta0]
+    nlp = IpoptNLP(call.problem, call.method_settings or IpoptSettings())
+    return [solve_ipopt(call.problem, t0, nlp=nlp) for t0 in call.theta0]
 
 
-def _cmaes(
-    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
-) -> list[Any]:
+def _cmaes(call: MethodCall) -> list[Any]:
     from ..baselines.cmaes import CMAESSettings, solve_cmaes
     from .mbd import MBDSettings
 
-    seed = rng if isinstance(rng, int) or rng is None else 0
-    cma = method_settings or CMAESSettings.matching(settings or MBDSettings())
+    seed = call.rng if isinstance(call.rng, int) or call.rng is None else 0
+    cma = call.method_settings or CMAESSettings.matching(call.settings or MBDSettings())
     return [
-        solve_cmaes(problem, t0, replace(cma, seed=(seed or 0) + k)) for k, t0 in enumerate(theta0)
+        solve_cmaes(call.problem, t0, replace(cma, seed=(seed or 0) + k))
+        for k, t0 in enumerate(call.theta0)
     ]
 
 
-def _mbd_polish(
-    problem: Any, theta0: Any, settings: Any, rng: Any, method_settings: Any, callback: Any
-) -> list[Any]:
+def _mbd_polish(call: MethodCall) -> list[Any]:
     from ..baselines.polish import POLISH, solve_mbd_polish
 
-    return solve_mbd_polish(problem, theta0, settings, rng=rng, polish=method_settings or POLISH)
+    return solve_mbd_polish(
+        call.problem,
+        call.theta0,
+        call.settings,
+        rng=call.rng,
+        polish=call.method_settings or POLISH,
+    )
 
 
 def _bilevel_defaults() -> Any:
@@ -173,7 +198,7 @@ METHOD_TABLE: dict[str, MethodSpec] = {
         ),
         MethodSpec(
             "mbd-scp",
-            "MBD, then SCP from its answers; the better of the two per start",
+            "MBD, then SCP from its answers (the better of the two per start)",
             _mbd_scp,
             avoids_collisions=True,
             reads_mbd_settings=True,

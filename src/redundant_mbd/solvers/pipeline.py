@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..problem import MinTimeProblem
+from ..progress import Show
 from .mbd import MBDSettings, RngLike, solve_mbd_batch
 from .scp import SCPSettings, solve_scp_batch
 from .solution import Solution
@@ -38,6 +39,7 @@ def solve_mbd_scp(
     scp: SCPSettings | None = None,
     rng: RngLike = 0,
     callback: Callable[[int, list[dict[str, float]]], None] | None = None,
+    progress: Show | None = None,
 ) -> list[Solution]:
     """MBD over all starts (one batched call), then SCP from each MBD answer.
 
@@ -48,6 +50,7 @@ def solve_mbd_scp(
         scp: SCP settings (default :class:`SCPSettings()`).
         rng: MBD's seed (one stream per start).
         callback: MBD's per-step callback.
+        progress: SCP's display of every start's state (:func:`.solve_scp_batch`).
 
     Returns:
         One re-verified result per start; ``source`` says which stage gave it, ``runtime_s``
@@ -56,7 +59,7 @@ def solve_mbd_scp(
     """
     first = solve_mbd_batch(problem, theta0, settings, rng=rng, callback=callback)
     began = time.perf_counter()
-    second = solve_scp_batch(problem, np.stack([r.theta for r in first]), scp)
+    second = solve_scp_batch(problem, np.stack([r.theta for r in first]), scp, progress)
     share = (time.perf_counter() - began) / len(first)
     results = []
     for start, mbd, refined in zip(theta0, first, second, strict=True):

@@ -9,10 +9,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..exceptions import InputError
-from .methods import DEFAULT_METHOD, METHODS, method_spec
+from .methods import DEFAULT_METHOD, METHODS, MethodCall, method_spec
 
 if TYPE_CHECKING:
     from ..problem import MinTimeProblem
+    from ..progress import Show
     from .mbd import MBDSettings, RngLike
     from .solution import Solution
 
@@ -27,6 +28,7 @@ def solve(
     rng: RngLike = 0,
     method_settings: Any = None,
     callback: Callable[[int, list[dict[str, float]]], None] | None = None,
+    progress: Show | None = None,
 ) -> list[Solution]:
     """Solve every start of ``theta0`` (n_starts, n_joints, n_coeffs) with ``method``.
 
@@ -44,6 +46,8 @@ def solve(
             and projection of ``settings``, :meth:`.CMAESSettings.matching`). CMA-ES start ``k``
             gets the seed ``rng + k``.
         callback: MBD's per-step callback (``mbd``, ``mbd-paper``, ``mbd-scp``).
+        progress: Shown every start's state while SCP runs (``scp``, ``mbd-scp``; see
+            :func:`~redundant_mbd.solvers.scp.solve_scp_batch`).
 
     Returns:
         One re-verified :class:`~redundant_mbd.solvers.solution.Solution` per start.
@@ -57,4 +61,4 @@ def solve(
         raise InputError(
             f"theta0 must have shape (n_starts, n_joints, n_coeffs), got {theta0.shape}"
         )
-    return spec.run(problem, theta0, settings, rng, method_settings, callback)
+    return spec.run(MethodCall(problem, theta0, settings, rng, method_settings, callback, progress))

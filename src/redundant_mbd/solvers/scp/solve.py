@@ -11,6 +11,7 @@ import numpy as np
 
 from ...exceptions import InputError
 from ...problem import MinTimeProblem
+from ...progress import Board, Show
 from ..solution import Solution
 from .model import Model
 from .run import HISTORY_KEYS, Run
@@ -110,12 +111,17 @@ def _run(
 
 
 def solve_scp_batch(
-    problem: MinTimeProblem, theta0: np.ndarray, settings: SCPSettings | None = None
+    problem: MinTimeProblem,
+    theta0: np.ndarray,
+    settings: SCPSettings | None = None,
+    progress: Show | None = None,
 ) -> list[Solution]:
     """:func:`solve_scp` for every start of ``theta0`` (n_starts, n_joints, n_coeffs), side by
     side on ``REDUNDANT_MBD_THREADS`` workers (default: the CPU count; forked processes where
     that is safe, else threads: :func:`redundant_mbd.workers.map_parallel`); each start's
-    arithmetic is the same as alone."""
+    arithmetic is the same as alone. ``progress``, where given, is shown every start's state
+    (:class:`~redundant_mbd.progress.StartProgress`) and the seconds since the batch began, about
+    twice a second while the starts run and once at the end."""
     from ...workers import map_parallel
 
     theta0 = np.asarray(theta0, dtype=float)
@@ -123,4 +129,15 @@ def solve_scp_batch(
         raise InputError(
             f"theta0 must have shape (n_starts, n_joints, n_coeffs), got {theta0.shape}"
         )
-    return map_parallel(lambda t0: solve_scp(problem, t0, settings), list(theta0))
+    if progress is None:
+        return map_parallel(lambda t0: solve_scp(problem, t0, settings), list(theta0))
+    board = Board(len(theta0), progress)
+
+    def one(k: int) -> Solution:
+        result = solve_scp(problem, theta0[k], settings, lambda i, e: board.update(k, i, e))
+        board.finish(k)
+        return result
+
+    results = map_parallel(one, range(len(theta0)), poll=board.poll)
+    board.poll()  # the final state, whatever the pool
+    return results
