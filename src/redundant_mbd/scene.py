@@ -42,7 +42,7 @@ from .scene_keys import (
 )
 from .shapes import SHAPES, Shape
 from .solvers.mbd import MBDSettings
-from .solvers.scp import SCPSettings
+from .solvers.scp.settings import SCPSettings
 
 
 @dataclass(frozen=True)

@@ -59,10 +59,29 @@ set), :mod:`.conic` (the sparse rows and the conic solver), :mod:`.run` (the tru
 and :mod:`.solve` (the entry points).
 """
 
-from .constants import STATUS_FAILED, STATUS_INACCURATE, STATUS_SOLVED
-from .run import HISTORY_KEYS
-from .settings import CONIC_SOLVERS, SCPSettings
-from .solve import solve_scp, solve_scp_batch
+from typing import TYPE_CHECKING
+
+from ..._lazy import lazy_exports
+
+_EXPORTS = {
+    "CONIC_SOLVERS": ".settings",
+    "HISTORY_KEYS": ".run",
+    "STATUS_FAILED": ".constants",
+    "STATUS_INACCURATE": ".constants",
+    "STATUS_SOLVED": ".constants",
+    "SCPSettings": ".settings",
+    "solve_scp": ".solve",
+    "solve_scp_batch": ".solve",
+}
+
+# Imported on first use: the settings (what a scene reads) without the solver and SciPy.
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+
+if TYPE_CHECKING:
+    from .constants import STATUS_FAILED, STATUS_INACCURATE, STATUS_SOLVED
+    from .run import HISTORY_KEYS
+    from .settings import CONIC_SOLVERS, SCPSettings
+    from .solve import solve_scp, solve_scp_batch
 
 __all__ = [
     "CONIC_SOLVERS",
