@@ -341,3 +341,34 @@ def test_failed_write_leaves_no_file(tmp_path):
     write_json_atomic({"t_f": 1.0}, target)
     assert json.loads(target.read_text()) == {"t_f": 1.0}
     assert target.stat().st_mode & 0o777 != 0o600  # the usual permissions, not mkstemp's
+
+
+def test_a_urdf_is_validated_once_per_content(tmp_path, monkeypatch):
+    """The yourdfpy checks run the first time a URDF's bytes are seen, not again (the marker
+    lives in the kernel folder); an edited file is checked again, a bad one every time."""
+    from redundant_mbd import fast, urdf
+    from redundant_mbd.exceptions import URDFError
+
+    monkeypatch.setattr(fast, "_KERNEL_DIR", tmp_path / "cache")
+    checked: list[Path] = []
+    real = urdf.inspect_urdf
+
+    def counting(path):
+        checked.append(Path(path))
+        return real(path)
+
+    monkeypatch.setattr(urdf, "inspect_urdf", counting)
+    arm = tmp_path / "arm.urdf"
+    arm.write_text(PLANAR_URDF.read_text())
+    urdf.validate_urdf(arm)
+    urdf.validate_urdf(arm)
+    assert checked == [arm]
+    arm.write_text(PLANAR_URDF.read_text().replace('velocity="1.75"', 'velocity="1.7"'))
+    urdf.validate_urdf(arm)
+    assert checked == [arm, arm]
+    bad = tmp_path / "bad.urdf"
+    bad.write_text(PLANAR_URDF.read_text().replace('<parent link="link1"/>', '<parent link="x"/>'))
+    for _ in range(2):
+        with pytest.raises(URDFError, match="not defined"):
+            urdf.validate_urdf(bad)
+    assert checked.count(bad) == 2

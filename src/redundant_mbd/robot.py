@@ -11,7 +11,7 @@ import pinocchio as pin
 
 from .constants import DEFAULT_JERK_RAMP_TIME
 from .exceptions import FrameNotFound, LimitsError, UnsupportedModelError, URDFError
-from .urdf import inspect_urdf
+from .urdf import validate_urdf
 
 logger = logging.getLogger(__name__)
 
@@ -286,7 +286,7 @@ class Arm:
             URDFError: The file is missing or malformed.
         """
         path = Path(path)
-        inspect_urdf(path)
+        validate_urdf(path)
         try:
             model = pin.buildModelFromUrdf(str(path))
         except Exception as exc:  # Pinocchio raises std::invalid_argument / RuntimeError

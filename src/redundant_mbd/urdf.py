@@ -169,3 +169,36 @@ def inspect_urdf(path: str | Path) -> URDFInfo:
     return URDFInfo(
         path=path, robot_name=robot.name, links=links, joints=tuple(joints), root=roots[0]
     )
+
+
+def validate_urdf(path: str | Path) -> None:
+    """:func:`inspect_urdf`'s checks, once per file content: a URDF that passed them is
+    remembered by the SHA-256 of its bytes, this module and yourdfpy's version (an empty file
+    under :func:`redundant_mbd.fast.kernel_directory`), so that loading it again skips yourdfpy
+    and trimesh (more than a second to import: the command line's start-up).
+
+    Raises:
+        URDFError: As :func:`inspect_urdf` (a file that fails is never remembered).
+    """
+    import hashlib
+    from importlib import metadata
+
+    from .fast import kernel_directory
+
+    path = Path(path)
+    try:
+        digest = hashlib.sha256(path.read_bytes())
+        digest.update(Path(__file__).read_bytes())
+        digest.update(metadata.version("yourdfpy").encode())
+        marker = kernel_directory() / "valid-urdf" / digest.hexdigest()
+    except (OSError, metadata.PackageNotFoundError):
+        inspect_urdf(path)  # its own error for a file that cannot be read
+        return
+    if marker.exists():
+        return
+    inspect_urdf(path)
+    try:
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.touch()
+    except OSError:  # a read-only cache: validate every time
+        pass
