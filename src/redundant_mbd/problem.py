@@ -42,6 +42,7 @@ from .constants import (
 from .dual_arm import DualArm
 from .exceptions import InputError
 from .path import CartesianPath
+from .spline import not_a_knot_spline
 
 #: Environment variable that sets the evaluator of problems made with ``backend="auto"``
 #: (``numpy``: the float64 reference everywhere, no compiled kernels).
@@ -736,11 +737,9 @@ class MinTimeProblem:
 
         It shows what happens between the path points, where ``E`` does not look.
         """
-        from scipy.interpolate import CubicSpline
-
         theta = self._check_theta(theta)
         s_dense = np.linspace(0.0, 1.0, factor * (self.n_points - 1) + 1)
-        desired = CubicSpline(self.path.s, self.desired, axis=0)(s_dense)
+        desired = not_a_knot_spline(self.path.s, self.desired, s_dense)
         q = theta @ self.basis.evaluate(s_dense, 0).T
         rel = self.chain.relative_position(np.ascontiguousarray(q.T))[:, : self.task_dim]
         return float(np.sqrt(((rel - desired) ** 2).sum(axis=1)).max())

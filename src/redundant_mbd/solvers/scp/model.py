@@ -8,11 +8,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from ...basis import BernsteinBasis, MonomialBasis, poly_range
 from ...constants import DENSE_CHECK_FACTOR
 from ...problem import MinTimeProblem
+from ...spline import not_a_knot_spline
 from .constants import (
     CLEARANCE_BAND,
     CLEARANCE_MARGIN,
@@ -139,7 +139,7 @@ class Model:
         #: The dense grid of the re-verification (DENSE_CHECK_FACTOR times the path points) and
         #: the desired path on it (the re-verification's cubic spline through the path points).
         self.dense_s = np.linspace(0.0, 1.0, DENSE_CHECK_FACTOR * (len(s) - 1) + 1)
-        self.dense_desired = CubicSpline(s, problem.desired, axis=0)(self.dense_s).T
+        self.dense_desired = not_a_knot_spline(s, problem.desired, self.dense_s).T
         if self.collision is not None:
             self.clearance = self.collision.clearance
             self.clear_unit = max(self.clearance, self.eps)
