@@ -346,10 +346,10 @@ def test_failed_write_leaves_no_file(tmp_path):
 def test_a_urdf_is_validated_once_per_content(tmp_path, monkeypatch):
     """The yourdfpy checks run the first time a URDF's bytes are seen, not again (the marker
     lives in the kernel folder); an edited file is checked again, a bad one every time."""
-    from redundant_mbd import fast, urdf
+    from redundant_mbd import cache, urdf
     from redundant_mbd.exceptions import URDFError
 
-    monkeypatch.setattr(fast, "_KERNEL_DIR", tmp_path / "cache")
+    monkeypatch.setattr(cache, "_KERNEL_DIR", tmp_path / "cache")
     checked: list[Path] = []
     real = urdf.inspect_urdf
 

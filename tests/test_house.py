@@ -18,7 +18,7 @@ PACKAGE = ROOT / "src" / "redundant_mbd"
 #: The floors of the house, bottom first: a module imports only modules of its floor or below
 #: (by its first name under the package; ``__init__`` of the package itself is the top).
 LAYERS = [
-    ["exceptions", "constants", "_network", "_lazy", "basis", "path", "shapes"],
+    ["exceptions", "constants", "_network", "_lazy", "cache", "basis", "path", "shapes", "spline"],
     [
         "robot",
         "urdf",

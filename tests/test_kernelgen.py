@@ -20,6 +20,7 @@ from redundant_mbd import (
     DualArm,
     MinTimeProblem,
     MonomialBasis,
+    cache,
     fast,
 )
 from redundant_mbd._kernelgen import chain_structure, vector_pattern
@@ -219,7 +220,7 @@ def test_a_failing_compile_helper_leaves_the_compile_to_this_process(scene, tmp_
     """A helper that exits with an error (here: at once) costs nothing but its start: this
     process compiles both functions itself and the numbers are right."""
     monkeypatch.setattr(fast, "_HELPER", "import sys; sys.exit(3)")
-    monkeypatch.setattr(fast, "_KERNEL_DIR", tmp_path)
+    monkeypatch.setattr(cache, "_KERNEL_DIR", tmp_path)
     monkeypatch.setattr(fast, "_KERNELS", {})
     monkeypatch.setenv("REDUNDANT_MBD_COMPILE_HELPER", "1")
     started = []
@@ -278,13 +279,13 @@ def test_unwritable_kernel_directory_falls_back_to_a_temporary_one(tmp_path, mon
     blocker = tmp_path / "file"
     blocker.write_text("")
     monkeypatch.setenv("REDUNDANT_MBD_KERNEL_DIR", str(blocker / "kernels"))  # under a file
-    monkeypatch.setattr(fast, "_KERNEL_DIR", None)
-    folder = fast.kernel_directory()
+    monkeypatch.setattr(cache, "_KERNEL_DIR", None)
+    folder = cache.kernel_directory()
     assert folder.is_dir() and not folder.is_relative_to(tmp_path)
     (folder / "x").write_text("ok")  # writable
     monkeypatch.setenv("REDUNDANT_MBD_KERNEL_DIR", str(tmp_path / "mine"))
-    monkeypatch.setattr(fast, "_KERNEL_DIR", None)
-    assert fast.kernel_directory() == tmp_path / "mine" and (tmp_path / "mine").is_dir()
+    monkeypatch.setattr(cache, "_KERNEL_DIR", None)
+    assert cache.kernel_directory() == tmp_path / "mine" and (tmp_path / "mine").is_dir()
 
 
 def test_a_damaged_kernel_cache_is_recompiled_with_one_warning_line(tmp_path):
@@ -310,7 +311,7 @@ def test_a_damaged_kernel_cache_is_recompiled_with_one_warning_line(tmp_path):
     healing, after = solve()
     assert "Traceback" not in healing
     warnings = [line for line in healing.splitlines() if "kernel cache" in line]
-    assert len(warnings) == 1 and "recompiling" in warnings[0], healing
+    assert len(warnings) == 1 and "recompiling" in warnings[0], repr(healing)
     assert after == before  # the same machine code, the same seed
     quiet, again = solve()
     assert "kernel cache" not in quiet and again == before

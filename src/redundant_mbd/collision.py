@@ -750,7 +750,7 @@ def _pair_bounds_kernel() -> Any:
     if _KERNEL is None:
         from numba import njit, types
 
-        from . import fast
+        from . import cache, fast
         from ._sphere_kernel import pair_bounds
 
         try:
@@ -765,7 +765,7 @@ def _pair_bounds_kernel() -> Any:
             spheres = (i1, a2, a1, a1)  # centres' frames and centres, radii
             pairs = (i1, i1, i1, i1, i1)
             signature = (a2, *chains, *spheres, *pairs, f8, a2)
-            with fast.exclusive(fast.kernel_directory() / "pair_bounds.lock"):
+            with fast.exclusive(cache.kernel_directory() / "pair_bounds.lock"):
                 fast.compile_or_heal(
                     (function,), lambda: function.compile(signature), "pair_bounds"
                 )

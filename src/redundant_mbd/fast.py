@@ -31,7 +31,6 @@ import os
 import pickle
 import subprocess
 import sys
-import tempfile
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -44,6 +43,7 @@ import numpy as np
 from . import _kernelgen
 from ._kernelgen import Structure, chain_structure, vector_pattern
 from .basis import _bernstein
+from .cache import kernel_directory
 from .kinematics import DualChain, SerialChain
 
 AVAILABLE = importlib.util.find_spec("numba") is not None
@@ -93,33 +93,6 @@ def chain_arrays(
         np.ascontiguousarray(translations, dtype=dtype),
         chain_structure(chain.rotations, translations, chain.prismatic),
     )
-
-
-def kernel_directory() -> Path:
-    """Where generated kernel modules are written (numba caches their machine code next to them,
-    unless ``NUMBA_CACHE_DIR`` says otherwise): ``REDUNDANT_MBD_KERNEL_DIR``, else
-    ``$XDG_CACHE_HOME/redundant_mbd/kernels`` (``~/.cache/...``); a temporary folder if that is
-    not writable (the kernels are then compiled again in every process)."""
-    global _KERNEL_DIR
-    if _KERNEL_DIR is None:
-        try:
-            env = os.environ.get("REDUNDANT_MBD_KERNEL_DIR")
-            if env:
-                folder = Path(env)
-            else:
-                base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-                folder = Path(base) / "redundant_mbd" / "kernels"
-            folder.mkdir(parents=True, exist_ok=True)
-            probe = folder / f".probe-{os.getpid()}"
-            probe.write_text("")
-            probe.unlink()
-        except (OSError, RuntimeError):  # RuntimeError: no home directory
-            folder = Path(tempfile.mkdtemp(prefix="redundant_mbd_kernels_"))
-        _KERNEL_DIR = folder
-    return _KERNEL_DIR
-
-
-_KERNEL_DIR: Path | None = None
 
 
 @dataclass
@@ -175,19 +148,20 @@ class Kernels:
 def compile_or_heal(dispatchers: tuple[Any, ...], compile: Callable[[], object], what: str) -> None:
     """Run ``compile`` (numba compiles ``dispatchers``, or loads them from its on-disk cache);
     where that cache cannot be read (a crash or a full disk left a file of it truncated), the
-    dispatchers' cache indexes are emptied, one warning line says so, and ``compile`` runs again:
-    the functions are recompiled and cached anew. A compile error of numba's own (a bug, not a
-    damaged file) is raised as it is."""
+    cache indexes of the dispatchers and of every jitted function of their modules (the helpers
+    they call load from the same folder) are emptied, one warning line says so, and ``compile``
+    runs again: the functions are recompiled and cached anew. A compile error of numba's own (a
+    bug, not a damaged file) is raised as it is."""
     try:
         compile()
     except Exception as exc:
         from numba.core.errors import NumbaError
 
-        caches: list[Any] = [getattr(d, "_cache", None) for d in dispatchers]
+        caches: list[Any] = [getattr(d, "_cache", None) for d in _with_module_peers(dispatchers)]
         if isinstance(exc, NumbaError) or not any(hasattr(c, "flush") for c in caches):
             raise
         _LOG.warning(
-            "warning: the compiled-kernel cache of %s could not be read (%s: %s); recompiling it",
+            "the compiled-kernel cache of %s could not be read (%s: %s); recompiling it",
             what,
             type(exc).__name__,
             exc,
@@ -196,6 +170,17 @@ def compile_or_heal(dispatchers: tuple[Any, ...], compile: Callable[[], object],
             if hasattr(cache, "flush"):
                 cache.flush()  # numba's index of the cached functions, now empty
         compile()
+
+
+def _with_module_peers(dispatchers: tuple[Any, ...]) -> list[Any]:
+    """``dispatchers`` and the other numba dispatchers defined in their modules."""
+    found = list(dispatchers)
+    for dispatcher in dispatchers:
+        module = sys.modules.get(getattr(getattr(dispatcher, "py_func", None), "__module__", ""))
+        for value in vars(module).values() if module is not None else ():
+            if hasattr(value, "py_func") and hasattr(value, "_cache") and value not in found:
+                found.append(value)
+    return found
 
 
 @contextmanager

@@ -174,7 +174,7 @@ def inspect_urdf(path: str | Path) -> URDFInfo:
 def validate_urdf(path: str | Path) -> None:
     """:func:`inspect_urdf`'s checks, once per file content: a URDF that passed them is
     remembered by the SHA-256 of its bytes, this module and yourdfpy's version (an empty file
-    under :func:`redundant_mbd.fast.kernel_directory`), so that loading it again skips yourdfpy
+    under :func:`redundant_mbd.cache.kernel_directory`), so that loading it again skips yourdfpy
     and trimesh (more than a second to import: the command line's start-up).
 
     Raises:
@@ -183,7 +183,7 @@ def validate_urdf(path: str | Path) -> None:
     import hashlib
     from importlib import metadata
 
-    from .fast import kernel_directory
+    from .cache import kernel_directory
 
     path = Path(path)
     try:

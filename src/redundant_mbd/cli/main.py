@@ -26,11 +26,22 @@ COMMANDS = {
 }
 
 
+class _OneLine(logging.Formatter):
+    """``redundant-mbd: warning: MESSAGE``, as the command's errors are written."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        return f"redundant-mbd: {record.levelname.lower()}: {record.getMessage()}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``redundant-mbd`` command."""
     args = build_parser().parse_args(argv)
     if args.verbose:
         logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    else:  # the library's warnings (a damaged kernel cache, geometry drawn as a box), one line each
+        handler = logging.StreamHandler()
+        handler.setFormatter(_OneLine())
+        logging.basicConfig(level=logging.WARNING, handlers=[handler])
     try:
         command = importlib.import_module(COMMANDS[args.command], __package__)
         return int(command.run(args))
