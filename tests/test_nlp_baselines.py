@@ -218,7 +218,7 @@ def test_cli_baseline_overrides_reject_other_methods(tmp_path, capsys):
         == 2
     )
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--iterations/--max-wall-time apply to" in err[0]
+    assert len(err) == 1 and "--iterations applies to" in err[0] and "not mbd" in err[0]
     assert not out.exists()
     code = main(["solve", str(FANBLADE), "--method", "bilevel", "--max-wall-time", "5"])
     assert code == 2 and "--max-wall-time applies to" in capsys.readouterr().err
