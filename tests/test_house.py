@@ -215,3 +215,19 @@ def test_functions_and_files_stay_readable():
         for f in PACKAGE.rglob("*.py")
     }
     assert {k: v for k, v in files.items() if v > LONG_FILES.get(k, MAX_FILE)} == {}
+
+
+def test_an_exported_name_wins_over_its_submodule():
+    """``redundant_mbd.initial_guess`` is the function even after another module imported the
+    submodule ``redundant_mbd.initial_guess`` (the import system binds it on the package), in a
+    fresh interpreter so that nothing imported it before."""
+    import subprocess
+
+    code = (
+        "import redundant_mbd, redundant_mbd.scene\n"
+        "from redundant_mbd.initial_guess import tool_path_in_world\n"
+        "from redundant_mbd import initial_guess\n"
+        "print(callable(initial_guess), callable(redundant_mbd.initial_guess))\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.split() == ["True", "True"]
