@@ -179,6 +179,33 @@ def test_ctrl_c_stops_the_workers():
         assert not _alive(pid)
 
 
+@pytest.mark.skipif(not LINUX, reason="forked workers and prctl are Linux's")
+def test_workers_end_when_their_parent_is_killed():
+    """A parent that cannot stop its pool (SIGKILL; or a Ctrl-C while the pool forks, which
+    leaves a worker the pool has not recorded): its workers end with it, not waiting on the
+    pool's queue for ever."""
+    code = textwrap.dedent(
+        """
+        import os, time
+        from redundant_mbd.workers import map_parallel
+        def slow(_):
+            os.write(1, f"{os.getpid()}\\n".encode())
+            time.sleep(60)
+        map_parallel(slow, range(4), workers=2)
+        """
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    children = [int(proc.stdout.readline()) for _ in range(2)]  # both workers are busy
+    proc.kill()
+    proc.wait(timeout=10)
+    for pid in children:
+        deadline = time.monotonic() + 10
+        while _alive(pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _alive(pid), "a worker outlived its parent"
+
+
 def _alive(pid: int) -> bool:
     try:
         with open(f"/proc/{pid}/stat") as f:

@@ -23,7 +23,7 @@ import sys
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures.process import BrokenProcessPool, _process_worker
 from typing import Any, TypeVar
 
 from .exceptions import InputError, WorkerDied
@@ -115,9 +115,25 @@ def _call(index: int) -> Any:
     return fn(items[index])
 
 
-def _ignore_ctrl_c() -> None:
-    """A worker: no Ctrl-C of its own (the parent stops the pool)."""
+def _worker_init(parent: int) -> None:
+    """A forked worker: no Ctrl-C of its own (the parent stops the pool), and on Linux a SIGTERM
+    when the parent ends (``prctl(PR_SET_PDEATHSIG)``): a Ctrl-C that lands while the pool forks
+    its workers can leave one the pool has not recorded yet, which :func:`stop` cannot reach
+    and which would otherwise wait on the pool's queue for ever, holding the parent's stdout."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):  # not Linux's C library: the parent's stop() alone
+        return
+    if os.getppid() != parent:  # the parent ended before the prctl took hold
+        os._exit(1)
+
+
+#: ``<sys/prctl.h>``: the signal a process gets when the thread that forked it ends.
+_PR_SET_PDEATHSIG = 1
 
 
 def _map_forked(
@@ -126,7 +142,10 @@ def _map_forked(
     global _TASK
     _TASK = (fn, items)
     pool = ProcessPoolExecutor(
-        workers, mp_context=multiprocessing.get_context("fork"), initializer=_ignore_ctrl_c
+        workers,
+        mp_context=multiprocessing.get_context("fork"),
+        initializer=_worker_init,
+        initargs=(os.getpid(),),
     )
     try:
         # Every worker is forked at the first submit, before the pool starts its own threads.
@@ -149,7 +168,30 @@ def _map_forked(
 
 
 def stop(pool: Executor) -> None:
-    """Ends a process pool's workers now (their work is lost) and drops its queued work."""
-    for process in list((getattr(pool, "_processes", None) or {}).values()):
+    """Ends a process pool's workers now (their work is lost) and drops its queued work.
+
+    Then waits (at most :data:`STOP_SECONDS`) for the pool's manager thread, which closes its
+    wake-up pipe on the way out: Python 3.11's exit hook writes to that pipe without the lock
+    the closing takes, and a Ctrl-C that ends the process while the thread is closing it printed
+    ``OSError: [Errno 9] Bad file descriptor`` under the one-line message."""
+    manager = getattr(pool, "_executor_manager_thread", None)  # (shutdown forgets it)
+    queue = getattr(pool, "_call_queue", None)
+    processes = set((getattr(pool, "_processes", None) or {}).values())
+    # A worker forked by a submit that Ctrl-C interrupted is not in the pool's table yet.
+    if queue is not None:
+        processes |= {p for p in multiprocessing.active_children() if _pool_queue(p) is queue}
+    for process in processes:
         process.terminate()
     pool.shutdown(wait=False, cancel_futures=True)
+    if manager is not None and manager.ident is not None:  # started (a Ctrl-C can come before)
+        manager.join(timeout=STOP_SECONDS)
+
+
+def _pool_queue(process: multiprocessing.process.BaseProcess) -> Any:
+    """The call queue a process pool's worker reads (its first argument), else None."""
+    args = getattr(process, "_args", ())
+    return args[0] if args and getattr(process, "_target", None) is _process_worker else None
+
+
+#: How long :func:`stop` waits for a stopped process pool's manager thread, s.
+STOP_SECONDS = 5.0
