@@ -231,3 +231,12 @@ def test_an_exported_name_wins_over_its_submodule():
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert run.stdout.split() == ["True", "True"]
+
+
+def test_the_architecture_page_lists_the_floors():
+    """docs/architecture.md's table of floors is :data:`LAYERS`, floor by floor."""
+    import re
+
+    rows = re.findall(r"^\| (\d) \| (.+?) \|", (ROOT / "docs/architecture.md").read_text(), re.M)
+    documented = [sorted(n.strip("`/") for n in names.split(", ")) for _, names in rows]
+    assert documented == [sorted(floor) for floor in LAYERS]
