@@ -18,7 +18,18 @@ PACKAGE = ROOT / "src" / "redundant_mbd"
 #: The floors of the house, bottom first: a module imports only modules of its floor or below
 #: (by its first name under the package; ``__init__`` of the package itself is the top).
 LAYERS = [
-    ["exceptions", "constants", "_network", "_lazy", "cache", "basis", "path", "shapes", "spline"],
+    [
+        "exceptions",
+        "constants",
+        "_network",
+        "_lazy",
+        "cache",
+        "basis",
+        "path",
+        "shapes",
+        "spline",
+        "verification",
+    ],
     [
         "robot",
         "urdf",
@@ -51,7 +62,7 @@ MAX_FUNCTION = 100
 LONG_FILES = {
     "_kernelgen.py": 673,
     "collision.py": 786,
-    "problem.py": 810,
+    "problem.py": 707,
     "program.py": 836,
     "solvers/mbd.py": 626,
     "sweep.py": 1117,

@@ -48,7 +48,7 @@ _EXPORTS = {
     "URDFError": ".exceptions",
     "URDFInfo": ".urdf",
     "UnsupportedModelError": ".exceptions",
-    "Verification": ".problem",
+    "Verification": ".verification",
     "hold_workpiece": ".initial_guess",
     "initial_guess": ".initial_guess",
     "inspect_urdf": ".urdf",
@@ -85,7 +85,7 @@ if TYPE_CHECKING:  # what the names are, for type checkers and editors
     from .initial_guess import InitialGuess, PlanarArmIK, hold_workpiece, initial_guess
     from .kinematics import DualChain, SerialChain
     from .path import CartesianPath
-    from .problem import Evaluation, MinTimeProblem, Verification
+    from .problem import Evaluation, MinTimeProblem
     from .results import read_result, result_to_dict, write_json_atomic
     from .robot import Arm, placement_from_xyz_rpy
     from .scene import Scene
@@ -96,6 +96,7 @@ if TYPE_CHECKING:  # what the names are, for type checkers and editors
     from .solvers.scp import SCPSettings, solve_scp, solve_scp_batch
     from .solvers.solution import Solution
     from .urdf import URDFInfo, inspect_urdf
+    from .verification import Verification
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 

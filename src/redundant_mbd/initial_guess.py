@@ -22,8 +22,9 @@ import pinocchio as pin
 
 from .exceptions import IKError, UnsupportedModelError
 from .kinematics import SerialChain
-from .problem import MinTimeProblem, Verification
+from .problem import MinTimeProblem
 from .robot import Arm, placement_from_xyz_rpy
+from .verification import Verification
 
 logger = logging.getLogger(__name__)
 
@@ -461,7 +462,7 @@ def initial_guess_numerical(
     re-verification) is not the end: the other IK branches of the first path point are followed,
     then, when the path's normals leave the rotation about the tool axis free, the start twisted
     about it by :data:`TWISTS_DEG`; the first candidate that meets everything is returned, else
-    the one nearest to it (:attr:`~redundant_mbd.problem.Verification.violation`). ``branch``
+    the one nearest to it (:attr:`~redundant_mbd.verification.Verification.violation`). ``branch``
     and ``tried`` say which and why.
 
     Raises:

@@ -9,7 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from ..problem import MinTimeProblem, Verification
+from ..problem import MinTimeProblem
+from ..verification import Verification
 
 
 @dataclass

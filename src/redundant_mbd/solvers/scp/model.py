@@ -12,7 +12,6 @@ import numpy as np
 from ...basis import BernsteinBasis, MonomialBasis, poly_range
 from ...constants import DENSE_CHECK_FACTOR
 from ...problem import MinTimeProblem
-from ...spline import not_a_knot_spline
 from .constants import (
     CLEARANCE_BAND,
     CLEARANCE_MARGIN,
@@ -138,8 +137,8 @@ class Model:
         self._bern = bern
         #: The dense grid of the re-verification (DENSE_CHECK_FACTOR times the path points) and
         #: the desired path on it (the re-verification's cubic spline through the path points).
-        self.dense_s = np.linspace(0.0, 1.0, DENSE_CHECK_FACTOR * (len(s) - 1) + 1)
-        self.dense_desired = not_a_knot_spline(s, problem.desired, self.dense_s).T
+        self.dense_s, dense_desired = problem.dense_desired(DENSE_CHECK_FACTOR)
+        self.dense_desired = dense_desired.T
         if self.collision is not None:
             self.clearance = self.collision.clearance
             self.clear_unit = max(self.clearance, self.eps)
