@@ -175,7 +175,7 @@ CASES = {
         {"seed = 0": 'seed = 0\n[solver.scp]\nsolver = "gurobi"'},
         None,
         None,
-        r"solver='gurobi': must be one of \['clarabel'\]",
+        r"solver='gurobi': must be one of \['dense', 'clarabel'\]",
     ),
     "tree-shaped model": (
         {},

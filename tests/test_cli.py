@@ -117,7 +117,7 @@ def test_default_method_is_scp_and_its_result_verifies(tmp_path, capsys):
     )
     doc = json.loads(out.read_text())
     assert code == 0 and doc["method"] == "scp" and doc["feasible"] is True
-    assert doc["settings"]["iterations"] == 15 and doc["settings"]["solver"] == "clarabel"
+    assert doc["settings"]["iterations"] == 15 and doc["settings"]["solver"] == "dense"
     assert len(doc["history"]["trust_radius"]) <= 15
     t_f, err = _independent_check(doc)  # NumPy and Pinocchio only
     assert t_f == pytest.approx(doc["t_f"], rel=THETA_RTOL)

@@ -247,10 +247,11 @@ def test_constraint_generation_reaches_the_optimum_of_every_row(problem, guesses
 def test_a_copy_of_t_per_joint_is_the_same_subproblem(problem, guesses, monkeypatch):
     """With many rate rows the subproblem gives each joint its own copy of ``t`` (an equality
     per joint, for the solver's factorisation); the program is the same: the same optimum and
-    step (the proximal term makes it unique), within clarabel's tolerances."""
+    step (the proximal term makes it unique), within clarabel's tolerances. (Clarabel only:
+    the dense method takes no equalities and never splits.)"""
     from redundant_mbd.solvers.scp import subproblem as module
 
-    model = Model(problem, SCPSettings())
+    model = Model(problem, SCPSettings(solver="clarabel"))
     point = model.point(guesses[0].theta0 @ model.to_control.T, jacobians=True)
     answers = {}
     for threshold in (10**9, 0):  # never, always
@@ -266,6 +267,31 @@ def test_a_copy_of_t_per_joint_is_the_same_subproblem(problem, guesses, monkeypa
     assert abs(t_split - t_shared) <= tol
     h = SCPSettings().proximal_weight * point.duration / 2  # strong convexity 2h in dc
     np.testing.assert_allclose(dc_split, dc_shared, rtol=0, atol=np.sqrt(2 * tol / h))
+
+
+@pytest.mark.parametrize("elastic", [False, True])
+def test_the_dense_method_and_clarabel_take_the_same_step(problem, guesses, elastic):
+    """The same subproblem (hard, and elastic) solved by SCP's dense interior-point method and
+    by clarabel: the same model value and step, within the solvers' tolerances (relative gaps
+    of 1e-8 on objectives of order t_k; the proximal term makes the step unique)."""
+    from redundant_mbd.solvers.scp.subproblem import Elastic
+
+    point = None
+    answers = []
+    for solver in ("dense", "clarabel"):
+        model = Model(problem, SCPSettings(solver=solver))
+        point = model.point(guesses[1].theta0 @ model.to_control.T, jacobians=True)
+        objective = Elastic(0.01 / point.duration, 1.0) if elastic else None
+        sub = Subproblem(model, point, 0.05, objective, 0.05)
+        dc, value, status, _ = sub.solve()
+        assert dc is not None and status == constants.STATUS_SOLVED
+        answers.append((dc, value))
+    (dc_dense, v_dense), (dc_ref, v_ref) = answers
+    assert point is not None
+    tol = 1e-6 * point.duration
+    assert abs(v_dense - v_ref) <= tol
+    h = SCPSettings().proximal_weight * point.duration / 2  # strong convexity 2h in dc
+    np.testing.assert_allclose(dc_dense, dc_ref, rtol=0, atol=np.sqrt(2 * tol / h))
 
 
 def test_a_step_over_a_position_limit_between_the_path_points_is_not_taken(problem, guesses):
@@ -343,7 +369,9 @@ def test_the_model_at_zero_step_is_the_true_merit(case, problem, guesses, spatia
     elastic = run.elastic()
     before = run.merit(point, elastic)
     gains = []
-    for radius in (1e-5, 1e-6):
+    # Near zero the model's gain is linear in the box (piecewise linear, concave: a row that
+    # becomes active at a larger box bends it; one at 1e-5 rad did on the post scene's iterate).
+    for radius in (1e-6, 1e-7):
         sub = Subproblem(model, point, radius, elastic, run.margin)
         dc, value, status, _ = sub.solve()
         assert dc is not None and status == constants.STATUS_SOLVED
@@ -460,7 +488,8 @@ def test_a_failing_conic_solve_keeps_the_iterate(problem, guesses, monkeypatch):
     def broken(mats, options):
         raise RuntimeError("forced failure")
 
-    monkeypatch.setitem(conic.BACKENDS, "clarabel", broken)
+    for name in conic.BACKENDS:
+        monkeypatch.setitem(conic.BACKENDS, name, broken)
     guess = guesses[0]
     result = solve_scp(problem, guess.theta0, SCPSettings(iterations=5))
     assert_reverified(result, problem)
@@ -483,7 +512,7 @@ def test_a_failing_conic_solve_keeps_the_iterate(problem, guesses, monkeypatch):
         ("penalty", -1.0, "must be a number > 0"),
         ("feasibility_time_weight", -1.0, "must be a number >= 0"),
         ("margins", (0.01, 0.05), "decreasing"),
-        ("solver", "gurobi", "must be one of ['clarabel']"),
+        ("solver", "gurobi", "must be one of ['dense', 'clarabel']"),
         ("iterations", 0, "must be an integer > 0"),
         ("stride", 2.5, "must be an integer > 0"),
         ("proximal_weight", -0.1, "must be a number >= 0"),

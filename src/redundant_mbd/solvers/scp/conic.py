@@ -1,5 +1,6 @@
-"""The conic backend: sparse rows collected block by block, the subproblem's matrices, and the
-call to clarabel (the only conic solver today, :data:`~.settings.CONIC_SOLVERS`)."""
+"""The conic backends: sparse rows collected block by block, the subproblem's matrices, and the
+calls to the conic solvers (:data:`~.settings.CONIC_SOLVERS`): SCP's own dense interior-point
+method (:mod:`.dense`) and clarabel."""
 
 from __future__ import annotations
 
@@ -98,9 +99,29 @@ def clarabel_solve(mats: Matrices, options: Mapping[str, Any]) -> tuple[np.ndarr
     return None, STATUS_FAILED
 
 
+def dense_solve(mats: Matrices, options: Mapping[str, Any]) -> tuple[np.ndarray | None, int]:
+    """``(x, status)`` of the program ``mats`` by the dense interior-point method
+    (:mod:`.dense`); a program it neither solves nor proves infeasible within its iterations is
+    handed to clarabel (``options``: clarabel's, as for :func:`clarabel_solve`); one solved to
+    its reduced tolerance only is "inaccurate", as clarabel's "almost solved"."""
+    from .dense import solve_dense
+
+    if mats.n_zero:  # the dense method takes inequalities only (no copies of t: Subproblem)
+        return clarabel_solve(mats, options)
+    x, status, _ = solve_dense(mats.a, mats.b, mats.cost, mats.hessian, mats.n_linear, mats.cones)
+    if status == 0:
+        return x, STATUS_SOLVED
+    if status == 1:
+        return x, STATUS_INACCURATE
+    if status == 3:
+        return None, STATUS_FAILED  # infeasible: a certificate, as clarabel's
+    logger.info("scp: the dense solve stopped short of its tolerances; clarabel solves it")
+    return clarabel_solve(mats, options)
+
+
 #: The conic solvers by name (``SCPSettings.solver``; :data:`~.settings.CONIC_SOLVERS` lists the
 #: same names for the settings' validation).
-BACKENDS = {"clarabel": clarabel_solve}
+BACKENDS = {"dense": dense_solve, "clarabel": clarabel_solve}
 
 
 def solve(mats: Matrices, solver: str, options: Mapping[str, Any]) -> tuple[np.ndarray | None, int]:

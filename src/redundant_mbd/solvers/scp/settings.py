@@ -12,8 +12,9 @@ import numpy as np
 
 from ...exceptions import InputError
 
-#: Conic solvers the subproblems can be given to.
-CONIC_SOLVERS = ("clarabel",)
+#: Conic solvers the subproblems can be given to: SCP's dense interior-point method (the default,
+#: measured against clarabel in docs/benchmarks.md#a-dense-interior-point-method) and clarabel.
+CONIC_SOLVERS = ("dense", "clarabel")
 
 #: The subproblems hold the rows of about this many intervals of the path by default
 #: (``SCPSettings.stride``): fewer make each subproblem cheaper, but the model then misses more
@@ -87,9 +88,11 @@ class SCPSettings:
         generation_rounds: Re-solves of one subproblem with the rows its solution violated, at
             most (>= 0); the last solution is taken as the step even if it still violates some
             (the step is judged on the true trajectory, and they join the next subproblem).
-        solver: The conic solver (:data:`CONIC_SOLVERS`).
-        solver_options: Options passed to the conic solver's settings (clarabel:
-            ``DefaultSettings`` attributes), over :data:`CLARABEL_DEFAULTS`.
+        solver: The conic solver (:data:`CONIC_SOLVERS`): ``"dense"``, SCP's own interior-point
+            method for few columns and dense cones (a subproblem it does not solve goes to
+            clarabel), or ``"clarabel"``.
+        solver_options: Options of clarabel's settings (``DefaultSettings`` attributes, over
+            :data:`~.conic.CLARABEL_DEFAULTS`), for ``"clarabel"`` and the dense method's hand-overs.
         collision_first: With collision checking, solve without it first and repair that
             answer only if it collides (:func:`solve_scp`).
     """
@@ -114,7 +117,7 @@ class SCPSettings:
     restorations: int = 2
     restoration_radius: float = 0.1
     generation_rounds: int = 6
-    solver: str = "clarabel"
+    solver: str = "dense"
     solver_options: Mapping[str, Any] = field(default_factory=dict)
     collision_first: bool = True
 

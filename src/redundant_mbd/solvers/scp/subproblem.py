@@ -180,7 +180,8 @@ class Subproblem:
             for kind, mask in zip(self.kinds, self.rows, strict=True)
             if kind.t_coefficient.any()
         )
-        if rate_rows >= SPLIT_T_ROWS:
+        split = rate_rows >= SPLIT_T_ROWS and m.settings.solver == "clarabel"
+        if split:
             # One copy of t per joint, t_j = t (a zero cone), for the joint's rate rows: a
             # column of t shared by this many rows makes clarabel's factorisation dearer than
             # the equalities (docs/benchmarks.md#where-a-spatial-starts-time-goes).
@@ -193,7 +194,7 @@ class Subproblem:
             )
         else:
             self.t_columns = np.full(m.n, col_t)
-        nx = first_copy + (m.n if rate_rows >= SPLIT_T_ROWS else 0)
+        nx = first_copy + (m.n if split else 0)
         n_zero = rows.n
         for kind, mask in zip(self.kinds, self.rows, strict=True):
             linear_rows(rows, kind, mask, self.t_columns)
