@@ -140,9 +140,24 @@ def test_a_program_it_does_not_solve_goes_to_clarabel(monkeypatch):
     from redundant_mbd.solvers.scp import dense
 
     rng = np.random.default_rng(5)
-    g, h, q, p, nl, cones = _program(rng)
+    g, h, q, p, nl, cones = _program(rng, count=conic.DENSE_MIN_CONES)
     monkeypatch.setattr(dense, "MAX_ITERATIONS", 2)
     x, status = conic.dense_solve(Matrices(g, h, q, p, nl, cones), {})
     ref, _ = _clarabel(g, h, q, p, nl, cones)
     assert status == conic.STATUS_SOLVED
     np.testing.assert_allclose(x, ref)  # clarabel's own answer, handed back
+
+
+def test_a_program_with_few_cones_goes_to_clarabel(monkeypatch):
+    """Below ``DENSE_MIN_CONES`` error cones clarabel's sparse factorisation is the faster one
+    (docs/benchmarks.md#a-dense-interior-point-method): the dense method is not called."""
+    from redundant_mbd.solvers.scp import dense
+
+    def never(*args):
+        raise AssertionError("the dense method was called")
+
+    monkeypatch.setattr(dense, "solve_dense", never)
+    g, h, q, p, nl, cones = _program(np.random.default_rng(6), count=conic.DENSE_MIN_CONES - 1)
+    x, status = conic.dense_solve(Matrices(g, h, q, p, nl, cones), {})
+    np.testing.assert_allclose(x, _clarabel(g, h, q, p, nl, cones)[0])
+    assert status == conic.STATUS_SOLVED

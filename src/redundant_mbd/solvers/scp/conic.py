@@ -99,14 +99,23 @@ def clarabel_solve(mats: Matrices, options: Mapping[str, Any]) -> tuple[np.ndarr
     return None, STATUS_FAILED
 
 
+#: Subproblems with fewer error cones than this go to clarabel under ``solver = "dense"``: its
+#: sparse factorisation is the faster one there (recorded spatial subproblems: 6.5-7.0 ms against
+#: 8.3-9.4 ms below 10 cones, the dense method 1.1-4.1 times faster above;
+#: docs/benchmarks.md#a-dense-interior-point-method).
+DENSE_MIN_CONES = 10
+
+
 def dense_solve(mats: Matrices, options: Mapping[str, Any]) -> tuple[np.ndarray | None, int]:
     """``(x, status)`` of the program ``mats`` by the dense interior-point method
-    (:mod:`.dense`); a program it neither solves nor proves infeasible within its iterations is
-    handed to clarabel (``options``: clarabel's, as for :func:`clarabel_solve`); one solved to
-    its reduced tolerance only is "inaccurate", as clarabel's "almost solved"."""
+    (:mod:`.dense`), or by clarabel when it holds fewer than :data:`DENSE_MIN_CONES` error
+    cones (or equalities, which the dense method does not take); a program it neither solves
+    nor proves infeasible within its iterations is handed to clarabel (``options``: clarabel's,
+    as for :func:`clarabel_solve`); one solved to its reduced tolerance only is "inaccurate",
+    as clarabel's "almost solved"."""
     from .dense import solve_dense
 
-    if mats.n_zero:  # the dense method takes inequalities only (no copies of t: Subproblem)
+    if mats.n_zero or mats.cones[1] < DENSE_MIN_CONES:
         return clarabel_solve(mats, options)
     x, status, _ = solve_dense(mats.a, mats.b, mats.cost, mats.hessian, mats.n_linear, mats.cones)
     if status == 0:

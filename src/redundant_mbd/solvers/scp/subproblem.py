@@ -180,7 +180,9 @@ class Subproblem:
             for kind, mask in zip(self.kinds, self.rows, strict=True)
             if kind.t_coefficient.any()
         )
-        split = rate_rows >= SPLIT_T_ROWS and m.settings.solver == "clarabel"
+        # (for clarabel: the dense method takes no equalities, conic.dense_solve)
+        to_clarabel = m.settings.solver == "clarabel" or len(cone_idx) < conic.DENSE_MIN_CONES
+        split = rate_rows >= SPLIT_T_ROWS and to_clarabel
         if split:
             # One copy of t per joint, t_j = t (a zero cone), for the joint's rate rows: a
             # column of t shared by this many rows makes clarabel's factorisation dearer than
