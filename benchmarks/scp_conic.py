@@ -89,7 +89,7 @@ def compare(scene_name: str, every: int, out: list[str]) -> None:
     total_c = sum(v[1] for v in bands.values())
     total_d = sum(v[2] for v in bands.values())
     out.append(
-        f"\n{scene_name}: {len(recorded)} subproblems of start 0 (every {every}th); "
+        f"\n{scene_name}: {len(recorded)} subproblems of start 0 (one in {every}); "
         f"clarabel {total_c:.2f} s, dense {total_d:.2f} s, ratio {total_c / total_d:.2f}; "
         f"largest objective difference {worst:.1e} (relative); infeasible: clarabel "
         f"{infeasible[0]}, dense {infeasible[1]}"
@@ -120,7 +120,7 @@ def main() -> None:
     out = [f"machine: {machine()}"]
     for name in args.scenes.split(","):
         compare(name, args.every, out)
-        print("\n".join(out[-8:]), flush=True)
+        print(f"{name} done", flush=True)
     path = ROOT / "benchmarks" / "results" / "scp_conic.txt"
     path.write_text("\n".join(out) + "\n")
     print(f"wrote {path}")
