@@ -34,21 +34,23 @@ BANDS = ((0, 10), (10, 20), (20, 30), (30, 50), (50, 10**9))
 
 
 def record(scene_name: str) -> list[tuple[conic.Matrices, conic.Matrices]]:
-    """``(dense form, clarabel form)`` of every subproblem one default start builds."""
+    """``(dense form, clarabel form)`` of every subproblem one default start builds (the dense
+    method's form with one ``t``, clarabel's with its copies where it has many rate rows)."""
     scene = Scene.load(ROOT / "robots" / f"{scene_name}.toml")
     recorded: list[tuple[conic.Matrices, conic.Matrices]] = []
     build = scp_subproblem.Subproblem._build
 
     def recording(self: scp_subproblem.Subproblem) -> conic.Matrices:
-        settings = self.model.settings
-        self.model.settings = replace(settings, solver="clarabel")
+        settings, split = self.model.settings, scp_subproblem.SPLIT_T_ROWS
         try:
+            self.model.settings = replace(settings, solver="clarabel")
             for_clarabel = build(self)
+            scp_subproblem.SPLIT_T_ROWS = 10**9  # the dense method's form: one t
+            for_dense = build(self)
         finally:
-            self.model.settings = settings
-        mats = build(self)
-        recorded.append((mats, for_clarabel))
-        return mats
+            self.model.settings, scp_subproblem.SPLIT_T_ROWS = settings, split
+        recorded.append((for_dense, for_clarabel))
+        return build(self)  # what SCP solves
 
     scp_subproblem.Subproblem._build = recording  # type: ignore[method-assign]
     try:

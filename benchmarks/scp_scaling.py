@@ -65,16 +65,19 @@ class _Timers:
         self.solves = 0
 
     def __enter__(self) -> _Timers:
-        self._backend = conic.BACKENDS["clarabel"]
+        self._backends = dict(conic.BACKENDS)
         self._point = scp_model.Model.point
 
-        def backend(mats, options):
-            began = time.perf_counter()
-            try:
-                return self._backend(mats, options)
-            finally:
-                self.conic += time.perf_counter() - began
-                self.solves += 1
+        def timed(solve):  # type: ignore[no-untyped-def]
+            def backend(mats, options):  # type: ignore[no-untyped-def]
+                began = time.perf_counter()
+                try:
+                    return solve(mats, options)
+                finally:
+                    self.conic += time.perf_counter() - began
+                    self.solves += 1
+
+            return backend
 
         def point(model, c, jacobians=False):
             began = time.perf_counter()
@@ -83,12 +86,13 @@ class _Timers:
             finally:
                 self.point += time.perf_counter() - began
 
-        conic.BACKENDS["clarabel"] = backend
+        for name, solve in self._backends.items():  # whichever the settings name
+            conic.BACKENDS[name] = timed(solve)
         scp_model.Model.point = point
         return self
 
     def __exit__(self, *exc: object) -> None:
-        conic.BACKENDS["clarabel"] = self._backend
+        conic.BACKENDS.update(self._backends)
         scp_model.Model.point = self._point
 
 

@@ -161,3 +161,11 @@ def test_a_program_with_few_cones_goes_to_clarabel(monkeypatch):
     x, status = conic.dense_solve(Matrices(g, h, q, p, nl, cones), {})
     np.testing.assert_allclose(x, _clarabel(g, h, q, p, nl, cones)[0])
     assert status == conic.STATUS_SOLVED
+
+
+def test_a_program_of_the_wrong_shape_is_refused():
+    """The compiled loop indexes without bounds checks: rows that are not ``n_linear`` plus the
+    cones' (an equality row of clarabel's form, say) are refused before it runs."""
+    g, h, q, p, nl, cones = _program(np.random.default_rng(7), count=conic.DENSE_MIN_CONES)
+    with pytest.raises(ValueError, match="shapes do not fit"):
+        solve_dense(g, h, q, p, nl - 1, cones)

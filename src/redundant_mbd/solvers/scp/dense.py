@@ -36,7 +36,7 @@ _KERNEL: Any = None
 
 
 def _kernel() -> Callable[..., int]:
-    """The compiled :func:`._ipm_kernel.solve` (numba compiles it on the first call, about 15 s
+    """The compiled :func:`._ipm_kernel.solve` (numba compiles it on the first call, 17-25 s
     once per machine, or loads it from its cache; under a file lock, as the other kernels)."""
     global _KERNEL
     if _KERNEL is None:
@@ -70,6 +70,13 @@ def solve_dense(
     (the first ``n_linear`` rows nonnegative, then ``cones = (size, count)`` second-order cones);
     status 0 solved, 1 to :data:`REDUCED_TOLERANCE` only, 2 not solved, 3 infeasible (``x``
     None for both)."""
+    rows, cols = g.shape
+    if rows != len(h) or cols != len(q) or len(p) != cols or rows != n_linear + cones[0] * cones[1]:
+        # the compiled loop indexes without bounds checks: a wrong shape must not reach it
+        raise ValueError(
+            f"the program's shapes do not fit: G {g.shape}, h {len(h)}, q {len(q)}, p {len(p)}, "
+            f"{n_linear} nonnegative rows and {cones[1]} cones of {cones[0]}"
+        )
     csr = sp.csr_matrix(g)
     csr.sort_indices()
     x = np.zeros(g.shape[1])
