@@ -100,8 +100,8 @@ def clarabel_solve(mats: Matrices, options: Mapping[str, Any]) -> tuple[np.ndarr
 
 
 #: Subproblems with fewer error cones than this go to clarabel under ``solver = "dense"``: its
-#: sparse factorisation is the faster one there (recorded spatial subproblems: 6.5-7.0 ms against
-#: 8.3-9.4 ms below 10 cones, the dense method 1.1-4.1 times faster above;
+#: sparse factorisation is the faster one there (recorded spatial subproblems: 6.3-6.8 ms against
+#: 8.0-9.1 ms below 10 cones, the dense method 1.2-4.1 times faster above;
 #: docs/benchmarks.md#a-dense-interior-point-method).
 DENSE_MIN_CONES = 10
 
