@@ -169,3 +169,25 @@ def test_a_program_of_the_wrong_shape_is_refused():
     g, h, q, p, nl, cones = _program(np.random.default_rng(7), count=conic.DENSE_MIN_CONES)
     with pytest.raises(ValueError, match="shapes do not fit"):
         solve_dense(g, h, q, p, nl - 1, cones)
+
+
+def test_blas_runs_on_one_thread_while_any_solve_is_inside():
+    """The limit holds while any of two overlapping callers (two starts in threads) is inside,
+    and the original thread counts come back when the last one leaves."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from redundant_mbd.solvers.scp.dense import one_blas_thread
+
+    def counts():
+        return [
+            i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"
+        ]
+
+    before = counts()
+    first, second = one_blas_thread(), one_blas_thread()
+    first.__enter__()
+    second.__enter__()
+    assert all(n == 1 for n in counts())
+    first.__exit__(None, None, None)  # the first caller leaves while the second still solves
+    assert all(n == 1 for n in counts())
+    second.__exit__(None, None, None)
+    assert counts() == before

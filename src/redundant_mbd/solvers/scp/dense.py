@@ -19,7 +19,9 @@ reported as not solved, and :func:`~.conic.solve` hands it to clarabel, which ce
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -33,6 +35,34 @@ TOLERANCE = 1e-8
 REDUCED_TOLERANCE = 1e-5
 
 _KERNEL: Any = None
+_BLAS_LOCK = threading.Lock()
+_BLAS_USERS = 0
+_BLAS_LIMIT: Any = None
+
+
+@contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """BLAS and LAPACK on one thread while any caller is inside (threadpoolctl; counted, so
+    that starts solved side by side in threads share one limit, restored when the last one
+    leaves). The dense method's products and factorisations are of 131 x 131 matrices: BLAS
+    threads gain nothing there, and beside other starts' threads or processes they spin against
+    each other (the two-UR5 post scene's `--all-starts`: 65.9 s against 34.6 s with one BLAS
+    thread, docs/benchmarks.md#a-dense-interior-point-method)."""
+    global _BLAS_USERS, _BLAS_LIMIT
+    from threadpoolctl import threadpool_limits
+
+    with _BLAS_LOCK:
+        if _BLAS_USERS == 0:
+            _BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")
+        _BLAS_USERS += 1
+    try:
+        yield
+    finally:
+        with _BLAS_LOCK:
+            _BLAS_USERS -= 1
+            if _BLAS_USERS == 0 and _BLAS_LIMIT is not None:
+                _BLAS_LIMIT.restore_original_limits()
+                _BLAS_LIMIT = None
 
 
 def _kernel() -> Callable[..., int]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import time
+from contextlib import AbstractContextManager, nullcontext
 from typing import Any
 
 import numpy as np
@@ -71,14 +72,15 @@ def solve_scp(
         candidates.extend(found)
         return found
 
-    if problem.collision is not None and settings.collision_first:
-        _, free, ver = problem.best_verified(
-            phase(problem.without_collision(), theta0, "collision-free problem's ")
-        )
-        if not ver.feasible and not problem.best_verified(phase(problem, free, ""))[2].feasible:
-            phase(problem, theta0, "from theta0: ")
-    else:
-        phase(problem, theta0, "")
+    with _blas_scope(settings):
+        if problem.collision is not None and settings.collision_first:
+            _, free, ver = problem.best_verified(
+                phase(problem.without_collision(), theta0, "collision-free problem's ")
+            )
+            if not ver.feasible and not problem.best_verified(phase(problem, free, ""))[2].feasible:
+                phase(problem, theta0, "from theta0: ")
+        else:
+            phase(problem, theta0, "")
     source, theta, ver = problem.best_verified(candidates)
     return Solution.verified(
         problem,
@@ -94,6 +96,15 @@ def solve_scp(
         settings,
         verification=ver,
     )
+
+
+def _blas_scope(settings: SCPSettings) -> AbstractContextManager[None]:
+    """One BLAS thread for the dense method's solves (:func:`.dense.one_blas_thread`)."""
+    if settings.solver != "dense":
+        return nullcontext()
+    from .dense import one_blas_thread
+
+    return one_blas_thread()
 
 
 def _run(
