@@ -14,6 +14,11 @@ import math
 import numpy as np
 from numba import njit
 
+from .constants import DENSE_INFEASIBLE as INFEASIBLE_STATUS
+from .constants import DENSE_NOT_SOLVED as FAILED
+from .constants import DENSE_REDUCED as REDUCED
+from .constants import DENSE_SOLVED as SOLVED
+
 
 def _jit(function):
     """``function`` compiled by numba, cached on disk where numba finds a writable place."""
@@ -23,7 +28,6 @@ def _jit(function):
         return njit(nogil=True)(function)
 
 
-SOLVED, REDUCED, FAILED, INFEASIBLE_STATUS = 0, 1, 2, 3
 #: ``||G' z|| <= INFEASIBLE * (-h' z)`` with ``z`` in the cones: the iterate's ``z`` certifies that
 #: no ``x`` has ``h - G x`` in the cones (Farkas), as clarabel's ``tol_infeas_rel``.
 INFEASIBLE = 1e-8

@@ -12,7 +12,14 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from .constants import STATUS_FAILED, STATUS_INACCURATE, STATUS_SOLVED
+from .constants import (
+    DENSE_INFEASIBLE,
+    DENSE_REDUCED,
+    DENSE_SOLVED,
+    STATUS_FAILED,
+    STATUS_INACCURATE,
+    STATUS_SOLVED,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -100,8 +107,7 @@ def clarabel_solve(mats: Matrices, options: Mapping[str, Any]) -> tuple[np.ndarr
 
 
 #: Subproblems with fewer error cones than this go to clarabel under ``solver = "dense"``: its
-#: sparse factorisation is the faster one there (recorded spatial subproblems: 6.3-6.8 ms against
-#: 8.0-9.1 ms below 10 cones, the dense method 1.2-4.1 times faster above;
+#: sparse factorisation is the faster one there (measured on recorded spatial subproblems,
 #: docs/benchmarks.md#a-dense-interior-point-method).
 DENSE_MIN_CONES = 10
 
@@ -113,17 +119,19 @@ def dense_solve(mats: Matrices, options: Mapping[str, Any]) -> tuple[np.ndarray 
     nor proves infeasible within its iterations is handed to clarabel (``options``: clarabel's,
     as for :func:`clarabel_solve`); one solved to its reduced tolerance only is "inaccurate",
     as clarabel's "almost solved"."""
-    from .dense import solve_dense
+    from . import dense
 
     if mats.n_zero or mats.cones[1] < DENSE_MIN_CONES:
         return clarabel_solve(mats, options)
-    x, status, _ = solve_dense(mats.a, mats.b, mats.cost, mats.hessian, mats.n_linear, mats.cones)
-    if status == 0:
+    x, status, _ = dense.solve_dense(
+        mats.a, mats.b, mats.cost, mats.hessian, mats.n_linear, mats.cones
+    )
+    if status == DENSE_SOLVED:
         return x, STATUS_SOLVED
-    if status == 1:
+    if status == DENSE_REDUCED:
         return x, STATUS_INACCURATE
-    if status == 3:
-        return None, STATUS_FAILED  # infeasible: a certificate, as clarabel's
+    if status == DENSE_INFEASIBLE:
+        return None, STATUS_FAILED  # a certificate, as clarabel's
     logger.info("scp: the dense solve stopped short of its tolerances; clarabel solves it")
     return clarabel_solve(mats, options)
 

@@ -27,3 +27,7 @@ CONTACT_SCREEN = 0.5
 #: ``history["status"]`` codes of each subproblem: solved, solved to reduced accuracy, failed
 #: (the iterate is kept and the trust region shrinks).
 STATUS_SOLVED, STATUS_INACCURATE, STATUS_FAILED = 0, 1, 2
+
+#: The dense interior-point method's statuses (:func:`~.dense.solve_dense`, its compiled loop's
+#: codes): solved, solved to its reduced tolerance only, not solved, certified infeasible.
+DENSE_SOLVED, DENSE_REDUCED, DENSE_NOT_SOLVED, DENSE_INFEASIBLE = 0, 1, 2, 3

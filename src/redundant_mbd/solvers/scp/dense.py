@@ -12,9 +12,10 @@ rows, and each linear row (a rate or position row touches one joint's control po
 adds its few nonzeros' outer product. Measured against clarabel on recorded subproblems in
 docs/benchmarks.md#a-dense-interior-point-method.
 
-Infeasible-start and without a homogeneous embedding: a subproblem that is infeasible (a hard one
-whose levels the box cannot reach) or that it does not solve within :data:`MAX_ITERATIONS` is
-reported as not solved, and :func:`~.conic.solve` hands it to clarabel, which certifies it.
+Infeasible-start and without a homogeneous embedding: an infeasible subproblem (a hard one whose
+levels the box cannot reach) is certified from the dual iterate (``G' z = 0``, ``h' z < 0``, as
+clarabel does); one it does not solve within :data:`MAX_ITERATIONS` is reported as not solved,
+and :func:`~.conic.dense_solve` hands it to clarabel.
 """
 
 from __future__ import annotations
@@ -26,6 +27,9 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+
+from .constants import DENSE_INFEASIBLE as INFEASIBLE
+from .constants import DENSE_NOT_SOLVED as NOT_SOLVED
 
 #: Interior-point iterations before the solve is handed over: the subproblems take 10-50.
 MAX_ITERATIONS = 80
@@ -44,10 +48,9 @@ _BLAS_LIMIT: Any = None
 def one_blas_thread() -> Iterator[None]:
     """BLAS and LAPACK on one thread while any caller is inside (threadpoolctl; counted, so
     that starts solved side by side in threads share one limit, restored when the last one
-    leaves). The dense method's products and factorisations are of 131 x 131 matrices: BLAS
-    threads gain nothing there, and beside other starts' threads or processes they spin against
-    each other (the two-UR5 post scene's `--all-starts`: 65.9 s against 34.6 s with one BLAS
-    thread, docs/benchmarks.md#a-dense-interior-point-method)."""
+    leaves). The dense method's products and factorisations are of matrices of a hundred-odd
+    columns: BLAS threads gain nothing there, and beside other starts' threads or processes
+    they spin against each other (measured in docs/benchmarks.md#a-dense-interior-point-method)."""
     global _BLAS_USERS, _BLAS_LIMIT
     from threadpoolctl import threadpool_limits
 
@@ -66,8 +69,8 @@ def one_blas_thread() -> Iterator[None]:
 
 
 def _kernel() -> Callable[..., int]:
-    """The compiled :func:`._ipm_kernel.solve` (numba compiles it on the first call, 17-25 s
-    once per machine, or loads it from its cache; under a file lock, as the other kernels)."""
+    """The compiled :func:`._ipm_kernel.solve` (numba compiles it on the first call, once per
+    machine, or loads it from its cache; under a file lock, as the other kernels)."""
     global _KERNEL
     if _KERNEL is None:
         from numba import types
@@ -98,8 +101,9 @@ def solve_dense(
 ) -> tuple[np.ndarray | None, int, int]:
     """``(x, status, iterations)`` of ``min q x + x diag(p) x / 2`` s.t. ``h - G x`` in ``K``
     (the first ``n_linear`` rows nonnegative, then ``cones = (size, count)`` second-order cones);
-    status 0 solved, 1 to :data:`REDUCED_TOLERANCE` only, 2 not solved, 3 infeasible (``x``
-    None for both)."""
+    status one of :mod:`.constants`' ``DENSE_SOLVED``, ``DENSE_REDUCED`` (to
+    :data:`REDUCED_TOLERANCE` only), ``DENSE_NOT_SOLVED``, ``DENSE_INFEASIBLE`` (``x`` None for
+    the last two)."""
     rows, cols = g.shape
     if rows != len(h) or cols != len(q) or len(p) != cols or rows != n_linear + cones[0] * cones[1]:
         # the compiled loop indexes without bounds checks: a wrong shape must not reach it
@@ -127,6 +131,6 @@ def solve_dense(
             x,
         )
     except np.linalg.LinAlgError:  # the normal matrix lost its definiteness near the boundary
-        return None, 2, 0
+        return None, NOT_SOLVED, 0
     status, iterations = code % 4, code // 4
-    return (None if status >= 2 else x), status, iterations
+    return (None if status in (NOT_SOLVED, INFEASIBLE) else x), status, iterations

@@ -180,7 +180,8 @@ class Subproblem:
             for kind, mask in zip(self.kinds, self.rows, strict=True)
             if kind.t_coefficient.any()
         )
-        # (for clarabel: the dense method takes no equalities, conic.dense_solve)
+        # The copies are for clarabel (the dense method takes no equalities): under "dense",
+        # for the subproblems that go to clarabel (conic.dense_solve).
         to_clarabel = m.settings.solver == "clarabel" or len(cone_idx) < conic.DENSE_MIN_CONES
         split = rate_rows >= SPLIT_T_ROWS and to_clarabel
         if split:
