@@ -171,23 +171,40 @@ def test_a_program_of_the_wrong_shape_is_refused():
         solve_dense(g, h, q, p, nl - 1, cones)
 
 
-def test_blas_runs_on_one_thread_while_any_solve_is_inside():
-    """The limit holds while any of two overlapping callers (two starts in threads) is inside,
-    and the original thread counts come back when the last one leaves."""
-    threadpoolctl = pytest.importorskip("threadpoolctl")
-    from redundant_mbd.solvers.scp.dense import one_blas_thread
+_BLAS_CHECK = """
+import json
+from threadpoolctl import threadpool_info
+from redundant_mbd.solvers.scp.dense import one_blas_thread
 
-    def counts():
-        return [
-            i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"
-        ]
+def counts():
+    return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
 
-    before = counts()
-    first, second = one_blas_thread(), one_blas_thread()
-    first.__enter__()
+before = counts()
+first, second = one_blas_thread(), one_blas_thread()
+with first:  # in a fresh process: the kernel and its BLAS (SciPy's) are not loaded yet
+    inside = counts()
     second.__enter__()
-    assert all(n == 1 for n in counts())
-    first.__exit__(None, None, None)  # the first caller leaves while the second still solves
-    assert all(n == 1 for n in counts())
-    second.__exit__(None, None, None)
-    assert counts() == before
+second_alone = counts()
+second.__exit__(None, None, None)
+print(json.dumps([before, inside, second_alone, counts()]))
+"""
+
+
+def test_blas_runs_on_one_thread_while_any_solve_is_inside():
+    """In a fresh process (nothing loaded but NumPy's BLAS): inside, every BLAS, the one the
+    compiled kernel calls included, runs on one thread; the limit holds while either of two
+    overlapping callers (two starts in threads) is inside; the thread counts come back when the
+    last one leaves."""
+    pytest.importorskip("threadpoolctl")
+    import json
+    import subprocess
+    import sys
+
+    run = subprocess.run(
+        [sys.executable, "-c", _BLAS_CHECK], capture_output=True, text=True, timeout=300
+    )
+    assert run.returncode == 0, run.stderr
+    before, inside, second_alone, after = json.loads(run.stdout)
+    assert len(inside) > len(before)  # the kernel's BLAS was loaded inside
+    assert set(inside) == {1} and set(second_alone) == {1}
+    assert len(after) == len(inside) and max(after) == max(before)  # the counts come back

@@ -54,6 +54,7 @@ def one_blas_thread() -> Iterator[None]:
     global _BLAS_USERS, _BLAS_LIMIT
     from threadpoolctl import threadpool_limits
 
+    _kernel()  # loads the BLAS the kernel calls (SciPy's), which a limit reaches only once loaded
     with _BLAS_LOCK:
         if _BLAS_USERS == 0:
             _BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")
