@@ -98,18 +98,32 @@ def test_an_infeasible_program_is_certified():
 
 
 def test_the_scaling_maps_both_points_to_lambda():
-    """Nesterov-Todd: ``W z = W^-1 s = lam``, ``W W^-1 = I``, and the Jordan division inverts
-    the product (the identities the Newton system is built on)."""
+    """Nesterov-Todd, against ``W`` written out as a matrix: ``W^2 z = s``, ``W z = W^-1 s =
+    lam``, ``W W^-1 = I``, and the Jordan division inverts the product (the identities the
+    Newton system is built on)."""
     rng = np.random.default_rng(0)
     nl, size, count = 3, 4, 2
     s, z = _inside(rng, nl, size, count, 0.1), _inside(rng, nl, size, count, 0.1)
     dl, v, eta, lam = np.empty(nl), np.empty((count, size)), np.empty(count), np.empty(len(s))
     assert _ipm_kernel._scale(s, z, nl, size, count, dl, v, eta, lam)
-    wz, winv_s = np.empty_like(s), np.empty_like(s)
-    _ipm_kernel._apply(z, wz, nl, size, count, dl, v, eta, False, 0)
+    # W as a matrix from its definition: diag(dl), and eta (2 v v' - J) per cone, v' J v = 1.
+    w = np.zeros((len(s), len(s)))
+    w[:nl, :nl] = np.diag(dl)
+    j = np.diag([1.0] + [-1.0] * (size - 1))
+    for c in range(count):
+        o = nl + c * size
+        w[o : o + size, o : o + size] = eta[c] * (2.0 * np.outer(v[c], v[c]) - j)
+        assert v[c] @ j @ v[c] == pytest.approx(1.0, rel=1e-12)
+    # The defining property, independent of lam: W^2 z = s (W symmetric positive definite).
+    # The points stand 0.1 inside their cones, so s' J s and z' J z, under the square roots of
+    # the scaling, are >= ~0.01 of |s|^2: a few hundred ulps of the entries at most.
+    assert np.all(np.linalg.eigvalsh(w) > 0)
+    np.testing.assert_allclose(w @ (w @ z), s, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(w @ z, lam, rtol=1e-10, atol=1e-12)
+    winv_s = np.empty_like(s)
     _ipm_kernel._apply(s, winv_s, nl, size, count, dl, v, eta, True, 0)
-    np.testing.assert_allclose(wz, lam, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(winv_s, lam, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(winv_s, lam, rtol=1e-10, atol=1e-12)
+    wz = np.empty_like(s)
     u = rng.standard_normal(len(s))
     back = np.empty_like(u)
     _ipm_kernel._apply(u, wz, nl, size, count, dl, v, eta, False, 0)
