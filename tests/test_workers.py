@@ -179,6 +179,63 @@ def test_ctrl_c_stops_the_workers():
         assert not _alive(pid)
 
 
+def test_a_ctrl_c_during_a_batch_is_raised_between_two_waits():
+    """Inside the batch's guard a SIGINT only sets a flag (no ``KeyboardInterrupt`` inside the
+    pool's locks); it is raised on the way out, and the handler is Python's default again."""
+    with ctrl_c_reaches_children():  # a background test run would ignore SIGINT
+        with pytest.raises(KeyboardInterrupt):
+            with workers._ctrl_c_as_flag() as flag:
+                os.kill(os.getpid(), signal.SIGINT)
+                deadline = time.monotonic() + 10
+                while not flag.is_set() and time.monotonic() < deadline:
+                    time.sleep(0.01)  # the handler runs in this thread, between bytecodes
+                reached = True  # not interrupted here
+        assert reached and flag.is_set()
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_an_ignored_ctrl_c_stays_ignored_in_a_batch():
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with workers._ctrl_c_as_flag() as flag:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+        assert not flag.is_set() and signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@pytest.mark.skipif(not LINUX, reason="forked workers run on Linux only")
+def test_stop_kills_a_worker_that_ignores_sigterm(monkeypatch):
+    code = textwrap.dedent(
+        """
+        import os, signal, sys, time
+        from redundant_mbd import workers
+        from redundant_mbd.workers import map_parallel
+        workers.STOP_SECONDS = 1.0
+        def stubborn(_):
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+            os.write(1, f"{os.getpid()}\\n".encode())
+            time.sleep(60)
+        try:
+            map_parallel(stubborn, range(2), workers=2)
+        except KeyboardInterrupt:
+            sys.exit(130)
+        """
+    )
+    with ctrl_c_reaches_children():
+        proc = subprocess.Popen(
+            [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+    assert proc.stdout is not None
+    children = [int(proc.stdout.readline()) for _ in range(2)]
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 130, stderr
+    for pid in children:
+        assert not _alive(pid)  # killed and reaped by stop(), before the parent ended
+
+
 @pytest.mark.skipif(not LINUX, reason="forked workers and prctl are Linux's")
 def test_workers_end_when_their_parent_is_killed():
     """A parent that cannot stop its pool (SIGKILL; or a Ctrl-C while the pool forks, which
@@ -225,6 +282,22 @@ def test_scp_batch_gives_each_start_its_serial_answer(problem, guesses):
         assert result.source == alone.source
 
 
+def _where(pid: int) -> str:
+    """Each thread of ``pid`` and of its children: its state and the kernel call it waits in."""
+    lines = []
+    for proc in [pid, *_children(pid)]:
+        for task in sorted(os.listdir(f"/proc/{proc}/task")) if _alive(proc) else []:
+            base = f"/proc/{proc}/task/{task}"
+            try:
+                with open(f"{base}/stat") as f:
+                    state = f.read().split(")")[-1].split()[0]
+                with open(f"{base}/comm") as f, open(f"{base}/wchan") as g:
+                    lines.append(f"{proc}/{task} {f.read().strip()} {state} {g.read()}")
+            except OSError:
+                continue
+    return "; ".join(lines)
+
+
 def _children(pid: int) -> list[int]:
     try:
         with open(f"/proc/{pid}/task/{pid}/children") as f:
@@ -248,7 +321,12 @@ def test_ctrl_c_during_a_batch_solve_of_the_cli(tmp_path):
     workers_seen = _children(proc.pid)
     assert len(workers_seen) == expected, "the eight starts run on worker processes"
     proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=30)
+    try:
+        _, stderr = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        where = _where(proc.pid)  # what still runs: the message says where it hangs
+        proc.kill()
+        pytest.fail(f"the CLI did not end 30 s after Ctrl-C: {where}")
     assert proc.returncode == 130 and stderr == "redundant-mbd: interrupted\n", stderr
     assert not list(tmp_path.iterdir())  # nothing written
     for pid in workers_seen:

@@ -21,9 +21,11 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable, Sequence
+import time
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool, _process_worker
+from contextlib import contextmanager
 from typing import Any, TypeVar
 
 from .exceptions import InputError, WorkerDied
@@ -74,14 +76,44 @@ def map_parallel(
 POLL_SECONDS = 0.5
 
 
-def _wait(futures: list[Future], poll: Callable[[], None] | None) -> None:
-    """Until every future is done, calling ``poll`` every :data:`POLL_SECONDS` (if given)."""
-    if poll is None:
+def _wait(
+    futures: list[Future], poll: Callable[[], None] | None, ctrl_c: threading.Event | None = None
+) -> None:
+    """Until every future is done, calling ``poll`` every :data:`POLL_SECONDS` (if given);
+    ``KeyboardInterrupt`` here, between two waits, once ``ctrl_c`` is set."""
+    if poll is None and ctrl_c is None:
         return
     pending = set(futures)
     while pending:
         _, pending = wait(pending, timeout=POLL_SECONDS)
-        poll()
+        if ctrl_c is not None and ctrl_c.is_set():
+            raise KeyboardInterrupt
+        if poll is not None:
+            poll()
+
+
+@contextmanager
+def _ctrl_c_as_flag() -> Iterator[threading.Event]:
+    """While inside, a Ctrl-C (SIGINT at Python's default handler) only sets the flag yielded,
+    which :func:`_wait` turns into ``KeyboardInterrupt`` between two waits; the handler is
+    restored on the way out, and a Ctrl-C that came is raised then if nothing raised it yet.
+
+    Raised where the signal lands, a ``KeyboardInterrupt`` can come between a lock's acquire
+    and the ``try`` that releases it (in the process pool's fork of a worker, in a future's
+    condition): the pool's manager thread then waits on that lock for ever, and so does the
+    interpreter's exit, which joins it. Main thread only (Python's rule for signal handlers)."""
+    flag = threading.Event()
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is not signal.default_int_handler:  # ignored (a background run), or the caller's
+        yield flag
+        return
+    signal.signal(signal.SIGINT, lambda *_: flag.set())
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if flag.is_set():
+        raise KeyboardInterrupt
 
 
 def can_fork() -> bool:
@@ -117,9 +149,9 @@ def _call(index: int) -> Any:
 
 def _worker_init(parent: int) -> None:
     """A forked worker: no Ctrl-C of its own (the parent stops the pool), and on Linux a SIGTERM
-    when the parent ends (``prctl(PR_SET_PDEATHSIG)``): a Ctrl-C that lands while the pool forks
-    its workers can leave one the pool has not recorded yet, which :func:`stop` cannot reach
-    and which would otherwise wait on the pool's queue for ever, holding the parent's stdout."""
+    when the parent ends (``prctl(PR_SET_PDEATHSIG)``): a parent killed outright (SIGKILL, the
+    system out of memory) cannot :func:`stop` its pool, whose workers would otherwise wait on
+    the pool's queue for ever, holding the parent's stdout."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         import ctypes
@@ -148,9 +180,10 @@ def _map_forked(
         initargs=(os.getpid(),),
     )
     try:
-        # Every worker is forked at the first submit, before the pool starts its own threads.
-        futures = [pool.submit(_call, k) for k in range(len(items))]
-        _wait(futures, poll)
+        with _ctrl_c_as_flag() as ctrl_c:
+            # Every worker is forked at the first submit, before the pool starts its threads.
+            futures = [pool.submit(_call, k) for k in range(len(items))]
+            _wait(futures, poll, ctrl_c)
         results = [f.result() for f in futures]
     except BrokenProcessPool as exc:
         stop(pool)
@@ -177,11 +210,16 @@ def stop(pool: Executor) -> None:
     manager = getattr(pool, "_executor_manager_thread", None)  # (shutdown forgets it)
     queue = getattr(pool, "_call_queue", None)
     processes = set((getattr(pool, "_processes", None) or {}).values())
-    # A worker forked by a submit that Ctrl-C interrupted is not in the pool's table yet.
+    # A worker forked by a submit that an error interrupted is not in the pool's table yet.
     if queue is not None:
         processes |= {p for p in multiprocessing.active_children() if _pool_queue(p) is queue}
     for process in processes:
         process.terminate()
+    deadline = time.monotonic() + STOP_SECONDS
+    for process in processes:  # SIGTERM is the polite request; what ignores it is killed
+        process.join(max(0.0, deadline - time.monotonic()))
+        if process.is_alive():
+            process.kill()
     pool.shutdown(wait=False, cancel_futures=True)
     if manager is not None and manager.ident is not None:  # started (a Ctrl-C can come before)
         manager.join(timeout=STOP_SECONDS)
