@@ -51,7 +51,6 @@ LAYERS = [
 #: Functions over :data:`MAX_FUNCTION` lines still to be split, with their length today.
 LONG_FUNCTIONS = {
     ("_kernelgen.py", "_project_source"): 121,
-    ("scene.py", "from_dict"): 130,
     ("solvers/mbd.py", "solve_mbd_batch"): 276,
     ("sweep.py", "load_sweep"): 109,
     ("viz/meshcat_replay.py", "_build"): 130,

@@ -174,124 +174,19 @@ class Scene:
         for section in SECTIONS:
             if section in raw and not isinstance(raw[section], dict):
                 raise SceneError(f"{file}: [{section}] must be a table")
-
-        path_table = raw["path"]
-        check_known(path_table, ("file",), file, "path")
-        if "file" not in path_table:
-            raise SceneError(f"{file}: [path] missing key 'file'")
-        path_file = (base / typed_value(path_table["file"], "str", file, "path.file")).resolve()
-
-        problem = raw.get("problem", {})
-        check_known(problem, tuple(PROBLEM_TYPES), file, "problem")
-        rest = typed_value(
-            problem.get("reachable_from_rest", False), "bool", file, "problem.reachable_from_rest"
-        )
-        jerk_limited = typed_value(
-            problem.get("jerk_limited", False), "bool", file, "problem.jerk_limited"
-        )
-        fraction = typed_value(
-            problem.get("rest_velocity_fraction", DEFAULT_REST_VELOCITY_FRACTION),
-            "float",
-            file,
-            "problem.rest_velocity_fraction",
-        )
-        if not 0.0 < fraction < 1.0:
-            raise SceneError(
-                f"{file}: problem.rest_velocity_fraction must be in (0, 1), got {fraction}"
-            )
-        tool_axis = typed_value(problem.get("tool_axis", "z"), "str", file, "problem.tool_axis")
-        angle_tolerance = None
-        if "angle_tolerance" in problem:
-            angle_tolerance = typed_value(
-                problem["angle_tolerance"], "float", file, "problem.angle_tolerance"
-            )
-        tolerance = typed_value(
-            problem.get("tolerance", DEFAULT_TOLERANCE), "float", file, "problem.tolerance"
-        )
-        if not tolerance > 0:
-            raise SceneError(f"{file}: problem.tolerance must be > 0 (metres), got {tolerance}")
-        basis = typed_value(problem.get("basis", "monomial"), "str", file, "problem.basis")
-        degree = typed_value(problem.get("degree", 9), "int", file, "problem.degree")
-        try:
-            make_basis(basis, degree)
-        except InputError as exc:
-            raise SceneError(f"{file}: [problem] {exc}") from None
-        if basis != "monomial":
-            raise SceneError(
-                f"{file}: problem.basis = {basis!r}: results store monomial coefficients; the "
-                "solver samples in Bernstein coordinates already (solver.coordinates)"
-            )
-
-        guess = raw["initial_guess"]
-        check_known(guess, tuple(GUESS_TYPES), file, "initial_guess")
-        if "workpiece_tcp_xyz" not in guess:
-            raise SceneError(f"{file}: [initial_guess] missing key 'workpiece_tcp_xyz'")
-        if ("tool_angles" in guess) == ("tool_rpys" in guess):
-            raise SceneError(
-                f"{file}: [initial_guess] give either tool_angles (planar 3R arms, analytic IK) "
-                "or tool_rpys (any arms, numerical IK)"
-            )
-        angles: tuple[float, ...] = ()
-        rpys: tuple[tuple[float, float, float], ...] = ()
-        if "tool_angles" in guess:
-            angles = typed_value(guess["tool_angles"], "floats", file, "initial_guess.tool_angles")
-        else:
-            value = guess["tool_rpys"]
-            if not isinstance(value, list) or not value:
-                raise SceneError(
-                    f"{file}: initial_guess.tool_rpys must be a list of [roll, pitch, yaw], got "
-                    f"{value!r}"
-                )
-            rpys = tuple(
-                typed_value(v, "vec3", file, f"initial_guess.tool_rpys[{k}]")
-                for k, v in enumerate(value)
-            )
-        ik_seed = typed_value(guess.get("ik_seed", 0), "int", file, "initial_guess.ik_seed")
-        alternatives = typed_value(
-            guess.get("alternatives", True), "bool", file, "initial_guess.alternatives"
-        )
-
-        solver_table = dict(raw.get("solver", {}))
-        check_known(solver_table, (*SOLVER_TYPES, "seed", "scp"), file, "solver")
-        seed = typed_value(solver_table.pop("seed", 0), "int", file, "solver.seed")
-        scp = _scp_settings(solver_table.pop("scp", {}), file)
-        solver_values = {}
-        for key, value in solver_table.items():
-            solver_values[key] = typed_value(value, solver_kind(key), file, f"solver.{key}")
-        try:
-            settings = MBDSettings(**solver_values)
-        except InputError as exc:
-            raise SceneError(f"{file}: [solver] {exc}") from None
-
+        path_file = _path_file(raw["path"], file, base)
+        problem = _problem_values(raw.get("problem", {}), file)
+        guess = _guess_values(raw["initial_guess"], file)
+        solver = _solver_values(dict(raw.get("solver", {})), file)
         return cls(
             file=file,
             tool_arm=_arm_spec(raw, "tool_arm", file, base),
             workpiece_arm=_arm_spec(raw, "workpiece_arm", file, base),
             path_file=path_file,
-            tolerance=tolerance,
-            basis=basis,
-            degree=degree,
-            workpiece_tcp_xyz=typed_value(
-                guess["workpiece_tcp_xyz"], "vec3", file, "initial_guess.workpiece_tcp_xyz"
-            ),
-            workpiece_tcp_rpy=typed_value(
-                guess.get("workpiece_tcp_rpy", [0.0, 0.0, 0.0]),
-                "vec3",
-                file,
-                "initial_guess.workpiece_tcp_rpy",
-            ),
-            tool_axis=tool_axis,
-            angle_tolerance=angle_tolerance,
-            reachable_from_rest=rest,
-            jerk_limited=jerk_limited,
-            rest_velocity_fraction=fraction,
-            tool_angles=angles,
-            tool_rpys=rpys,
-            ik_seed=ik_seed,
-            alternatives=alternatives,
-            solver=settings,
-            scp=scp,
-            seed=seed,
+            **problem,
+            **_workpiece_tcp(raw["initial_guess"], file),
+            **guess,
+            **solver,
             collision=_collision_settings(raw["collision"], file) if "collision" in raw else None,
         )
 
@@ -356,6 +251,136 @@ class Scene:
             seed=self.ik_seed,
             alternatives=self.alternatives,
         )
+
+
+def _path_file(table: dict[str, Any], file: Path, base: Path) -> Path:
+    """The ``[path]`` table's CSV file, resolved against the scene's folder."""
+    check_known(table, ("file",), file, "path")
+    if "file" not in table:
+        raise SceneError(f"{file}: [path] missing key 'file'")
+    return (base / typed_value(table["file"], "str", file, "path.file")).resolve()
+
+
+def _problem_values(problem: dict[str, Any], file: Path) -> dict[str, Any]:
+    """The ``[problem]`` table's values, checked, as :class:`Scene` fields."""
+    check_known(problem, tuple(PROBLEM_TYPES), file, "problem")
+    rest = typed_value(
+        problem.get("reachable_from_rest", False), "bool", file, "problem.reachable_from_rest"
+    )
+    jerk_limited = typed_value(
+        problem.get("jerk_limited", False), "bool", file, "problem.jerk_limited"
+    )
+    fraction = typed_value(
+        problem.get("rest_velocity_fraction", DEFAULT_REST_VELOCITY_FRACTION),
+        "float",
+        file,
+        "problem.rest_velocity_fraction",
+    )
+    if not 0.0 < fraction < 1.0:
+        raise SceneError(
+            f"{file}: problem.rest_velocity_fraction must be in (0, 1), got {fraction}"
+        )
+    tool_axis = typed_value(problem.get("tool_axis", "z"), "str", file, "problem.tool_axis")
+    angle_tolerance = None
+    if "angle_tolerance" in problem:
+        angle_tolerance = typed_value(
+            problem["angle_tolerance"], "float", file, "problem.angle_tolerance"
+        )
+    tolerance = typed_value(
+        problem.get("tolerance", DEFAULT_TOLERANCE), "float", file, "problem.tolerance"
+    )
+    if not tolerance > 0:
+        raise SceneError(f"{file}: problem.tolerance must be > 0 (metres), got {tolerance}")
+    basis = typed_value(problem.get("basis", "monomial"), "str", file, "problem.basis")
+    degree = typed_value(problem.get("degree", 9), "int", file, "problem.degree")
+    try:
+        make_basis(basis, degree)
+    except InputError as exc:
+        raise SceneError(f"{file}: [problem] {exc}") from None
+    if basis != "monomial":
+        raise SceneError(
+            f"{file}: problem.basis = {basis!r}: results store monomial coefficients; the "
+            "solver samples in Bernstein coordinates already (solver.coordinates)"
+        )
+    return {
+        "tolerance": tolerance,
+        "basis": basis,
+        "degree": degree,
+        "tool_axis": tool_axis,
+        "angle_tolerance": angle_tolerance,
+        "reachable_from_rest": rest,
+        "jerk_limited": jerk_limited,
+        "rest_velocity_fraction": fraction,
+    }
+
+
+def _guess_values(guess: dict[str, Any], file: Path) -> dict[str, Any]:
+    """The ``[initial_guess]`` table's tool-arm values, checked, as :class:`Scene` fields (the
+    workpiece TCP: :func:`_workpiece_tcp`)."""
+    check_known(guess, tuple(GUESS_TYPES), file, "initial_guess")
+    if "workpiece_tcp_xyz" not in guess:
+        raise SceneError(f"{file}: [initial_guess] missing key 'workpiece_tcp_xyz'")
+    if ("tool_angles" in guess) == ("tool_rpys" in guess):
+        raise SceneError(
+            f"{file}: [initial_guess] give either tool_angles (planar 3R arms, analytic IK) "
+            "or tool_rpys (any arms, numerical IK)"
+        )
+    angles: tuple[float, ...] = ()
+    rpys: tuple[tuple[float, float, float], ...] = ()
+    if "tool_angles" in guess:
+        angles = typed_value(guess["tool_angles"], "floats", file, "initial_guess.tool_angles")
+    else:
+        value = guess["tool_rpys"]
+        if not isinstance(value, list) or not value:
+            raise SceneError(
+                f"{file}: initial_guess.tool_rpys must be a list of [roll, pitch, yaw], got "
+                f"{value!r}"
+            )
+        rpys = tuple(
+            typed_value(v, "vec3", file, f"initial_guess.tool_rpys[{k}]")
+            for k, v in enumerate(value)
+        )
+    ik_seed = typed_value(guess.get("ik_seed", 0), "int", file, "initial_guess.ik_seed")
+    alternatives = typed_value(
+        guess.get("alternatives", True), "bool", file, "initial_guess.alternatives"
+    )
+    return {
+        "tool_angles": angles,
+        "tool_rpys": rpys,
+        "ik_seed": ik_seed,
+        "alternatives": alternatives,
+    }
+
+
+def _workpiece_tcp(guess: dict[str, Any], file: Path) -> dict[str, Any]:
+    """The workpiece arm's TCP of the initial guess (``[initial_guess]``), as Scene fields."""
+    return {
+        "workpiece_tcp_xyz": typed_value(
+            guess["workpiece_tcp_xyz"], "vec3", file, "initial_guess.workpiece_tcp_xyz"
+        ),
+        "workpiece_tcp_rpy": typed_value(
+            guess.get("workpiece_tcp_rpy", [0.0, 0.0, 0.0]),
+            "vec3",
+            file,
+            "initial_guess.workpiece_tcp_rpy",
+        ),
+    }
+
+
+def _solver_values(table: dict[str, Any], file: Path) -> dict[str, Any]:
+    """The ``[solver]`` table (MBD's settings, ``seed``, ``[solver.scp]``), checked, as
+    :class:`Scene` fields."""
+    check_known(table, (*SOLVER_TYPES, "seed", "scp"), file, "solver")
+    seed = typed_value(table.pop("seed", 0), "int", file, "solver.seed")
+    scp = _scp_settings(table.pop("scp", {}), file)
+    values = {
+        key: typed_value(v, solver_kind(key), file, f"solver.{key}") for key, v in table.items()
+    }
+    try:
+        settings = MBDSettings(**values)
+    except InputError as exc:
+        raise SceneError(f"{file}: [solver] {exc}") from None
+    return {"solver": settings, "scp": scp, "seed": seed}
 
 
 def _arm_spec(raw: dict[str, Any], section: str, file: Path, base: Path) -> ArmSpec:
