@@ -52,7 +52,6 @@ LAYERS = [
 LONG_FUNCTIONS = {
     ("_kernelgen.py", "_project_source"): 121,
     ("solvers/mbd.py", "solve_mbd_batch"): 276,
-    ("sweep.py", "load_sweep"): 109,
     ("viz/meshcat_replay.py", "_build"): 130,
     ("viz/plots.py", "plot_result"): 127,
 }
@@ -64,7 +63,7 @@ LONG_FILES = {
     "problem.py": 707,
     "program.py": 836,
     "solvers/mbd.py": 626,
-    "sweep.py": 1117,
+    "sweep.py": 1148,
     "viz/meshcat_replay.py": 651,
 }
 MAX_FILE = 600

@@ -118,10 +118,39 @@ def load_sweep(file: str | Path) -> Sweep:
             distribution that is not ``uniform = [low, high]`` or ``choice = [...]``, a path
             glob that matches nothing, an unknown method; one line naming the file and key.
     """
-    from .scene import Scene
-    from .solvers.methods import METHODS
-
     file = Path(file)
+    raw = _read_sweep(file)
+    scene_file, base, method = _base_scene(raw, file)
+    axes = _grid_axes(raw.get("grid"), file)
+    samples = _random_samples(raw.get("random"), file)
+    paths = _path_files(raw.get("paths"), file)
+    if not axes and not samples and paths is None:
+        raise SweepError(f"{file}: nothing varies: give [grid], [random] or [paths]")
+    keys = [k for k, _ in axes]
+    for sample in samples[:1]:
+        keys += [k for k in sample if k not in keys]
+    kind = "+".join(w for w, on in (("grid", bool(axes)), ("random", bool(samples))) if on)
+    jobs = _jobs(base, scene_file, method, axes, keys, samples, paths)
+    ids = Counter(j.id for j in jobs)
+    twice = [i for i, n in ids.items() if n > 1]
+    if twice:
+        first = next(j for j in jobs if j.id == twice[0])
+        raise SweepError(
+            f"{file}: {len(twice)} jobs repeat another one (e.g. {first.overrides}): "
+            "a grid or choice lists a value twice"
+        )
+    return Sweep(
+        file=file,
+        scene_file=scene_file,
+        method=method,
+        jobs=tuple(jobs),
+        keys=tuple(keys) + (("path",) if paths is not None else ()),
+        kind=kind or "paths",
+    )
+
+
+def _read_sweep(file: Path) -> dict[str, Any]:
+    """The sweep file's TOML, its top-level keys checked."""
     try:
         raw = tomllib.loads(file.read_text())
     except FileNotFoundError:
@@ -133,6 +162,15 @@ def load_sweep(file: str | Path) -> Sweep:
     for key in raw:
         if key not in _TOP_KEYS:
             raise SweepError(f"{file}: unknown key {key!r}; valid keys: {sorted(_TOP_KEYS)}")
+    return raw
+
+
+def _base_scene(raw: dict[str, Any], file: Path) -> tuple[Path, dict[str, Any], str]:
+    """``(scene file, its TOML with the sweep's [solver] table applied, method)``; the base
+    scene validated, as every job starts from it."""
+    from .scene import Scene
+    from .solvers.methods import METHODS
+
     if not isinstance(raw.get("scene"), str) or not raw["scene"]:
         raise SweepError(f"{file}: 'scene' must name the base scene file (a non-empty string)")
     scene_file = (file.parent / raw["scene"]).resolve()
@@ -154,31 +192,39 @@ def load_sweep(file: str | Path) -> Sweep:
     for key, value in _flatten(solver, "solver"):
         _check(key, value, file)
         _set(base, key, value)
-    try:  # the base scene itself must be valid: every job starts from it
+    try:
         Scene.from_dict(copy.deepcopy(base), scene_file)
     except RedundantMBDError as exc:
         raise SweepError(f"{file}: scene {raw['scene']!r}: {exc}") from None
+    return scene_file, base, method
 
+
+def _grid_axes(grid: Any, file: Path) -> list[tuple[str, list[Any]]]:
+    """The ``[grid]`` table's ``(key path, values)``, each value checked; [] without one."""
     axes: list[tuple[str, list[Any]]] = []
-    grid = raw.get("grid")
-    if grid is not None:
-        if not isinstance(grid, dict) or not grid:
-            raise SweepError(f"{file}: [grid] is empty: give scene key paths with lists of values")
-        for key, values in grid.items():
-            if not isinstance(values, list) or not values:
-                raise SweepError(f"{file}: grid.{key} must be a non-empty list of values")
-            for v in values:
-                _check(key, v, file, f"grid.{key}")
-            axes.append((key, values))
-    samples = _random_samples(raw.get("random"), file)
-    paths = _path_files(raw.get("paths"), file)
-    if not axes and not samples and paths is None:
-        raise SweepError(f"{file}: nothing varies: give [grid], [random] or [paths]")
+    if grid is None:
+        return axes
+    if not isinstance(grid, dict) or not grid:
+        raise SweepError(f"{file}: [grid] is empty: give scene key paths with lists of values")
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise SweepError(f"{file}: grid.{key} must be a non-empty list of values")
+        for v in values:
+            _check(key, v, file, f"grid.{key}")
+        axes.append((key, values))
+    return axes
 
-    keys = [k for k, _ in axes]
-    for sample in samples[:1]:
-        keys += [k for k in sample if k not in keys]
-    kind = "+".join(w for w, on in (("grid", bool(axes)), ("random", bool(samples))) if on)
+
+def _jobs(
+    base: dict[str, Any],
+    scene_file: Path,
+    method: str,
+    axes: list[tuple[str, list[Any]]],
+    keys: list[str],
+    samples: list[dict[str, Any]],
+    paths: list[str] | None,
+) -> list[Job]:
+    """One job per grid point, random sample and path file: the base scene with its values."""
     hashes: dict[Path, str] = {}
     jobs = []
     for point in itertools.product(*(values for _, values in axes)):
@@ -201,22 +247,7 @@ def load_sweep(file: str | Path) -> Sweep:
                         scene_file=str(scene_file),
                     )
                 )
-    ids = Counter(j.id for j in jobs)
-    twice = [i for i, n in ids.items() if n > 1]
-    if twice:
-        first = next(j for j in jobs if j.id == twice[0])
-        raise SweepError(
-            f"{file}: {len(twice)} jobs repeat another one (e.g. {first.overrides}): "
-            "a grid or choice lists a value twice"
-        )
-    return Sweep(
-        file=file,
-        scene_file=scene_file,
-        method=method,
-        jobs=tuple(jobs),
-        keys=tuple(keys) + (("path",) if paths is not None else ()),
-        kind=kind or "paths",
-    )
+    return jobs
 
 
 def _flatten(table: dict[str, Any], prefix: str) -> Iterator[tuple[str, Any]]:
