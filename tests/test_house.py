@@ -63,7 +63,6 @@ LONG_FILES = {
     "problem.py": 707,
     "program.py": 836,
     "solvers/mbd.py": 626,
-    "sweep.py": 1148,
     "viz/meshcat_replay.py": 651,
 }
 MAX_FILE = 600

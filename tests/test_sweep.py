@@ -374,7 +374,7 @@ def test_a_local_ray_that_would_listen_on_the_network_is_refused(tmp_path, monke
     """Where the Ray that started does not have a loopback node address (here: every address
     judged public), the sweep stops it, says so in one line and runs nothing."""
     ray = pytest.importorskip("ray", reason="pip install '.[cluster]'")
-    import redundant_mbd.sweep as sweep_module
+    import redundant_mbd.sweep.engines as sweep_module
 
     monkeypatch.setattr(sweep_module, "is_loopback", lambda host: False)
     out = tmp_path / "o"
