@@ -53,7 +53,6 @@ LONG_FUNCTIONS = {
     ("_kernelgen.py", "_project_source"): 121,
     ("solvers/mbd.py", "solve_mbd_batch"): 276,
     ("viz/meshcat_replay.py", "_build"): 130,
-    ("viz/plots.py", "plot_result"): 127,
 }
 MAX_FUNCTION = 100
 #: Files over :data:`MAX_FILE` lines still to be split, with their length today.

@@ -41,14 +41,29 @@ def plot_result(doc: dict[str, Any], problem: MinTimeProblem, out_dir: str | Pat
     plt = _pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    dual = problem.dual_arm
     traj = Trajectory.from_result(doc)
     theta0 = np.asarray(doc["theta0"], dtype=float)
-    files = []
+    files = [
+        _plot_joints(plt, problem, traj, out / "joints.png"),
+        _plot_error(plt, problem, theta0, traj.theta, out / "error.png"),
+        _plot_path(plt, problem, theta0, traj.theta, out / "path.png"),
+        _plot_history(plt, problem, doc.get("history") or {}, out / "history.png"),
+    ]
+    if problem.collision is not None:
+        files.append(_plot_clearance(plt, problem, traj.theta, out / "clearance.png"))
+    from ..program import fastest_program
 
-    # Joint positions, velocities and accelerations against their limits.
+    program = fastest_program(doc, problem.dual_arm)
+    if program is not None:
+        files.append(plot_program(program, out / "program.png"))
+    return files
+
+
+def _plot_joints(plt: Any, problem: MinTimeProblem, traj: Trajectory, file: Path) -> Path:
+    """Joint positions, velocities and accelerations against their limits."""
     t = traj.times(max(200.0, 500.0 / traj.duration))
     q, qd, qdd = traj.sample(t)
+    dual = problem.dual_arm
     names = dual.joint_names
     limits = [
         (dual.lower, dual.upper, "position (rad)"),
@@ -75,43 +90,53 @@ def plot_result(doc: dict[str, Any], problem: MinTimeProblem, out_dir: str | Pat
                 ax.set_xlabel("t (s)")
     fig.suptitle(f"joint profiles at t_f = {traj.duration:.3f} s (red dashes: active limit)")
     fig.tight_layout()
-    files.append(out / "joints.png")
-    fig.savefig(files[-1], dpi=90)
+    fig.savefig(file, dpi=90)
     plt.close(fig)
+    return file
 
-    # Cartesian error along the path, initial vs optimised.
+
+def _plot_error(
+    plt: Any, problem: MinTimeProblem, theta0: np.ndarray, theta: np.ndarray, file: Path
+) -> Path:
+    """The Cartesian error along the path, initial guess and answer."""
     s = problem.path.s
     fig, ax = plt.subplots(figsize=(7, 3.5))
     ax.plot(s, 1e3 * problem.tracking_errors(theta0), color="0.5", label="initial guess")
-    ax.plot(s, 1e3 * problem.tracking_errors(traj.theta), color="C0", label="optimised")
+    ax.plot(s, 1e3 * problem.tracking_errors(theta), color="C0", label="optimised")
     ax.axhline(1e3 * problem.tolerance, color="C3", ls="--", label="tolerance")
     ax.set_xlabel("path parameter s")
     ax.set_ylabel("Cartesian error (mm)")
     ax.legend()
     fig.tight_layout()
-    files.append(out / "error.png")
-    fig.savefig(files[-1], dpi=90)
+    fig.savefig(file, dpi=90)
     plt.close(fig)
+    return file
 
-    # The path in the workpiece frame.
+
+def _plot_path(
+    plt: Any, problem: MinTimeProblem, theta0: np.ndarray, theta: np.ndarray, file: Path
+) -> Path:
+    """The path in the workpiece frame, desired, initial guess and answer."""
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(
         problem.desired[:, 0], problem.desired[:, 1], color="k", lw=3, alpha=0.3, label="desired"
     )
-    for theta, label, color in ((theta0, "initial guess", "0.5"), (traj.theta, "optimised", "C0")):
-        pts = problem.relative_positions(theta)
+    for coeffs, label, color in ((theta0, "initial guess", "0.5"), (theta, "optimised", "C0")):
+        pts = problem.relative_positions(coeffs)
         ax.plot(pts[:, 0], pts[:, 1], color=color, lw=1, label=label)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m), workpiece TCP frame")
     ax.set_ylabel("y (m)")
     ax.legend()
     fig.tight_layout()
-    files.append(out / "path.png")
-    fig.savefig(files[-1], dpi=90)
+    fig.savefig(file, dpi=90)
     plt.close(fig)
+    return file
 
-    # Solver history.
-    hist = {k: np.asarray(v, dtype=float) for k, v in (doc.get("history") or {}).items() if v}
+
+def _plot_history(plt: Any, problem: MinTimeProblem, history: dict[str, Any], file: Path) -> Path:
+    """The solver's history: t_f, the error and MBD's penalty weight or SCP's trust radius."""
+    hist = {k: np.asarray(v, dtype=float) for k, v in history.items() if v}
     # MBD records its penalty weight per step, SCP its trust radius per subproblem.
     third, third_label = (
         ("penalty_weight", "λ")
@@ -140,18 +165,9 @@ def plot_result(doc: dict[str, Any], problem: MinTimeProblem, out_dir: str | Pat
     axes[2].set_ylabel(third_label)
     axes[2].set_xlabel("MBD step" if third == "penalty_weight" else "iteration")
     fig.tight_layout()
-    files.append(out / "history.png")
-    fig.savefig(files[-1], dpi=90)
+    fig.savefig(file, dpi=90)
     plt.close(fig)
-
-    if problem.collision is not None:
-        files.append(_plot_clearance(plt, problem, traj.theta, out / "clearance.png"))
-    from ..program import fastest_program
-
-    program = fastest_program(doc, dual)
-    if program is not None:
-        files.append(plot_program(program, out / "program.png"))
-    return files
+    return file
 
 
 def plot_program(program: Program, file: str | Path) -> Path:
