@@ -52,7 +52,6 @@ LAYERS = [
 LONG_FUNCTIONS = {
     ("_kernelgen.py", "_project_source"): 121,
     ("solvers/mbd.py", "solve_mbd_batch"): 276,
-    ("viz/meshcat_replay.py", "_build"): 130,
 }
 MAX_FUNCTION = 100
 #: Files over :data:`MAX_FILE` lines still to be split, with their length today.
@@ -62,7 +61,6 @@ LONG_FILES = {
     "problem.py": 707,
     "program.py": 836,
     "solvers/mbd.py": 626,
-    "viz/meshcat_replay.py": 651,
 }
 MAX_FILE = 600
 

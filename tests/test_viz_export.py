@@ -210,7 +210,7 @@ def test_a_geometry_meshcat_cannot_draw_becomes_its_box_with_a_warning(scene, ca
     import meshcat.geometry as mg
     import pinocchio as pin
 
-    from redundant_mbd.viz.meshcat_replay import _meshcat_geometry
+    from redundant_mbd.viz.meshes import meshcat_geometry
 
     arm = scene.dual_arm.tool
     frame = arm.model.getFrameId("tcp")
@@ -222,7 +222,7 @@ def test_a_geometry_meshcat_cannot_draw_becomes_its_box_with_a_warning(scene, ca
         coal.Ellipsoid(0.1, 0.2, 0.3),
     )
     with caplog.at_level("WARNING"):
-        geometry, corners, _ = _meshcat_geometry(obj, arm)
+        geometry, corners, _ = meshcat_geometry(obj, arm)
     assert isinstance(geometry, mg.Box)
     np.testing.assert_allclose(geometry.lengths, [0.2, 0.4, 0.6])
     np.testing.assert_allclose(corners.max(axis=0), [0.1, 0.2, 0.3])
@@ -237,7 +237,7 @@ def test_an_unreadable_mesh_becomes_its_box_with_a_warning(scene, tmp_path, capl
     import meshcat.geometry as mg
     import pinocchio as pin
 
-    from redundant_mbd.viz.meshcat_replay import _meshcat_geometry
+    from redundant_mbd.viz.meshes import meshcat_geometry
 
     broken = tmp_path / "broken.dae"
     broken.write_text("<COLLADA>not a mesh")
@@ -252,7 +252,7 @@ def test_an_unreadable_mesh_becomes_its_box_with_a_warning(scene, tmp_path, capl
     )
     obj.meshPath = str(broken)
     with caplog.at_level("WARNING"):
-        geometry, corners, colours = _meshcat_geometry(obj, arm)
+        geometry, corners, colours = meshcat_geometry(obj, arm)
     assert isinstance(geometry, mg.Box) and colours is None
     np.testing.assert_allclose(corners.max(axis=0), [0.1, 0.2, 0.0], atol=1e-12)
     messages = [r.getMessage() for r in caplog.records]
@@ -296,7 +296,7 @@ def test_drawn_ur5_meshes_lie_on_the_collision_meshes(link):
     import coal
 
     from redundant_mbd.robot import example_robot_data_dir
-    from redundant_mbd.viz.meshcat_replay import load_mesh
+    from redundant_mbd.viz.meshes import load_mesh
 
     try:
         share = example_robot_data_dir()
@@ -327,7 +327,7 @@ def test_camera_distance_just_fits_every_point(extent):
     """At :func:`camera_distance` every point projects inside the field of view (pinhole model,
     with the 5 % margin), 10 % closer some point does not: a 0.2 m and a 5 m scene alike fill
     the view."""
-    from redundant_mbd.viz.meshcat_replay import (
+    from redundant_mbd.viz.camera import (
         CAMERA_DIRECTION,
         FIELD_OF_VIEW,
         MIN_ASPECT,

@@ -1,13 +1,8 @@
 """Meshcat replay of a result: both arms link by link, both TCP frames, the desired and the traced
 path (and, optionally, the tolerance tube and the tool-axis directions).
 
-Every visual geometry of both URDFs is sent to meshcat by this module, not by meshcat's loaders:
-Pinocchio resolves the URDF's visuals (files through the package dirs, placements, scales),
-meshes go as the triangles trimesh reads (with the file's unit, the URDF's scale and the
-materials' colours), primitives as meshcat primitives. meshcat's three.js Collada
-loader silently drops some example-robot-data meshes (the UR5's ``upperarm.dae``), which left the
-arms without their upper arms and forearms. A geometry that is neither is drawn as its bounding
-box and named in a warning: no link is dropped silently.
+Every visual geometry of both URDFs is sent to meshcat as :mod:`.meshes` converts it, not by
+meshcat's loaders. The camera: :mod:`.camera`.
 
 The paths hang off the workpiece TCP (they move with the part), drawn as tubes whose radius follows
 the scene's size; the camera frames the bounding box of both arms over the whole trajectory. The
@@ -18,8 +13,6 @@ scrub.
 from __future__ import annotations
 
 import colorsys
-import logging
-import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,9 +24,9 @@ from ..problem import MinTimeProblem
 from ..program import Program
 from ..robot import Arm
 from ..trajectory import Trajectory
+from .camera import frame_camera
+from .meshes import meshcat_geometry, visual_model
 from .server import MeshcatServer
-
-logger = logging.getLogger(__name__)
 
 #: Frames per second of the replay animation.
 FPS = 30
@@ -88,117 +81,6 @@ def _hex(rgb: tuple[float, float, float]) -> int:
     return (r << 16) | (g << 8) | b
 
 
-#: Vertices, faces and vertex colours of the meshes converted in this process, by file and scale.
-_MESHES: dict[tuple[str, tuple[float, ...]], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-
-
-def load_mesh(path: str, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vertices (V, 3) in metres, faces (F, 3) and vertex colours (V, 3, RGB in [0, 1]) of a mesh
-    file, every sub-mesh in the file's own frame with its unit (trimesh; cached per file and
-    scale).
-
-    trimesh, not coal's assimp import: coal merges the vertices of some example-robot-data
-    Collada files (the UR5's wrists) onto the wrong triangles, which draws as slivers across
-    the link. The sub-meshes keep their material colours (grey where a file has none).
-
-    Raises:
-        ValueError: The file cannot be read as a triangle mesh.
-    """
-    import trimesh
-
-    key = (str(path), tuple(np.asarray(scale, dtype=float)))
-    if key in _MESHES:
-        return _MESHES[key]
-    loaded: Any = trimesh.load(str(path), force="scene")
-    meshes = [m for m in loaded.dump() if len(getattr(m, "faces", ())) > 0]
-    if not meshes:
-        raise ValueError(f"{path}: no triangles")
-    vertices, faces, colours, offset = [], [], [], 0
-    for mesh in meshes:
-        vertices.append(np.asarray(mesh.vertices, dtype=float) * key[1])
-        faces.append(np.asarray(mesh.faces, dtype=np.int64) + offset)
-        offset += len(mesh.vertices)
-        colours.append(np.broadcast_to(_mesh_colour(mesh), (len(mesh.vertices), 3)))
-    _MESHES[key] = (
-        np.concatenate(vertices).astype(np.float32),
-        np.concatenate(faces).astype(np.uint32),
-        np.concatenate(colours).astype(np.float32),
-    )
-    return _MESHES[key]
-
-
-def _mesh_colour(mesh: Any) -> np.ndarray:
-    """The RGB colour in [0, 1] of one trimesh sub-mesh: its material's, or grey."""
-    visual = mesh.visual
-    colour = None
-    if getattr(visual, "kind", None) == "vertex":
-        colour = np.asarray(visual.vertex_colors, dtype=float)[:, :3].mean(axis=0)
-    elif getattr(visual, "material", None) is not None:
-        colour = getattr(visual.material, "main_color", None)
-    if colour is None:
-        return np.full(3, 0.6)
-    return np.asarray(colour, dtype=float)[:3] / 255.0
-
-
-def _meshcat_geometry(
-    obj: pin.GeometryObject, arm: Arm
-) -> tuple[Any, np.ndarray, np.ndarray | None]:
-    """The meshcat geometry of one visual object, its local bounding-box corners (8, 3) and
-    its mesh's vertex colours (None for primitives and boxes)."""
-    import coal
-    import meshcat.geometry as g
-    from pinocchio.visualize.meshcat_visualizer import loadPrimitive
-
-    geom = obj.geometry
-    geom.computeLocalAABB()
-    box = geom.aabb_local
-    lo, hi = np.asarray(box.min_), np.asarray(box.max_)
-    corners = np.array(
-        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-    )
-    if isinstance(geom, coal.BVHModelBase) and obj.meshPath:
-        try:
-            vertices, faces, colours = load_mesh(obj.meshPath, np.asarray(obj.meshScale))
-        except Exception as exc:  # unreadable by trimesh: its box below, with the reason
-            logger.warning("%s: %s", obj.meshPath, exc)
-        else:
-            return g.TriangularMeshGeometry(vertices, faces), corners, colours
-    if isinstance(geom, coal.ShapeBase):
-        with warnings.catch_warnings():  # Pinocchio warns and returns None for other shapes
-            warnings.simplefilter("ignore", UserWarning)
-            try:
-                primitive = loadPrimitive(obj)
-            except Exception:  # a primitive meshcat cannot draw: its box below
-                primitive = None
-        if primitive is not None:
-            return primitive, corners, None
-    if not (np.all(np.isfinite(corners)) and np.abs(corners).max() < 1e3):  # unbounded shapes
-        corners = np.array(
-            [[x, y, z] for x in (-0.05, 0.05) for y in (-0.05, 0.05) for z in (-0.05, 0.05)]
-        )
-        lo, hi = corners.min(axis=0), corners.max(axis=0)
-    logger.warning(
-        "%s: cannot draw the visual geometry %r (%s) of link %r; drawing its bounding box",
-        arm.urdf_path,
-        obj.name,
-        type(geom).__name__,
-        arm.model.frames[obj.parentFrame].name,
-    )
-    return g.Box(tuple(np.maximum(hi - lo, 1e-3))), corners, None
-
-
-def _visual_model(arm: Arm, name: str) -> pin.GeometryModel:
-    """The arm's URDF visuals through Pinocchio (meshes resolved through its package dirs)."""
-    if arm.urdf_path is None:
-        raise InputError(f"{arm.source}: the {name} arm has no URDF file to draw")
-    try:
-        return pin.buildGeomFromUrdf(
-            arm.model, str(arm.urdf_path), pin.GeometryType.VISUAL, None, list(arm.package_dirs)
-        )
-    except Exception as exc:  # missing meshes, unknown package:// paths
-        raise InputError(f"{arm.urdf_path}: cannot load the visual geometry: {exc}") from exc
-
-
 @dataclass
 class _ArmView:
     """One arm's drawn bodies: their meshcat paths and colours, local box corners."""
@@ -235,7 +117,7 @@ def _load_arm(
 
     paths, corners = [], []
     for obj, colour in zip(visual.geometryObjects, colours, strict=True):
-        geometry, box, vertex_colours = _meshcat_geometry(obj, arm)
+        geometry, box, vertex_colours = meshcat_geometry(obj, arm)
         path = f"{ROOT}/{name}/{obj.name}"
         if mode == "links":  # flat, unlit colours let a screenshot's pixels be counted per link
             material = g.MeshBasicMaterial(color=_hex(colour))
@@ -472,12 +354,9 @@ def _build(
     axis_every: int,
     frame: str = "scene",
 ) -> ReplayScene:
-    import meshcat.geometry as g
-    from meshcat.animation import Animation
-
     dual = problem.dual_arm
     viewer.delete()
-    models = {name: _visual_model(getattr(dual, name), name) for name in ("workpiece", "tool")}
+    models = {name: visual_model(getattr(dual, name), name) for name in ("workpiece", "tool")}
     total = sum(len(m.geometryObjects) for m in models.values())
     palette = distinct_colours(total)
     views, used = {}, 0
@@ -486,20 +365,66 @@ def _build(
         flat = palette[used : used + count] if colours == "links" else [ARM_COLOURS[name]] * count
         used += count
         views[name] = _load_arm(getattr(dual, name), visual, viewer, name, flat, colours)
+    plan, q_t, tool_on, frames = _frames(dual, views, trajectory)
+    # The scene's extent: every body's box corners over the trajectory.
+    corners = [
+        (placement[:3, :3] @ box.T).T + placement[:3, 3]
+        for snapshot in frames[:: max(1, len(frames) // 20)]
+        for name in ("workpiece", "tool")
+        for placement, box in zip(snapshot[name], views[name].corners, strict=True)
+    ]
+    pts = np.concatenate(corners)
+    size = float(np.max(pts.max(axis=0) - pts.min(axis=0)))
+    desired = _draw_path(viewer, problem, plan, size, tube, axis_every)
+    animation = _animate(viewer, views, frames, tool_on, isinstance(trajectory, Program))
+    drawn = []
+    # With flat link colours (for counting each link's pixels) the translucent part and obstacles
+    # would blend over the links: they are left out.
+    if problem.collision is not None and colours != "links":
+        drawn = _draw_collision(viewer, animation, problem.collision, q_t, PATH_RADIUS * size)
+    for name in ("workpiece", "tool"):  # the first frame until the animation starts
+        for path, placement in zip(views[name].paths, frames[0][name], strict=True):
+            viewer[path].set_transform(placement)
+    viewer[f"{ROOT}/part"].set_transform(frames[0]["part"])
+    viewer[f"{ROOT}/tool_tcp"].set_transform(frames[0]["tool_tcp"])
+    if not tool_on[0]:
+        viewer[f"{ROOT}/part/traced"].set_transform(_parked())
+    viewer["/Grid"].set_property("visible", False)  # seen from above, the 10 m grid hides nothing
+    if colours == "links":  # a white background: no link colour is also a background colour
+        viewer["/Background"].set_property("visible", False)
+    if frame == "path":  # the path in the world where the part is held at the start
+        start = frames[0]["part"]
+        frame_camera(viewer, ROOT, (start[:3, :3] @ desired.T).T + start[:3, 3], zoom_out=2.5)
+    else:
+        frame_camera(viewer, ROOT, pts)
+    viewer.set_animation(animation, play=True, repetitions=0)
+    links = {p: c for view in views.values() for p, c in zip(view.paths, view.colours, strict=True)}
+    return ReplayScene(
+        viewer=viewer,
+        animation=animation,
+        duration=trajectory.duration,
+        links=links,
+        collision=drawn,
+    )
 
-    # Frame k plays at k / FPS: it shows the trajectory at that time (the last one at its end).
+
+def _frames(
+    dual: Any, views: dict[str, Any], trajectory: Trajectory | Program
+) -> tuple[Trajectory, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+    """``(the plan, joint positions per frame, whether the tool is on, each frame's
+    placements)``: frame k plays at k / FPS and shows the trajectory at that time (the last one
+    at its end). A program (run-up, process, run-out) shows the traced path while the tool is
+    on; a plan alone all the time."""
     frame_count = max(2, int(np.ceil(trajectory.duration * FPS)) + 1)
     times = np.minimum(np.arange(frame_count) / FPS, trajectory.duration)
-    # A program (run-up, process, run-out) shows the traced path while the tool is on; a plan
-    # alone all the time.
     tool_on = np.ones(len(times), dtype=bool)
     if isinstance(trajectory, Program):
-        plan, is_program = trajectory.process, True
+        plan = trajectory.process
         q_t = trajectory.evaluate(times)[0]
         start, end = trajectory.tool_on
         tool_on = (times >= start) & (times <= end)
     else:
-        plan, is_program = trajectory, False
+        plan = trajectory
         q_t = trajectory.sample(times)[0]
     frames = []
     for q in q_t:
@@ -512,17 +437,22 @@ def _build(
                 "tool_tcp": dual.tool.tcp_placement(q_tool).homogeneous,
             }
         )
-    # The scene's extent: every body's box corners over the trajectory.
-    corners = [
-        (placement[:3, :3] @ box.T).T + placement[:3, 3]
-        for snapshot in frames[:: max(1, len(frames) // 20)]
-        for name in ("workpiece", "tool")
-        for placement, box in zip(snapshot[name], views[name].corners, strict=True)
-    ]
-    pts = np.concatenate(corners)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    size = float(np.max(hi - lo))
+    return plan, q_t, tool_on, frames
 
+
+def _draw_path(
+    viewer: Any,
+    problem: MinTimeProblem,
+    plan: Trajectory,
+    size: float,
+    tube: bool,
+    axis_every: int,
+) -> np.ndarray:
+    """The desired and the traced path in the part's frame (with the tolerance tube and the
+    tool axes where asked), the two TCP triads; the desired path in 3-D."""
+    import meshcat.geometry as g
+
+    dual = problem.dual_arm
     desired = problem.desired
     if desired.shape[1] == 2:
         desired = np.column_stack([desired, np.zeros(len(desired))])
@@ -553,6 +483,18 @@ def _build(
             )
     part["tcp"].set_object(g.triad(0.1 * size))
     viewer[f"{ROOT}/tool_tcp"].set_object(g.triad(0.1 * size))
+    return desired
+
+
+def _animate(
+    viewer: Any,
+    views: dict[str, Any],
+    frames: list[dict[str, Any]],
+    tool_on: np.ndarray,
+    is_program: bool,
+) -> Any:
+    """meshcat's animation of the frames' placements."""
+    from meshcat.animation import Animation
 
     animation = Animation(default_framerate=FPS)
     for k, snapshot in enumerate(frames):
@@ -564,72 +506,7 @@ def _build(
             f[f"{ROOT}/tool_tcp"].set_transform(snapshot["tool_tcp"])
             if is_program:  # meshcat animates placements, not visibility: park it
                 f[f"{ROOT}/part/traced"].set_transform(np.eye(4) if tool_on[k] else _parked())
-    drawn = []
-    # With flat link colours (for counting each link's pixels) the translucent part and obstacles
-    # would blend over the links: they are left out.
-    if problem.collision is not None and colours != "links":
-        drawn = _draw_collision(viewer, animation, problem.collision, q_t, PATH_RADIUS * size)
-    for name in ("workpiece", "tool"):  # the first frame until the animation starts
-        for path, placement in zip(views[name].paths, frames[0][name], strict=True):
-            viewer[path].set_transform(placement)
-    viewer[f"{ROOT}/part"].set_transform(frames[0]["part"])
-    viewer[f"{ROOT}/tool_tcp"].set_transform(frames[0]["tool_tcp"])
-    if not tool_on[0]:
-        viewer[f"{ROOT}/part/traced"].set_transform(_parked())
-    viewer["/Grid"].set_property("visible", False)  # seen from above, the 10 m grid hides nothing
-    if colours == "links":  # a white background: no link colour is also a background colour
-        viewer["/Background"].set_property("visible", False)
-    if frame == "path":  # the path in the world where the part is held at the start
-        start = frames[0]["part"]
-        _frame_camera(viewer, (start[:3, :3] @ desired.T).T + start[:3, 3], zoom_out=2.5)
-    else:
-        _frame_camera(viewer, pts)
-    viewer.set_animation(animation, play=True, repetitions=0)
-    links = {p: c for view in views.values() for p, c in zip(view.paths, view.colours, strict=True)}
-    return ReplayScene(
-        viewer=viewer,
-        animation=animation,
-        duration=trajectory.duration,
-        links=links,
-        collision=drawn,
-    )
-
-
-#: The camera's direction from the scene's centre in the world frame (z up): above and to the
-#: side. meshcat's camera frame "rotated" has three.js's y up: (x, y, z) there is (x, -z, y) here.
-CAMERA_DIRECTION = np.array([0.35, -0.55, 0.75]) / np.linalg.norm([0.35, -0.55, 0.75])
-#: three.js's default vertical field of view (75°) and the narrowest window aspect (width /
-#: height) the framing allows for.
-FIELD_OF_VIEW, MIN_ASPECT = np.radians(75.0), 1.2
-
-
-def camera_distance(points: np.ndarray, direction: np.ndarray = CAMERA_DIRECTION) -> float:
-    """The smallest distance from the centre of ``points`` (P, 3; their bounding box's centre)
-    along ``direction`` at which a perspective camera looking back at the centre sees every
-    point, with a 5 % margin (vertical field of view :data:`FIELD_OF_VIEW`, aspect
-    :data:`MIN_ASPECT`)."""
-    p = points - 0.5 * (points.min(axis=0) + points.max(axis=0))
-    up = np.array([0.0, 0.0, 1.0]) - direction[2] * direction
-    up /= np.linalg.norm(up)
-    right = np.cross(up, direction)
-    tan_v = np.tan(0.5 * FIELD_OF_VIEW) / 1.05
-    tan_h = MIN_ASPECT * tan_v
-    # A point at depth (d - p·u) is in view when |p·up| ≤ tan_v (d - p·u), likewise sideways.
-    need = p @ direction + np.maximum(np.abs(p @ up) / tan_v, np.abs(p @ right) / tan_h)
-    return float(max(need.max(), 1e-3))
-
-
-def _frame_camera(viewer: Any, points: np.ndarray, zoom_out: float = 1.0) -> None:
-    """Shift the scene so that the centre of ``points`` (P, 3, world) is at the origin (meshcat's
-    camera looks at the origin) and put the camera above and to the side, just far enough to
-    see every point (:func:`camera_distance`, times ``zoom_out``)."""
-    import meshcat.transformations as tf
-
-    centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
-    viewer[ROOT].set_transform(tf.translation_matrix(-centre))
-    distance = zoom_out * camera_distance(points)
-    x, y, z = distance * CAMERA_DIRECTION
-    viewer["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
+    return animation
 
 
 def static_html(replay: ReplayScene) -> str:
