@@ -35,6 +35,7 @@ LAYERS = [
         "urdf",
         "kinematics",
         "dual_arm",
+        "_emitter",
         "_kernelgen",
         "_sphere_kernel",
         "fast",
@@ -50,13 +51,11 @@ LAYERS = [
 
 #: Functions over :data:`MAX_FUNCTION` lines still to be split, with their length today.
 LONG_FUNCTIONS = {
-    ("_kernelgen.py", "_project_source"): 121,
     ("solvers/mbd.py", "solve_mbd_batch"): 276,
 }
 MAX_FUNCTION = 100
 #: Files over :data:`MAX_FILE` lines still to be split, with their length today.
 LONG_FILES = {
-    "_kernelgen.py": 673,
     "collision.py": 786,
     "problem.py": 707,
     "program.py": 836,

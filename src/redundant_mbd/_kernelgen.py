@@ -9,11 +9,8 @@ Jacobian and the damped min-norm solve. LLVM keeps that computation in vector re
 point per SIMD lane) and drops every multiplication by a structural 0 or 1 -- a planar chain
 skips two thirds of the rotation arithmetic of a spatial one.
 
-The generator works on symbolic values: a value is ``(sign, atom)`` where ``atom`` is ``"0"``,
-``"1"`` or the name of a variable of the generated code, so the emitted code never contains a
-literal that could change the floating-point type of an expression (``ONE`` and ``ZERO`` are
-globals of the kernel's dtype). Values that are not constant across points (anything depending on
-``q``) are bound to fresh local names; constants of the chain are loaded into local scalars once.
+The generator works on symbolic values (:mod:`._emitter`), which keep structural zeros and ones
+out of the emitted arithmetic.
 """
 
 from __future__ import annotations
@@ -21,6 +18,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from ._emitter import (
+    ONE,
+    Emitter,
+    Value,
+    chain_constants,
+    constant,
+    forward,
+    joint_values,
+    load_coeffs,
+    load_rows,
+    relative,
+)
 
 #: Entries of constant rotations and translations this close to 0 or +-1 are taken as exact.
 STRUCTURAL_TOLERANCE = 1e-12
@@ -30,19 +40,6 @@ STRUCTURAL_TOLERANCE = 1e-12
 #: and the joint corrections ``dq`` (one row per tool joint). Row-major was faster on the
 #: fan-blade chain (3 + 3 joints), point-major on two 7-DoF arms (docs/benchmarks.md).
 POINT_MAJOR_ROWS = {"wp": 8, "dq": 4}
-
-Value = tuple[int, str]  # (sign, atom): atom "0", "1" or a variable name
-ZERO: Value = (1, "0")
-ONE: Value = (1, "1")
-
-
-def _horner(prefix: str, z: str, float32: bool) -> str:
-    """``(P1 + z (P2 + z (... Pk)))`` with the kernel's coefficient names."""
-    k = 3 if float32 else 6
-    text = f"{prefix}{k}"
-    for j in range(k - 1, 0, -1):
-        text = f"({prefix}{j} + {z} * {text})"
-    return text
 
 
 def _pattern(x: float) -> int:
@@ -90,199 +87,6 @@ def chain_structure(rotations: np.ndarray, translations: np.ndarray, prismatic: 
         tuple(tuple(vector_pattern(row) for row in r) for r in np.asarray(rotations)),
         tuple(vector_pattern(t) for t in np.asarray(translations)),
     )
-
-
-class _Emitter:
-    """Collects lines of code and binds expressions to fresh names."""
-
-    def __init__(self, float32: bool) -> None:
-        self.float32 = float32
-        self.lines: list[str] = []
-        self.indent = 0
-        self.count = 0
-
-    def line(self, text: str) -> None:
-        self.lines.append("    " * self.indent + text)
-
-    def bind(self, expr: str, prefix: str = "v") -> Value:
-        name = f"{prefix}{self.count}"
-        self.count += 1
-        self.line(f"{name} = {expr}")
-        return (1, name)
-
-    # -- symbolic arithmetic -------------------------------------------------------------
-    @staticmethod
-    def code(v: Value) -> str:
-        sign, atom = v
-        text = {"0": "ZERO", "1": "ONE"}.get(atom, atom)
-        return text if sign > 0 else f"(-{text})"
-
-    @staticmethod
-    def mul(a: Value, b: Value) -> tuple[int, str]:
-        """A product term ``(sign, expr)`` (expr ``"0"``, ``"1"``, a name or ``"x * y"``)."""
-        if a[1] == "0" or b[1] == "0":
-            return ZERO
-        sign = a[0] * b[0]
-        if a[1] == "1":
-            return (sign, b[1])
-        if b[1] == "1":
-            return (sign, a[1])
-        return (sign, f"{a[1]} * {b[1]}")
-
-    def add(self, *terms: tuple[int, str], prefix: str = "v") -> Value:
-        """The sum of product terms, bound to a name unless it is a single atom."""
-        live = [t for t in terms if t[1] != "0"]
-        if not live:
-            return ZERO
-        if len(live) == 1 and " " not in live[0][1]:
-            return live[0]
-        live.sort(key=lambda t: -t[0])  # a positive term first where there is one
-        parts = []
-        for i, (sign, expr) in enumerate(live):
-            text = "ONE" if expr == "1" else expr
-            if i == 0:
-                parts.append(text if sign > 0 else f"-{text}")
-            else:
-                parts.append(f" + {text}" if sign > 0 else f" - {text}")
-        return self.bind("".join(parts), prefix)
-
-    def sincos(self, x: Value) -> tuple[Value, Value]:
-        """Emit (sin x, cos x): Cody-Waite reduction by pi/2, the minimax kernels on
-        [-pi/4, pi/4] (fdlibm / Cephes, see :mod:`.fast`) and the quadrant chosen by exact
-        arithmetic (no branches, so that the loop vectorises)."""
-        i = self.count
-        self.count += 1
-        x_ = self.code(x)
-        for text in (
-            f"n{i} = np.floor({x_} * INV_PIO2 + HALF)",
-            f"r{i} = (({x_} - n{i} * PIO2_1) - n{i} * PIO2_2) - n{i} * PIO2_3",
-            f"z{i} = r{i} * r{i}",
-            f"sr{i} = r{i} + r{i} * z{i} * {_horner('S', f'z{i}', self.float32)}",
-            f"cr{i} = ONE - HALF * z{i} + z{i} * z{i} * {_horner('C', f'z{i}', self.float32)}",
-            f"n{i} = n{i} - FOUR * np.floor(n{i} * QUARTER)",  # quadrant 0..3
-            f"h{i} = np.floor(n{i} * HALF)",  # 1 in quadrants 2, 3: sin changes sign
-            f"o{i} = n{i} - TWO * h{i}",  # 1 in quadrants 1, 3: sin and cos swap
-            f"u{i} = o{i} - h{i}",  # +-1 in quadrants 1, 2: cos changes sign
-            f"s{i} = (sr{i} * (ONE - o{i}) + cr{i} * o{i}) * (ONE - TWO * h{i})",
-            f"c{i} = (cr{i} * (ONE - o{i}) + sr{i} * o{i}) * (ONE - TWO * u{i} * u{i})",
-        ):
-            self.line(text)
-        return (1, f"s{i}"), (1, f"c{i}")
-
-    def neg(self, v: Value) -> Value:
-        return (-v[0], v[1])
-
-    def sub(self, a: Value, b: Value) -> Value:
-        return self.add(self.mul(a, ONE), self.mul(self.neg(b), ONE))
-
-
-def _constant(em: _Emitter, pattern: int, name: str, source: str) -> Value:
-    """A chain constant: 0 or +-1 from its pattern, else loaded once from ``source``."""
-    if pattern != 2:
-        return ZERO if pattern == 0 else (pattern, "1")
-    em.line(f"{name} = {source}")
-    return (1, name)
-
-
-def _chain_constants(em: _Emitter, label: str, structure: tuple) -> tuple[list, list]:
-    """Emit loads of a chain's general constants; return the rotation and translation values."""
-    _, rot_pat, trans_pat = structure
-    rots = [
-        [
-            [
-                _constant(em, r[a][b], f"{label}r{k}_{a}{b}", f"r{label}[{k}, {a}, {b}]")
-                for b in range(3)
-            ]
-            for a in range(3)
-        ]
-        for k, r in enumerate(rot_pat)
-    ]
-    trans = [
-        [_constant(em, t[a], f"{label}t{k}_{a}", f"t{label}[{k}, {a}]") for a in range(3)]
-        for k, t in enumerate(trans_pat)
-    ]
-    return rots, trans
-
-
-def _is_identity(r: list) -> bool:
-    return all(r[a][b] == (ONE if a == b else ZERO) for a in range(3) for b in range(3))
-
-
-def _forward(em: _Emitter, prismatic, rots, trans, q: list[Value], want_axes: bool):
-    """Emit a chain's forward kinematics at one point: (rotation, position, per-joint axes).
-
-    Revolute joints with no fixed rotation between them (prismatic joints between them
-    allowed) turn about the same axis: the rotation is ``base Rz(q_i + q_j + ...)``, with
-    ``base`` the rotation where that run of joints began. The angles are summed and one sin/cos
-    of the sum gives the rotation directly from ``base``; with an identity ``base`` (a planar
-    arm) that takes no products at all, where composing the rotations joint by joint would.
-    """
-    base = [row[:] for row in rots[0]]
-    rot = [row[:] for row in base]
-    angle: Value | None = None  # the angle turned since base
-    pos = trans[0][:]
-    axes = []
-    for k, is_prismatic in enumerate(prismatic):
-        if want_axes:
-            axes.append(([rot[a][2] for a in range(3)], pos[:]))
-        if is_prismatic:
-            pos = [em.add(em.mul(pos[a], ONE), em.mul(rot[a][2], q[k])) for a in range(3)]
-        elif q[k] != ZERO:
-            angle = q[k] if angle is None else em.add(em.mul(angle, ONE), em.mul(q[k], ONE))
-            s, c = em.sincos(angle)
-            rot = [
-                [
-                    em.add(em.mul(base[a][0], c), em.mul(base[a][1], s)),
-                    em.add(em.mul(base[a][1], c), em.mul(em.neg(base[a][0]), s)),
-                    base[a][2],
-                ]
-                for a in range(3)
-            ]
-        t = trans[k + 1]
-        pos = [
-            em.add(em.mul(pos[a], ONE), *(em.mul(rot[a][b], t[b]) for b in range(3)))
-            for a in range(3)
-        ]
-        f = rots[k + 1]
-        if not _is_identity(f):
-            rot = [
-                [em.add(*(em.mul(rot[a][j], f[j][b]) for j in range(3))) for b in range(3)]
-                for a in range(3)
-            ]
-            base, angle = rot, None
-    return rot, pos, axes
-
-
-def _joint_values(em: _Emitter, joints: range, rows: list[Value], coeffs: str) -> list[Value]:
-    """q_j = sum_c coeffs_j_c * rows_c for the given joints."""
-    return [
-        em.add(*(em.mul((1, f"{coeffs}{j}_{c}"), rows[c]) for c in range(len(rows))))
-        for j in joints
-    ]
-
-
-def _relative(em: _Emitter, rot_b, pos_b, pos_a, m: int) -> list[Value]:
-    """R_B^T (p_A - p_B), rows a < m."""
-    diff = [em.sub(pos_a[r], pos_b[r]) for r in range(3)]
-    return [em.add(*(em.mul(rot_b[r][a], diff[r]) for r in range(3))) for a in range(m)]
-
-
-def _load_rows(em: _Emitter, array: str, n: int, prefix: str, index: str = "i") -> list[Value]:
-    out = []
-    for c in range(n):
-        name = f"{prefix}{c}"
-        em.line(f"{name} = {array}[{c}, {index}]")
-        out.append((1, name))
-    return out
-
-
-def _load_coeffs(em: _Emitter, joints: range, d: int) -> None:
-    for j in joints:
-        em.line(
-            ", ".join(f"k{j}_{c}" for c in range(d))
-            + " = "
-            + ", ".join(f"coef[{j}, {c}]" for c in range(d))
-        )
 
 
 # fdlibm: pi/2 in three parts for the Cody-Waite reduction, and the sin/cos kernels on [-pi/4, pi/4].
@@ -414,7 +218,7 @@ def _project_source(structure: Structure, float32: bool) -> list[str]:
     nb, na = len(prism_b), len(prism_a)
     n = nb + na
     d, m = structure.n_coeffs, structure.m
-    em = _Emitter(float32)
+    em = Emitter(float32)
     em.lines = _header(
         "project_block",
         "theta, theta_out, first, last, to_ctrl, from_ctrl, bt0s, fit, desired_s, iterations, "
@@ -431,18 +235,10 @@ def _project_source(structure: Structure, float32: bool) -> list[str]:
     em.line("fit = fit.copy()  # thread-local: views of shared arrays contend on refcounts")
     em.line(f"coef = np.empty(({n}, {d}), dt)")
     em.line(f"start = np.empty(({na}, {d}), dt)")
-    rots_b, trans_b = _chain_constants(em, "B", structure.workpiece)
-    rots_a, trans_a = _chain_constants(em, "A", structure.tool)
+    rots_b, trans_b = chain_constants(em, "B", structure.workpiece)
+    rots_a, trans_a = chain_constants(em, "A", structure.tool)
 
-    # The workpiece frame at the projection points, computed once per sample: which of its
-    # entries vary from point to point (those are stored; constants stay constants).
-    probe = _Emitter(float32)
-    probe_q = [(1, f"q{j}") for j in range(nb)]
-    rot_probe, pos_probe, _ = _forward(probe, prism_b, rots_b, trans_b, probe_q, False)
-    frame_b = [rot_probe[a][b] for a in range(3) for b in range(3)] + pos_probe
-    stored = [  # everything but the constants 0, +-1 and the chain's loaded constants
-        k for k, v in enumerate(frame_b) if v[1] not in ("0", "1") and not v[1].startswith("B")
-    ]
+    frame_b, stored = _varying_frame(float32, prism_b, rots_b, trans_b)
     # Scratch with many rows is point-major: a loop storing to many separate rows is not
     # vectorised (LLVM's runtime alias checks between them and the rows it reads exceed its
     # budget), one interleaved stream is. Few rows stay row-major, which is faster when it
@@ -464,45 +260,34 @@ def _project_source(structure: Structure, float32: bool) -> list[str]:
     em.line(f"for j in range({na}):")
     em.line(f"    for c in range({d}):")
     em.line(f"        start[j, c] = coef[{nb} + j, c]")
-    _load_coeffs(em, range(nb), d)
+    load_coeffs(em, range(nb), d)
     em.line("for i in range(n_sub):")
     em.indent = 3
-    rows = _load_rows(em, "bt0s", d, "b")
-    q_b = _joint_values(em, range(nb), rows, "k")
-    rot_b, pos_b, _ = _forward(em, prism_b, rots_b, trans_b, q_b, False)
+    rows = load_rows(em, "bt0s", d, "b")
+    q_b = joint_values(em, range(nb), rows, "k")
+    rot_b, pos_b, _ = forward(em, prism_b, rots_b, trans_b, q_b, False)
     flat = [rot_b[a][b] for a in range(3) for b in range(3)] + pos_b
     for r, k in enumerate(stored):
         em.line(f"{wp_at(r)} = {em.code(flat[k])}")
     em.indent = 2
     em.line("for _ in range(iterations):")
     em.indent = 3
-    _load_coeffs(em, range(nb, n), d)
+    load_coeffs(em, range(nb, n), d)
     em.line("for i in range(n_sub):")
     em.indent = 4
-    rows = _load_rows(em, "bt0s", d, "b")
-    q_a = _joint_values(em, range(nb, n), rows, "k")
+    rows = load_rows(em, "bt0s", d, "b")
+    q_a = joint_values(em, range(nb, n), rows, "k")
     flat_b = list(frame_b)
     for r, k in enumerate(stored):
         flat_b[k] = (1, f"w{r}")
         em.line(f"w{r} = {wp_at(r)}")
     rot_b = [flat_b[3 * a : 3 * a + 3] for a in range(3)]
     pos_b = flat_b[9:]
-    _, pos_a, axes = _forward(em, prism_a, rots_a, trans_a, q_a, True)
-    rel = _relative(em, rot_b, pos_b, pos_a, m)
-    desired = _load_rows(em, "desired_s", m, "ds")
+    _, pos_a, axes = forward(em, prism_a, rots_a, trans_a, q_a, True)
+    rel = relative(em, rot_b, pos_b, pos_a, m)
+    desired = load_rows(em, "desired_s", m, "ds")
     err = [em.sub(desired[a], rel[a]) for a in range(m)]
-    jac = []  # jac[k][a]
-    for k, (z, o) in enumerate(axes):
-        if prism_a[k]:
-            w = z
-        else:
-            r_ = [em.sub(pos_a[c], o[c]) for c in range(3)]
-            w = [
-                em.add(em.mul(z[1], r_[2]), em.mul(em.neg(z[2]), r_[1])),
-                em.add(em.mul(z[2], r_[0]), em.mul(em.neg(z[0]), r_[2])),
-                em.add(em.mul(z[0], r_[1]), em.mul(em.neg(z[1]), r_[0])),
-            ]
-        jac.append([em.add(*(em.mul(rot_b[c][a], w[c]) for c in range(3))) for a in range(m)])
+    jac = _tool_jacobian(em, prism_a, axes, pos_a, rot_b, m)
     x = _damped_solve(em, jac, err, m)
     for k in range(na):
         dq = em.add(*(em.mul(jac[k][a], x[a]) for a in range(m)))
@@ -515,8 +300,52 @@ def _project_source(structure: Structure, float32: bool) -> list[str]:
     em.line(f"    for c in range({d}):")
     em.line(f"        coef[{nb} + k, c] += _dot(fit[c], {'dqt' if dq_pm else 'dq'}[k])")
     em.indent = 2
-    # Loops, not slice assignments: numba takes seconds to compile array slice assignment.
-    em.line(f"for j in range({n}):")
+    _write_projected(em, nb, na, d)
+    return em.lines
+
+
+def _varying_frame(
+    float32: bool, prism_b: tuple[bool, ...], rots_b: list, trans_b: list
+) -> tuple[list, list[int]]:
+    """The workpiece frame's entries (3 x 3 rotation row by row, then the position) as
+    symbolic values of the joint variables ``q0..``, and which of them vary from point to point
+    (the projection stores those once per sample; constants stay constants)."""
+    probe = Emitter(float32)
+    probe_q = [(1, f"q{j}") for j in range(len(prism_b))]
+    rot_probe, pos_probe, _ = forward(probe, prism_b, rots_b, trans_b, probe_q, False)
+    frame_b = [rot_probe[a][b] for a in range(3) for b in range(3)] + pos_probe
+    stored = [  # everything but the constants 0, +-1 and the chain's loaded constants
+        k for k, v in enumerate(frame_b) if v[1] not in ("0", "1") and not v[1].startswith("B")
+    ]
+    return frame_b, stored
+
+
+def _tool_jacobian(
+    em: Emitter, prism_a: tuple[bool, ...], axes: list, pos_a: list, rot_b: list, m: int
+) -> list[list]:
+    """``jac[k][a]``: the tool TCP's velocity along task axis ``a`` of the workpiece frame per
+    unit rate of tool joint ``k`` (its axis for a prismatic joint, ``z x (p - o)`` for a
+    revolute one), rotated into the workpiece frame."""
+    jac = []
+    for k, (z, o) in enumerate(axes):
+        if prism_a[k]:
+            w = z
+        else:
+            r_ = [em.sub(pos_a[c], o[c]) for c in range(3)]
+            w = [
+                em.add(em.mul(z[1], r_[2]), em.mul(em.neg(z[2]), r_[1])),
+                em.add(em.mul(z[2], r_[0]), em.mul(em.neg(z[0]), r_[2])),
+                em.add(em.mul(z[0], r_[1]), em.mul(em.neg(z[1]), r_[0])),
+            ]
+        jac.append([em.add(*(em.mul(rot_b[c][a], w[c]) for c in range(3))) for a in range(m)])
+    return jac
+
+
+def _write_projected(em: Emitter, nb: int, na: int, d: int) -> None:
+    """``theta_out[s]``: ``theta[s]`` with the tool arm's change of control points mapped back
+    to the problem's coefficients in float64. Loops, not slice assignments: numba takes seconds
+    to compile array slice assignment."""
+    em.line(f"for j in range({nb + na}):")
     em.line(f"    for c in range({d}):")
     em.line("        theta_out[s, j, c] = theta[s, j, c]")
     em.line(f"for j in range({na}):")
@@ -528,10 +357,9 @@ def _project_source(structure: Structure, float32: bool) -> list[str]:
         "* from_ctrl[c, k]"
     )
     em.line(f"        theta_out[s, {nb} + j, c] += acc")
-    return em.lines
 
 
-def _to_control(em: _Emitter, n: int, d: int) -> None:
+def _to_control(em: Emitter, n: int, d: int) -> None:
     """Emit ``coef`` (n, d) = the control points of candidate ``s``, summed in float64."""
     em.line(f"for j in range({n}):")
     em.line(f"    for c in range({d}):")
@@ -541,7 +369,7 @@ def _to_control(em: _Emitter, n: int, d: int) -> None:
     em.line("        coef[j, c] = acc")
 
 
-def _damped_solve(em: _Emitter, jac: list, err: list, m: int) -> list[Value]:
+def _damped_solve(em: Emitter, jac: list, err: list, m: int) -> list[Value]:
     """``x = (J J^T + damping I)^-1 e`` for task dimension m (2 or 3), by cofactors."""
     na = len(jac)
     g: dict[tuple[int, int], Value] = {}
@@ -584,7 +412,7 @@ def _evaluate_source(structure: Structure) -> list[str]:
     nb = len(prism_b)
     n = nb + len(prism_a)
     d, m = structure.n_coeffs, structure.m
-    em = _Emitter(structure.dtype == "float32")
+    em = Emitter(structure.dtype == "float32")
     em.lines = _header(
         "evaluate_block",
         "theta, first, last, to_ctrl, bt0, bt1, bt2, desired_t, normals_t, axis, lim, rB, tB, "
@@ -595,9 +423,9 @@ def _evaluate_source(structure: Structure) -> list[str]:
     em.line("dt = tB.dtype")
     em.line(f"coef = np.empty(({n}, {d}), dt)")
     em.line("buf = np.empty((4, n_points), dt)")
-    rots_b, trans_b = _chain_constants(em, "B", structure.workpiece)
-    rots_a, trans_a = _chain_constants(em, "A", structure.tool)
-    axis_v = [_constant(em, p, f"ax{a}", f"axis[{a}]") for a, p in enumerate(structure.axis or ())]
+    rots_b, trans_b = chain_constants(em, "B", structure.workpiece)
+    rots_a, trans_a = chain_constants(em, "A", structure.tool)
+    axis_v = [constant(em, p, f"ax{a}", f"axis[{a}]") for a, p in enumerate(structure.axis or ())]
     for j in range(n):
         em.line(
             f"lo{j}, hi{j}, iu{j}, il{j}, au{j}, al{j} = "
@@ -606,7 +434,7 @@ def _evaluate_source(structure: Structure) -> list[str]:
     em.line("for s in range(first, last):")
     em.indent = 2
     _to_control(em, n, d)
-    _load_coeffs(em, range(n), d)
+    load_coeffs(em, range(n), d)
     # q' and q'' from the first and second differences of the control points, on the Bernstein
     # bases of one and two degrees less: 9 and 8 products per joint instead of 10 and 10.
     for j in range(n):
@@ -616,12 +444,12 @@ def _evaluate_source(structure: Structure) -> list[str]:
             em.line(f"g{j}_{c} = e{j}_{c + 1} - e{j}_{c}")
     em.line("for i in range(n_points):")
     em.indent = 3
-    rows0 = _load_rows(em, "bt0", d, "b")
-    rows1 = _load_rows(em, "bt1", d - 1, "e")
-    rows2 = _load_rows(em, "bt2", max(0, d - 2), "f")
-    q = _joint_values(em, range(n), rows0, "k")
-    qd = _joint_values(em, range(n), rows1, "e")
-    qdd = _joint_values(em, range(n), rows2, "g")
+    rows0 = load_rows(em, "bt0", d, "b")
+    rows1 = load_rows(em, "bt1", d - 1, "e")
+    rows2 = load_rows(em, "bt2", max(0, d - 2), "f")
+    q = joint_values(em, range(n), rows0, "k")
+    qd = joint_values(em, range(n), rows1, "e")
+    qdd = joint_values(em, range(n), rows2, "g")
     em.line("vm = ZERO")
     em.line("pm = ZERO")
     for j in range(n):
@@ -648,17 +476,17 @@ def _evaluate_source(structure: Structure) -> list[str]:
         em.line("vm = a if a > vm else vm")
     em.line("buf[0, i] = vm")
     em.line("buf[1, i] = pm")
-    rot_b, pos_b, _ = _forward(em, prism_b, rots_b, trans_b, q[:nb], False)
-    rot_a, pos_a, _ = _forward(em, prism_a, rots_a, trans_a, q[nb:], False)
-    rel = _relative(em, rot_b, pos_b, pos_a, m)
-    desired = _load_rows(em, "desired_t", m, "dt")
+    rot_b, pos_b, _ = forward(em, prism_b, rots_b, trans_b, q[:nb], False)
+    rot_a, pos_a, _ = forward(em, prism_a, rots_a, trans_a, q[nb:], False)
+    rel = relative(em, rot_b, pos_b, pos_a, m)
+    desired = load_rows(em, "desired_t", m, "dt")
     err = [em.sub(desired[a], rel[a]) for a in range(m)]
     dd = em.add(*(em.mul(err[a], err[a]) for a in range(m)))
     em.line(f"buf[2, i] = {em.code(dd)}")
     if structure.axis is not None:
         w = [em.add(*(em.mul(rot_a[a][b], axis_v[b]) for b in range(3))) for a in range(3)]
         u = [em.add(*(em.mul(rot_b[r][a], w[r]) for r in range(3))) for a in range(3)]
-        normal = _load_rows(em, "normals_t", 3, "nt")
+        normal = load_rows(em, "normals_t", 3, "nt")
         cos = em.add(*(em.mul(u[a], normal[a]) for a in range(3)))
         em.line(f"buf[3, i] = -{em.code(cos)}")
     em.indent = 2

@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _kernelgen
+from . import _emitter, _kernelgen
 from ._kernelgen import Structure, chain_structure, vector_pattern
 from .basis import _bernstein
 from .cache import kernel_directory
@@ -248,12 +248,13 @@ def _module_name(path: Path) -> str:
 
 
 def _library_stamp() -> str:
-    """Hash of the code a generated kernel depends on (this module and the generator): a new
-    version of either writes new kernel files, so no stale numba cache is ever loaded."""
+    """Hash of the code a generated kernel depends on (this module, the generator and its
+    emitter): a new version of any writes new kernel files, so no stale numba cache is ever
+    loaded."""
     import numba
 
     digest = hashlib.sha256(numba.__version__.encode())
-    for module in (__file__, _kernelgen.__file__):
+    for module in (__file__, _kernelgen.__file__, _emitter.__file__):
         digest.update(Path(module).read_bytes())
     return digest.hexdigest()
 
