@@ -315,12 +315,12 @@ def test_mbd_linearised_clearances_are_coal_distances_at_the_reference(post_scen
     coal's smallest pair distance at the contact points (band widened so that every pair of the
     post scene is a contact); away from it, every sample's value is the smallest of
     ``d + g . (q - q_ref)`` over the contacts that ``near`` reports, summed here one by one."""
-    from redundant_mbd.solvers import mbd
+    from redundant_mbd.solvers import mbd_run
 
-    monkeypatch.setattr(mbd, "CONTACT_BAND", 1.0)
+    monkeypatch.setattr(mbd_run, "CONTACT_BAND", 1.0)
     problem = post_scene.problem
     theta0 = post_scene.initial_guess(post_scene.starts[0]).theta0
-    clear = mbd._Clearances(problem)
+    clear = mbd_run.Clearances(problem)
     clear.update(theta0)
     q_points = (theta0 @ clear.basis.T).T
     exact = problem.collision.profile(q_points).distance.min()
@@ -379,11 +379,11 @@ def test_a_plan_the_linearised_clearances_pass_is_still_checked_exactly(mbd_post
     within the band of the clearance, they put MBD's colliding answer at the cap, far above the
     clearance; the re-verification (exact, dense) reports its penetration and not feasible, and
     that is what a solve returns (the same plan through ``best_verified``)."""
-    from redundant_mbd.solvers import mbd
+    from redundant_mbd.solvers import mbd_run
 
     scene, theta0, _, free = mbd_post
     problem = scene.problem
-    clear = mbd._Clearances(problem)
+    clear = mbd_run.Clearances(problem)
     clear.update(theta0)
     assert clear.feasible(clear.minimum(free.theta))  # the approximation alone would pass it
     ver = problem.verify(free.theta)

@@ -49,17 +49,14 @@ LAYERS = [
     ["cli"],
 ]
 
-#: Functions over :data:`MAX_FUNCTION` lines still to be split, with their length today.
-LONG_FUNCTIONS = {
-    ("solvers/mbd.py", "solve_mbd_batch"): 276,
-}
+#: Functions over :data:`MAX_FUNCTION` lines still to be split, with their length today (none).
+LONG_FUNCTIONS: dict[tuple[str, str], int] = {}
 MAX_FUNCTION = 100
 #: Files over :data:`MAX_FILE` lines still to be split, with their length today.
 LONG_FILES = {
     "collision.py": 786,
     "problem.py": 707,
     "program.py": 836,
-    "solvers/mbd.py": 626,
 }
 MAX_FILE = 600
 
