@@ -132,6 +132,31 @@ def test_feasible_checks_every_constraint(problem):
     np.testing.assert_array_equal(problem.feasible(ev, margin=1e-5), [False] * 5)
 
 
+def test_verify_and_the_solvers_test_apply_one_rule(problem, guesses, rng):
+    """``verify(theta).feasible`` (this problem has no clearance or rest conditions) is the
+    solvers' vectorised test of the same trajectories' evaluation: one rule, on trajectories
+    on both sides of it (theta0 moved by up to 1e-3 rad: errors up to a few tolerances)."""
+    theta = np.stack(
+        [
+            g.theta0 + rng.uniform(-1, 1, g.theta0.shape) * scale
+            for g in guesses
+            for scale in (0, 3e-4, 1e-3)
+        ]
+    )
+    vectorised = problem.feasible(problem.evaluate(theta))
+    one_by_one = [problem.verify(t).feasible for t in theta]
+    assert vectorised.tolist() == one_by_one
+    assert 0 < sum(one_by_one) < len(one_by_one)  # both sides of the rule are exercised
+
+
+def test_the_dense_grid_holds_every_path_point(problem):
+    from redundant_mbd.verification import dense_grid
+
+    grid = dense_grid(problem.n_points, 10)
+    assert len(grid) == 10 * (problem.n_points - 1) + 1
+    np.testing.assert_allclose(grid[::10], problem.path.s, rtol=0, atol=1e-12)
+
+
 def test_best_verified_prefers_the_fastest_feasible_candidate(problem, guesses):
     """The one candidate selection every solver returns through: feasible beats infeasible,
     then the shorter t_f; with none feasible, the smaller error."""

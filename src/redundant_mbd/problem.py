@@ -34,15 +34,13 @@ from .constants import (
     DEFAULT_TOLERANCE,
     DENSE_CHECK_FACTOR,
     FIT_CONDITION_WARNING,
-    POSITION_LIMIT_SLACK,
     PROJECTION_DAMPING,
-    RATE_LIMIT_SLACK,
 )
 from .dual_arm import DualArm
 from .exceptions import InputError
 from .path import CartesianPath
 from .spline import not_a_knot_spline
-from .verification import Verification
+from .verification import Verification, best_verified, dense_grid, meets_tolerances, verify
 
 #: Environment variable that sets the evaluator of problems made with ``backend="auto"``
 #: (``numpy``: the float64 reference everywhere, no compiled kernels).
@@ -399,90 +397,28 @@ class MinTimeProblem:
     def feasible(
         self, ev: Evaluation, margin: float = 0.0, angle_margin: float = 0.0
     ) -> np.ndarray:
-        """Which evaluated trajectories meet every constraint: V finite, E within the tolerance
-        less ``margin``, the position limits (up to ``POSITION_LIMIT_SLACK``) and, with an
-        orientation task, the angle tolerance less ``angle_margin``. Shape of ``ev``'s arrays."""
-        ok = (
-            np.isfinite(ev.speed_bound)
-            & (np.asarray(ev.max_error) <= self.tolerance - margin)
-            & (np.asarray(ev.position_violation) <= POSITION_LIMIT_SLACK)
+        """Which evaluated trajectories meet the tolerances (:func:`.verification.meets_tolerances`:
+        the one rule), with the Cartesian and the angle tolerance less ``margin`` and
+        ``angle_margin``. Shape of ``ev``'s arrays."""
+        return meets_tolerances(
+            self,
+            ev.speed_bound,
+            ev.max_error,
+            ev.position_violation,
+            ev.max_angle_error,
+            margin,
+            angle_margin,
         )
-        if self.angle_tolerance is not None:
-            ok &= np.asarray(ev.max_angle_error) <= self.angle_tolerance - angle_margin
-        return ok
 
     def verify(self, theta: np.ndarray) -> Verification:
-        """Re-verify one trajectory in float64 at the path points.
-
-        ``feasible`` holds when the Cartesian error is within the tolerance at every path point,
-        every joint position limit holds at every path point (up to ``POSITION_LIMIT_SLACK``),
-        ``t_f`` is finite and, with collision checking, every checked pair keeps the clearance on
-        ten times the path points (:meth:`dense_clearance`) and, with ``reachable_from_rest``,
-        the ends are reachable from rest (:meth:`rest_reachability`, the exact condition).
-        Velocity, acceleration and, with ``jerk_limited``, jerk limits hold by construction at
-        the path points at the reported ``t_f`` (it is the smallest time at which they do).
-        """
-        theta = self._check_theta(theta)
-        if theta.ndim != 2:
-            raise InputError(f"verify takes one theta of shape {self.theta_shape}")
-        errors = self.tracking_errors(theta)
-        v = float(self.speed_bound(theta))
-        viol = float(self.position_violation(theta))
-        e = float(errors.max())
-        angle = float(self.max_angle_error(theta))
-        angle_ok = self.angle_tolerance is None or angle <= self.angle_tolerance
-        feasible = bool(
-            np.isfinite(v)
-            and np.isfinite(e)
-            and e <= self.tolerance
-            and viol <= POSITION_LIMIT_SLACK
-            and np.isfinite(angle)
-            and angle_ok
-        )
-        required = distance = where = None
-        pair = None
-        if self.collision is not None:
-            required = self.collision.clearance
-            distance, pair, where = self.dense_clearance(theta)
-            feasible = feasible and bool(distance >= required)
-        reach = jerk = None
-        if self.reachable_from_rest and np.isfinite(v) and v > 0:
-            reach = self.rest_reachability(theta)[0]
-            feasible = feasible and reach <= 1.0 + RATE_LIMIT_SLACK
-        if self.jerk_limited and np.isfinite(v) and v > 0:
-            d3 = np.abs(theta @ self.p3.T) / v**1.5
-            jerk = float((d3 / self.jerk_limits[:, None]).max())
-        return Verification(
-            duration=float(np.sqrt(v)),
-            max_error=e,
-            tolerance=self.tolerance,
-            position_violation=viol,
-            worst_point=int(np.argmax(errors)),
-            feasible=feasible,
-            max_angle_error=angle,
-            angle_tolerance=self.angle_tolerance,
-            dense_max_error=self.dense_max_error(theta),
-            clearance=required,
-            min_clearance=distance,
-            clearance_pair=pair,
-            clearance_s=where,
-            rest_reachability=reach,
-            max_jerk_ratio=jerk,
-        )
+        """Re-verify one trajectory in float64 (:func:`.verification.verify`)."""
+        return verify(self, theta)
 
     def best_verified(
         self, candidates: Sequence[tuple[str, np.ndarray]]
     ) -> tuple[str, np.ndarray, Verification]:
-        """The candidate every solver returns: each ``(name, theta)`` re-verified in float64
-        (:meth:`verify`); the fastest feasible one wins or, if none is feasible, the one with the
-        smallest error. Returns ``(name, theta, verification)``."""
-        if not candidates:
-            raise InputError("best_verified needs at least one candidate")
-        verified = [(name, theta, self.verify(theta)) for name, theta in candidates]
-        feasible = [c for c in verified if c[2].feasible]
-        if feasible:
-            return min(feasible, key=lambda c: c[2].duration)
-        return min(verified, key=lambda c: c[2].max_error)
+        """The candidate every solver returns (:func:`.verification.best_verified`)."""
+        return best_verified(self, candidates)
 
     def project(
         self,
@@ -636,7 +572,7 @@ class MinTimeProblem:
         (points, task dimension); computed once per factor."""
         found = self._dense_desired.get(factor)
         if found is None:
-            s_dense = np.linspace(0.0, 1.0, factor * (self.n_points - 1) + 1)
+            s_dense = dense_grid(self.n_points, factor)
             desired = not_a_knot_spline(self.path.s, self.desired, s_dense)
             s_dense.flags.writeable = desired.flags.writeable = False  # shared by every caller
             found = self._dense_desired[factor] = (s_dense, desired)
@@ -661,7 +597,7 @@ class MinTimeProblem:
         key = np.ascontiguousarray(theta).tobytes() + bytes([factor % 256])
         found = self._clearances.get(key)
         if found is None:
-            s_dense = np.linspace(0.0, 1.0, factor * (self.n_points - 1) + 1)
+            s_dense = dense_grid(self.n_points, factor)
             q = (theta @ self.basis.evaluate(s_dense, 0).T).T
             profile = self.collision.profile(q)
             k = profile.worst

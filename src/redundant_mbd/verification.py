@@ -1,13 +1,22 @@
-"""What the float64 re-verification of one trajectory found
-(:meth:`redundant_mbd.problem.MinTimeProblem.verify` computes it) and what it misses, one
-:class:`Shortfall` per constraint (:meth:`Verification.shortfalls`)."""
+"""The feasibility rule (:func:`meets_tolerances`), the float64 re-verification of one trajectory
+(:func:`verify`, also :meth:`~redundant_mbd.problem.MinTimeProblem.verify`) and what it found
+and misses, one :class:`Shortfall` per constraint (:meth:`Verification.shortfalls`); the
+candidate every solver returns (:func:`best_verified`)."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from .constants import POSITION_LIMIT_SLACK, RATE_LIMIT_SLACK
+import numpy as np
+
+from .constants import DENSE_CHECK_FACTOR, POSITION_LIMIT_SLACK, RATE_LIMIT_SLACK
+from .exceptions import InputError
+
+if TYPE_CHECKING:
+    from .problem import MinTimeProblem
 
 
 @dataclass(frozen=True)
@@ -122,3 +131,103 @@ class Shortfall:
         side = "short" if self.constraint == "clearance" else "over"
         text = f"{self.constraint} {amount} {side}"
         return f"{text} ({self.where})" if self.where else text
+
+
+def dense_grid(n_points: int, factor: int = DENSE_CHECK_FACTOR) -> np.ndarray:
+    """The dense checks' grid in ``s``: ``factor`` times as many intervals as a path of
+    ``n_points`` points has, evenly spaced, both ends included (every path point, evenly spaced
+    in ``s`` too, is on it)."""
+    return np.linspace(0.0, 1.0, factor * (n_points - 1) + 1)
+
+
+def meets_tolerances(
+    problem: MinTimeProblem,
+    speed_bound: np.ndarray | float,
+    max_error: np.ndarray | float,
+    position_violation: np.ndarray | float,
+    max_angle_error: np.ndarray | float,
+    margin: float = 0.0,
+    angle_margin: float = 0.0,
+) -> np.ndarray:
+    """The feasibility rule, elementwise: a finite ``V`` (so a finite ``t_f``), ``E`` within the
+    tolerance less ``margin``, the position limits (up to ``POSITION_LIMIT_SLACK``) and, with an
+    orientation task, the tool-axis angle within its tolerance less ``angle_margin``.
+    :func:`verify` adds the clearance and reachability from rest; the solvers score samples
+    with it (with margins for float32 scores), SCP's own test of a step is it plus named
+    margins (:mod:`.solvers.scp.model`)."""
+    ok = (
+        np.isfinite(speed_bound)
+        & (np.asarray(max_error) <= problem.tolerance - margin)
+        & (np.asarray(position_violation) <= POSITION_LIMIT_SLACK)
+    )
+    if problem.angle_tolerance is not None:
+        ok &= np.asarray(max_angle_error) <= problem.angle_tolerance - angle_margin
+    return ok
+
+
+def verify(problem: MinTimeProblem, theta: np.ndarray) -> Verification:
+    """Re-verify one trajectory in float64 at the path points.
+
+    ``feasible`` holds when :func:`meets_tolerances` does (the Cartesian error within the
+    tolerance at every path point, every joint position limit at every path point up to
+    ``POSITION_LIMIT_SLACK``, a finite ``t_f``, the angle tolerance) and, with collision
+    checking, every checked pair keeps the clearance on ten times the path points
+    (:meth:`~.MinTimeProblem.dense_clearance`) and, with ``reachable_from_rest``, the ends are
+    reachable from rest (:meth:`~.MinTimeProblem.rest_reachability`, the exact condition).
+    Velocity, acceleration and, with ``jerk_limited``, jerk limits hold by construction at
+    the path points at the reported ``t_f`` (it is the smallest time at which they do).
+    """
+    theta = problem._check_theta(theta)
+    if theta.ndim != 2:
+        raise InputError(f"verify takes one theta of shape {problem.theta_shape}")
+    errors = problem.tracking_errors(theta)
+    v = float(problem.speed_bound(theta))
+    viol = float(problem.position_violation(theta))
+    e = float(errors.max())
+    angle = float(problem.max_angle_error(theta))
+    feasible = bool(meets_tolerances(problem, v, e, viol, angle))
+    required = distance = where = None
+    pair = None
+    if problem.collision is not None:
+        required = problem.collision.clearance
+        distance, pair, where = problem.dense_clearance(theta)
+        feasible = feasible and bool(distance >= required)
+    reach = jerk = None
+    if problem.reachable_from_rest and np.isfinite(v) and v > 0:
+        reach = problem.rest_reachability(theta)[0]
+        feasible = feasible and reach <= 1.0 + RATE_LIMIT_SLACK
+    if problem.jerk_limited and np.isfinite(v) and v > 0:
+        d3 = np.abs(theta @ problem.p3.T) / v**1.5
+        jerk = float((d3 / problem.jerk_limits[:, None]).max())
+    return Verification(
+        duration=float(np.sqrt(v)),
+        max_error=e,
+        tolerance=problem.tolerance,
+        position_violation=viol,
+        worst_point=int(np.argmax(errors)),
+        feasible=feasible,
+        max_angle_error=angle,
+        angle_tolerance=problem.angle_tolerance,
+        dense_max_error=problem.dense_max_error(theta),
+        clearance=required,
+        min_clearance=distance,
+        clearance_pair=pair,
+        clearance_s=where,
+        rest_reachability=reach,
+        max_jerk_ratio=jerk,
+    )
+
+
+def best_verified(
+    problem: MinTimeProblem, candidates: Sequence[tuple[str, np.ndarray]]
+) -> tuple[str, np.ndarray, Verification]:
+    """The candidate every solver returns: each ``(name, theta)`` re-verified in float64
+    (:func:`verify`); the fastest feasible one wins or, if none is feasible, the one with the
+    smallest error. Returns ``(name, theta, verification)``."""
+    if not candidates:
+        raise InputError("best_verified needs at least one candidate")
+    verified = [(name, theta, verify(problem, theta)) for name, theta in candidates]
+    feasible = [c for c in verified if c[2].feasible]
+    if feasible:
+        return min(feasible, key=lambda c: c[2].duration)
+    return min(verified, key=lambda c: c[2].max_error)

@@ -11,6 +11,7 @@ from ..constants import DENSE_CHECK_FACTOR
 from ..exceptions import RedundantMBDError
 from ..results import check_against_problem, read_result
 from ..scene import Scene
+from ..verification import dense_grid
 from .common import EXIT_MISSED, EXIT_OK
 
 
@@ -40,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"  allowed: {a} - {b} ({why})")
     for a, b in info["static"]:
         print(f"  not checked: {a} - {b} (neither moves)")
-    s_dense = np.linspace(0.0, 1.0, DENSE_CHECK_FACTOR * (problem.n_points - 1) + 1)
+    s_dense = dense_grid(problem.n_points)
     q = (theta @ problem.basis.evaluate(s_dense, 0).T).T
     distances = pair_minimum(model, q)
     print(

@@ -12,6 +12,7 @@ from ..exceptions import InputError
 from ..problem import MinTimeProblem
 from ..program import Program
 from ..trajectory import Trajectory
+from ..verification import dense_grid
 
 
 def _pyplot():
@@ -222,11 +223,9 @@ def plot_program(program: Program, file: str | Path) -> Path:
 def _plot_clearance(plt: Any, problem: MinTimeProblem, theta: np.ndarray, file: Path) -> Path:
     """The distance of the closest checked pairs along s (ten times the path points), with the
     required clearance."""
-    from ..constants import DENSE_CHECK_FACTOR
-
     model = problem.collision
     assert model is not None
-    s = np.linspace(0.0, 1.0, DENSE_CHECK_FACTOR * (problem.n_points - 1) + 1)
+    s = dense_grid(problem.n_points)
     q = (theta @ problem.basis.evaluate(s, 0).T).T
     rot, pos = model.body_placements(model.joint_placements(q))
     floor = model.pair_bounds(q).min(axis=0)  # (P,): no pair comes closer
