@@ -56,7 +56,6 @@ MAX_FUNCTION = 100
 LONG_FILES = {
     "collision.py": 786,
     "problem.py": 707,
-    "program.py": 836,
 }
 MAX_FILE = 600
 

@@ -15,13 +15,13 @@ import pytest
 
 from conftest import THETA_RTOL, fanblade_copy
 from redundant_mbd import InputError, Scene
+from redundant_mbd.basis import poly_range
 from redundant_mbd.cli import main
 from redundant_mbd.program import (
     PHASES,
     ProgramError,
     build_program,
     largest_speed_scale,
-    poly_range,
     ruckig_segments,
 )
 from redundant_mbd.results import read_result
