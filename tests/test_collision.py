@@ -745,13 +745,13 @@ def test_a_non_convex_mesh_is_checked_as_its_hull(rng):
     trimesh = pytest.importorskip("trimesh")
     from scipy.spatial import ConvexHull
 
-    from redundant_mbd.collision import _convex
+    from redundant_mbd.collision import convex
 
     bar = trimesh.creation.box(extents=(0.4, 0.05, 0.05))
     stem = trimesh.creation.box(extents=(0.05, 0.05, 0.3))
     stem.apply_translation((0.0, 0.0, -0.175))
     mesh = trimesh.util.concatenate([bar, stem])
-    hull = _convex(_mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)))
+    hull = convex(_mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)))
     vertices = np.asarray(mesh.vertices, dtype=float)
     facets = ConvexHull(vertices).equations  # outward normals: n . x + c <= 0 inside
     radius = 1e-3
@@ -809,14 +809,14 @@ def test_covering_spheres_contain_every_point_of_the_body(shape, rng):
     primitive) lie in at least one covering sphere: the union contains the body, not only its
     vertices."""
     coal = pytest.importorskip("coal")
-    from redundant_mbd.collision import _convex
+    from redundant_mbd.collision import convex
 
     if shape == "mesh":
         vertices = rng.normal(size=(200, 3)) * [0.3, 0.05, 0.04]
         vertices[:20] += [0.25, 0.0, 0.08]  # a housing at one end
         from scipy.spatial import ConvexHull
 
-        geometry = _convex(_mesh(vertices, ConvexHull(vertices).simplices))
+        geometry = convex(_mesh(vertices, ConvexHull(vertices).simplices))
         weights = rng.dirichlet(np.full(len(vertices), 0.05), size=5000)
         points = weights @ vertices
     else:

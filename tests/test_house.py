@@ -43,7 +43,7 @@ LAYERS = [
         "workers",
         "progress",
     ],
-    ["problem", "initial_guess"],
+    ["problem", "projection", "initial_guess"],
     ["solvers", "baselines"],
     ["scene", "scene_keys", "results", "trajectory", "program", "sweep", "viz"],
     ["cli"],
@@ -54,8 +54,7 @@ LONG_FUNCTIONS: dict[tuple[str, str], int] = {}
 MAX_FUNCTION = 100
 #: Files over :data:`MAX_FILE` lines still to be split, with their length today.
 LONG_FILES = {
-    "collision.py": 786,
-    "problem.py": 707,
+    "problem.py": 613,
 }
 MAX_FILE = 600
 

@@ -39,6 +39,7 @@ from .constants import (
 from .dual_arm import DualArm
 from .exceptions import InputError
 from .path import CartesianPath
+from .projection import project_numpy
 from .spline import not_a_knot_spline
 from .verification import Verification, best_verified, dense_grid, meets_tolerances, verify
 
@@ -450,33 +451,12 @@ class MinTimeProblem:
             Projected coefficients, same shape as ``theta`` (a new array).
         """
         theta = np.array(self._check_theta(theta), dtype=float)
-        lead = theta.shape[:-2]
-        tool = self.dual_arm.tool_slice
         kernels = self._fast(precision)
         if kernels is not None:
             flat = theta.reshape(-1, *self.theta_shape)
             out = kernels.project_evaluate(flat, iterations, damping, stride)[0]
             return out.reshape(theta.shape)
-        from .fast import projection_points
-
-        idx = projection_points(self.n_points, stride, self.n_coeffs)
-        p0, n_sub = self.p0[idx], len(idx)
-        fit = self.fit_matrix if n_sub == self.n_points else np.linalg.pinv(p0, rcond=1e-14)
-        m, n = self.task_dim, self.n_joints
-        desired = self.desired[idx].T.reshape(m, *([1] * len(lead)), n_sub)
-        for _ in range(iterations):
-            q = theta @ p0.T
-            q_cm = np.ascontiguousarray(np.moveaxis(q, -2, 0).reshape(n, -1))
-            rel, jac = self.chain.relative_position_jacobian_cm(q_cm, tool_only=True)
-            err = (desired - rel[:m].reshape(m, *lead, n_sub)).reshape(m, -1)
-            jac = jac[:m]  # (m, n_tool, M)
-            gram = np.einsum("anm,bnm->abm", jac, jac)
-            gram[np.arange(m), np.arange(m)] += damping
-            x = _solve_small_spd(gram, err)  # (m, M)
-            dq = np.einsum("anm,am->nm", jac, x)  # (n_tool, M)
-            dq = np.moveaxis(dq.reshape(-1, *lead, n_sub), 0, -2)
-            theta[..., tool, :] += dq @ fit.T
-        return theta
+        return project_numpy(self, theta, iterations, damping, stride)
 
     def project_evaluate(
         self,
@@ -631,13 +611,3 @@ def _check_precision(precision: str) -> str:
     if precision not in ("float64", "float32"):
         raise InputError(f"precision must be 'float64' or 'float32', got {precision!r}")
     return precision
-
-
-def _solve_small_spd(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Solve ``gram[:, :, k] x[:, k] = rhs[:, k]`` for many small SPD systems (m = 2 or 3)."""
-    m = gram.shape[0]
-    if m == 2:
-        a, b, d = gram[0, 0], gram[0, 1], gram[1, 1]
-        det = a * d - b * b
-        return np.stack([(d * rhs[0] - b * rhs[1]) / det, (a * rhs[1] - b * rhs[0]) / det])
-    return np.linalg.solve(np.moveaxis(gram, -1, 0), rhs.T[..., None])[..., 0].T
