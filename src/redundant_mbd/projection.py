@@ -8,8 +8,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .fast import projection_points
-
 if TYPE_CHECKING:
     from .problem import MinTimeProblem
 
@@ -19,6 +17,8 @@ def project_numpy(
 ) -> np.ndarray:
     """:meth:`~redundant_mbd.problem.MinTimeProblem.project` of ``theta`` (..., n, d; a checked
     float copy, changed in place and returned)."""
+    from .fast import projection_points  # (fast loads numba's machinery: on first use only)
+
     lead = theta.shape[:-2]
     tool = problem.dual_arm.tool_slice
     idx = projection_points(problem.n_points, stride, problem.n_coeffs)
