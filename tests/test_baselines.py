@@ -143,3 +143,25 @@ def test_mbd_polish_never_worse_than_mbd(problem, guesses):
         assert b.feasible and b.duration <= a.duration + 1e-12
         assert b.initial_duration == a.initial_duration
         assert_reverified(b, problem)
+
+
+def test_a_start_by_start_method_reports_each_start_as_it_ends(problem, guesses):
+    """``bilevel`` (as ``ipopt`` and ``cmaes``) solves its starts in turn: the progress display
+    sees none done before the first, then one more after each, each with the start's answer."""
+    from redundant_mbd import solve
+
+    views = []
+    theta0 = np.stack([g.theta0 for g in guesses[:2]])
+    results = solve(
+        "bilevel",
+        problem,
+        theta0,
+        method_settings=BilevelSettings(iterations=3),
+        progress=lambda states, elapsed: views.append((list(states), elapsed)),
+    )
+    assert [sum(s.done for s in states) for states, _ in views] == [0, 1, 2]
+    last, elapsed = views[-1]
+    assert elapsed >= 0.0
+    for state, result in zip(last, results, strict=True):
+        assert state.done and state.duration == result.duration
+        assert state.max_error == result.max_error and state.feasible == result.feasible

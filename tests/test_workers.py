@@ -380,3 +380,7 @@ def test_the_cli_progress_line_names_the_running_starts():
     quiet = io.StringIO()
     _StartsProgress("x", enabled=False, stream=quiet)([running], 1.0)
     assert quiet.getvalue() == ""
+    other = io.StringIO()  # a start-by-start method: its name and the count
+    ended = StartProgress(0, 3, 0.2, 1e-3, 0.0, True, True)
+    _StartsProgress("2 starts", True, other, method="bilevel")([ended, waiting], 7.0)
+    assert other.getvalue() == "\r2 starts: bilevel 1/2 starts done, 7 s\033[K"

@@ -99,12 +99,13 @@ class _Progress:
 
 
 class _StartsProgress:
-    """SCP's progress line on stderr (``scp``, and ``mbd-scp`` after its MBD bar): how many
+    """The progress line on stderr of a method that reports its starts (``scp``, ``mbd-scp``
+    after its MBD bar; ``bilevel``, ``ipopt`` and ``cmaes`` as each start ends): how many
     starts are done and, for each start running, its iteration, t_f, error and whether its
     iterate meets the tolerances yet."""
 
-    def __init__(self, label: str, enabled: bool, stream: Any = None) -> None:
-        self.label, self.enabled = label, enabled
+    def __init__(self, label: str, enabled: bool, stream: Any = None, method: str = "scp") -> None:
+        self.label, self.enabled, self.method = label, enabled, method
         self.stream = sys.stderr if stream is None else stream
 
     def __call__(self, states: list[StartProgress], elapsed: float) -> None:
@@ -115,7 +116,8 @@ class _StartsProgress:
             self.stream.write("\r\033[K")
             self.stream.flush()
             return
-        parts = [f"{self.label}: scp {done}/{len(states)} starts done, {elapsed:.0f} s"]
+        name = "scp" if self.method == "mbd-scp" else self.method  # after MBD's bar: its SCP
+        parts = [f"{self.label}: {name} {done}/{len(states)} starts done, {elapsed:.0f} s"]
         for s in states:
             if s.iteration and not s.done:
                 meets = "meets the tolerances" if s.feasible else f"violation {s.violation:.3g}"
@@ -178,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
         rng=seed,
         method_settings=_method_settings(args, method, scene),
         callback=_Progress(label, settings.steps, shown),
-        progress=_StartsProgress(label, shown),
+        progress=_StartsProgress(label, shown, method=method),
     )
     rows: list[tuple[str, Solution, Path, str]] = []
     for (k, phi, guess), result in zip(guesses, results, strict=True):

@@ -24,6 +24,8 @@ command line can list the methods without loading them, and ``solvers`` never im
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
@@ -125,17 +127,40 @@ def _mbd_paper(call: MethodCall) -> list[Any]:
     return solve_mbd_batch(call.problem, call.theta0, paper, rng=call.rng, callback=call.callback)
 
 
+def _one_by_one(call: MethodCall, solve_one: Callable[[int, Any], Any]) -> list[Any]:
+    """``solve_one(k, theta0[k])`` for each start in turn; ``call.progress``, where given, is
+    shown how many starts are done (before the first and after each)."""
+    from ..progress import StartProgress
+
+    nan = math.nan
+    states = [StartProgress(k, 0, nan, nan, nan, False, False) for k in range(len(call.theta0))]
+    began = time.perf_counter()
+    if call.progress is not None:
+        call.progress(list(states), 0.0)
+    results = []
+    for k, t0 in enumerate(call.theta0):
+        result = solve_one(k, t0)
+        results.append(result)
+        iterations = len((result.history or {}).get("duration", ()))
+        states[k] = StartProgress(
+            k, iterations, result.duration, result.max_error, 0.0, result.feasible, True
+        )
+        if call.progress is not None:
+            call.progress(list(states), time.perf_counter() - began)
+    return results
+
+
 def _bilevel(call: MethodCall) -> list[Any]:
     from ..baselines.bilevel import solve_bilevel
 
-    return [solve_bilevel(call.problem, t0, call.method_settings) for t0 in call.theta0]
+    return _one_by_one(call, lambda _, t0: solve_bilevel(call.problem, t0, call.method_settings))
 
 
 def _ipopt(call: MethodCall) -> list[Any]:
     from ..baselines.ipopt import IpoptNLP, IpoptSettings, solve_ipopt
 
     nlp = IpoptNLP(call.problem, call.method_settings or IpoptSettings())
-    return [solve_ipopt(call.problem, t0, nlp=nlp) for t0 in call.theta0]
+    return _one_by_one(call, lambda _, t0: solve_ipopt(call.problem, t0, nlp=nlp))
 
 
 def _cmaes(call: MethodCall) -> list[Any]:
@@ -144,10 +169,9 @@ def _cmaes(call: MethodCall) -> list[Any]:
 
     seed = call.rng if isinstance(call.rng, int) or call.rng is None else 0
     cma = call.method_settings or CMAESSettings.matching(call.settings or MBDSettings())
-    return [
-        solve_cmaes(call.problem, t0, replace(cma, seed=(seed or 0) + k))
-        for k, t0 in enumerate(call.theta0)
-    ]
+    return _one_by_one(
+        call, lambda k, t0: solve_cmaes(call.problem, t0, replace(cma, seed=(seed or 0) + k))
+    )
 
 
 def _mbd_polish(call: MethodCall) -> list[Any]:
