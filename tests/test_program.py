@@ -191,6 +191,7 @@ def test_cli_writes_the_files_controllers_read(planned, tmp_path, capsys):
     assert [p for k, p in enumerate(phases) if k == 0 or p != phases[k - 1]] == list(PHASES)
     on = summary["tool_on"]
     assert np.all((tool == 1) == ((t >= on[0] - 1e-12) & (t <= on[1] + 1e-12)))
+    assert np.all((tool == 1) == (np.array(phases) == "process"))  # labels and the tool agree
     # The joins are samples (to the nanosecond of a ROS 2 time stamp).
     assert np.any(np.isclose(t, on[0], rtol=0, atol=1e-9))
     assert np.any(np.isclose(t, on[1], rtol=0, atol=1e-9))

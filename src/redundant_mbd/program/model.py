@@ -79,9 +79,10 @@ class ProgramSamples:
 
     Attributes:
         t: Times, s, shape (K,), strictly increasing; every phase boundary is a sample.
-        phase: Index into :data:`PHASES` of each sample, shape (K,) (a boundary belongs to the
-            phase it starts, the last sample to the run-out).
-        tool_on: Whether the tool is on (the process phase, both its ends included), (K,).
+        phase: Index into :data:`PHASES` of each sample, shape (K,): the process phase holds
+            both its ends (the samples where the tool goes on and off), the run-up and the
+            run-out the samples before and after.
+        tool_on: Whether the tool is on: the samples of the process phase, (K,).
         q, qd, qdd: Joint positions, velocities, accelerations, shape (K, n_joints).
     """
 
@@ -218,9 +219,8 @@ class Program:
         t = self.times(rate)
         q, qd, qdd = self.evaluate(t)
         _, t1, t2, _ = self.boundaries
-        phase = np.where(t < t1, 0, np.where(t < t2, 1, 2))
-        phase[-1] = 2
         tool_on = (t >= t1) & (t <= t2)
+        phase = np.where(t < t1, 0, np.where(tool_on, 1, 2))
         return ProgramSamples(t, phase, tool_on, q, qd, qdd)
 
     # --- limits ---------------------------------------------------------------------------------
