@@ -145,17 +145,20 @@ def test_mbd_polish_never_worse_than_mbd(problem, guesses):
         assert_reverified(b, problem)
 
 
-def test_a_start_by_start_method_reports_each_start_as_it_ends(problem, guesses):
-    """``bilevel`` (as ``ipopt`` and ``cmaes``) solves its starts in turn: the progress display
-    sees none done before the first, then one more after each, each with the start's answer."""
-    from redundant_mbd import solve
+@pytest.mark.parametrize("method", ["bilevel", "mbd-polish"])
+def test_a_start_by_start_method_reports_each_start_as_it_ends(problem, guesses, method):
+    """``bilevel`` (as ``ipopt`` and ``cmaes``) solves its starts in turn, and so does
+    ``mbd-polish`` after its batched MBD: the progress display sees none done before the first,
+    then one more after each, each with the start's answer."""
+    from redundant_mbd import MBDSettings, solve
 
     views = []
     theta0 = np.stack([g.theta0 for g in guesses[:2]])
     results = solve(
-        "bilevel",
+        method,
         problem,
         theta0,
+        MBDSettings(steps=3, samples=16),
         method_settings=BilevelSettings(iterations=3),
         progress=lambda states, elapsed: views.append((list(states), elapsed)),
     )

@@ -1,13 +1,14 @@
 """Where each start of a batch stands while it runs: a board in shared memory that the starts
 write after every iteration (in this process, a thread or a forked worker) and that the caller
-reads (:func:`redundant_mbd.workers.map_parallel`'s ``poll``), for a progress line on a terminal."""
+reads (:func:`redundant_mbd.workers.map_parallel`'s ``poll``), for a progress line on a terminal;
+and :func:`in_turn` for the methods that solve their starts one after the other."""
 
 from __future__ import annotations
 
 import os
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from multiprocessing.sharedctypes import RawArray
 from typing import Any
@@ -85,3 +86,27 @@ class Board:
         if now - self._shown >= EVERY:
             self._shown = now
             self.poll()
+
+
+def in_turn(
+    items: Sequence[Any], solve_one: Callable[[int, Any], Any], show: Show | None
+) -> list[Any]:
+    """``[solve_one(k, item) for each item]``, one after the other; ``show``, where given, sees
+    how many are done (before the first and after each), each done one with its answer's t_f,
+    error, feasibility and iteration count (its ``history``'s length)."""
+    nan = float("nan")
+    states = [StartProgress(k, 0, nan, nan, nan, False, False) for k in range(len(items))]
+    began = time.perf_counter()
+    if show is not None:
+        show(list(states), 0.0)
+    results = []
+    for k, item in enumerate(items):
+        result = solve_one(k, item)
+        results.append(result)
+        iterations = len((result.history or {}).get("duration", ()))
+        states[k] = StartProgress(
+            k, iterations, result.duration, result.max_error, 0.0, result.feasible, True
+        )
+        if show is not None:
+            show(list(states), time.perf_counter() - began)
+    return results

@@ -6,11 +6,13 @@ it is feasible and faster in the float64 re-verification."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
 
 from ..problem import MinTimeProblem
+from ..progress import Show, in_turn
 from ..solvers.mbd import MBDSettings, RngLike, solve_mbd_batch
 from ..solvers.solution import Solution
 from .bilevel import BilevelSettings, solve_bilevel
@@ -38,30 +40,39 @@ def solve_mbd_polish(
     settings: MBDSettings | None = None,
     rng: RngLike = 0,
     polish: IpoptSettings | BilevelSettings = POLISH,
+    callback: Callable[[int, list[dict[str, float]]], None] | None = None,
+    progress: Show | None = None,
 ) -> list[Solution]:
     """MBD on every start of ``theta0`` (n_starts, n, d) in one batched call, then the refinement
     ``polish`` per start (:class:`.IpoptSettings` or :class:`.BilevelSettings`). Each result's
-    ``theta0``/``initial_*`` are the MBD start's, its runtime the sum of both stages."""
-    mbd = solve_mbd_batch(problem, theta0, settings, rng=rng)
+    ``theta0``/``initial_*`` are the MBD start's, its runtime the sum of both stages.
+    ``callback`` is MBD's per-step callback; ``progress`` sees the polished starts as each ends
+    (:func:`redundant_mbd.progress.in_turn`)."""
+    mbd = solve_mbd_batch(problem, theta0, settings, rng=rng, callback=callback)
     nlp = IpoptNLP(problem, polish) if isinstance(polish, IpoptSettings) else None
-    out = []
-    for first in mbd:
-        t0 = time.perf_counter()
-        if nlp is not None:
-            refined = solve_ipopt(problem, first.theta, nlp=nlp)
-        else:
-            refined = solve_bilevel(problem, first.theta, polish)  # type: ignore[arg-type]
-        better = refined.feasible and (not first.feasible or refined.duration < first.duration)
-        best = refined if better else first
-        out.append(
-            replace(
-                best,
-                theta0=first.theta0,
-                initial_duration=first.initial_duration,
-                initial_max_error=first.initial_max_error,
-                runtime_s=first.runtime_s + time.perf_counter() - t0,
-                n_evaluations=first.n_evaluations + refined.n_evaluations,
-                source=f"polish-{best.source}" if better else first.source,
-            )
-        )
-    return out
+    return in_turn(mbd, lambda _, first: _polish(problem, first, nlp, polish), progress)
+
+
+def _polish(
+    problem: MinTimeProblem,
+    first: Solution,
+    nlp: IpoptNLP | None,
+    polish: IpoptSettings | BilevelSettings,
+) -> Solution:
+    """One MBD answer refined by ``polish``; the better re-verified of the two."""
+    t0 = time.perf_counter()
+    if nlp is not None:
+        refined = solve_ipopt(problem, first.theta, nlp=nlp)
+    else:
+        refined = solve_bilevel(problem, first.theta, polish)  # type: ignore[arg-type]
+    better = refined.feasible and (not first.feasible or refined.duration < first.duration)
+    best = refined if better else first
+    return replace(
+        best,
+        theta0=first.theta0,
+        initial_duration=first.initial_duration,
+        initial_max_error=first.initial_max_error,
+        runtime_s=first.runtime_s + time.perf_counter() - t0,
+        n_evaluations=first.n_evaluations + refined.n_evaluations,
+        source=f"polish-{best.source}" if better else first.source,
+    )

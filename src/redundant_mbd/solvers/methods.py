@@ -24,8 +24,6 @@ command line can list the methods without loading them, and ``solvers`` never im
 
 from __future__ import annotations
 
-import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
@@ -128,26 +126,11 @@ def _mbd_paper(call: MethodCall) -> list[Any]:
 
 
 def _one_by_one(call: MethodCall, solve_one: Callable[[int, Any], Any]) -> list[Any]:
-    """``solve_one(k, theta0[k])`` for each start in turn; ``call.progress``, where given, is
-    shown how many starts are done (before the first and after each)."""
-    from ..progress import StartProgress
+    """Each start solved in turn, ``call.progress`` shown how many are done
+    (:func:`redundant_mbd.progress.in_turn`)."""
+    from ..progress import in_turn
 
-    nan = math.nan
-    states = [StartProgress(k, 0, nan, nan, nan, False, False) for k in range(len(call.theta0))]
-    began = time.perf_counter()
-    if call.progress is not None:
-        call.progress(list(states), 0.0)
-    results = []
-    for k, t0 in enumerate(call.theta0):
-        result = solve_one(k, t0)
-        results.append(result)
-        iterations = len((result.history or {}).get("duration", ()))
-        states[k] = StartProgress(
-            k, iterations, result.duration, result.max_error, 0.0, result.feasible, True
-        )
-        if call.progress is not None:
-            call.progress(list(states), time.perf_counter() - began)
-    return results
+    return in_turn(list(call.theta0), solve_one, call.progress)
 
 
 def _bilevel(call: MethodCall) -> list[Any]:
@@ -183,6 +166,8 @@ def _mbd_polish(call: MethodCall) -> list[Any]:
         call.settings,
         rng=call.rng,
         polish=call.method_settings or POLISH,
+        callback=call.callback,
+        progress=call.progress,
     )
 
 
