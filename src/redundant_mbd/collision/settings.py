@@ -1,5 +1,5 @@
-"""The collision settings of a scene (:class:`CollisionSettings`), one checked body (:class:`Body`) and
-a pair's clearance along a trajectory (:class:`Clearance`)."""
+"""The collision settings of a scene (:class:`CollisionSettings`), one checked body
+(:class:`Body`) and a pair's clearance along a trajectory (:class:`Clearance`)."""
 
 from __future__ import annotations
 

@@ -31,9 +31,9 @@ def camera_distance(points: np.ndarray, direction: np.ndarray = CAMERA_DIRECTION
 
 
 def frame_camera(viewer: Any, root: str, points: np.ndarray, zoom_out: float = 1.0) -> None:
-    """Shift the scene's node ``root`` so that the centre of ``points`` (P, 3, world) is at the origin (meshcat's
-    camera looks at the origin) and put the camera above and to the side, just far enough to
-    see every point (:func:`camera_distance`, times ``zoom_out``)."""
+    """Shift the scene's node ``root`` so that the centre of ``points`` (P, 3, world) is at the
+    origin (meshcat's camera looks at the origin) and put the camera above and to the side, just
+    far enough to see every point (:func:`camera_distance`, times ``zoom_out``)."""
     import meshcat.transformations as tf
 
     centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
