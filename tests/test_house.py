@@ -52,10 +52,8 @@ LAYERS = [
 #: Functions over :data:`MAX_FUNCTION` lines still to be split, with their length today (none).
 LONG_FUNCTIONS: dict[tuple[str, str], int] = {}
 MAX_FUNCTION = 100
-#: Files over :data:`MAX_FILE` lines still to be split, with their length today.
-LONG_FILES = {
-    "problem.py": 613,
-}
+#: Files over :data:`MAX_FILE` lines still to be split, with their length today (none).
+LONG_FILES: dict[str, int] = {}
 MAX_FILE = 600
 
 

@@ -25,7 +25,7 @@ _EXPORTS = {
     "DEFAULT_METHOD": ".solvers.methods",
     "DualArm": ".dual_arm",
     "DualChain": ".kinematics",
-    "Evaluation": ".problem",
+    "Evaluation": ".verification",
     "FrameNotFound": ".exceptions",
     "IKError": ".exceptions",
     "InitialGuess": ".initial_guess",
@@ -85,7 +85,7 @@ if TYPE_CHECKING:  # what the names are, for type checkers and editors
     from .initial_guess import InitialGuess, PlanarArmIK, hold_workpiece, initial_guess
     from .kinematics import DualChain, SerialChain
     from .path import CartesianPath
-    from .problem import Evaluation, MinTimeProblem
+    from .problem import MinTimeProblem
     from .results import read_result, result_to_dict, write_json_atomic
     from .robot import Arm, placement_from_xyz_rpy
     from .scene import Scene
@@ -96,7 +96,7 @@ if TYPE_CHECKING:  # what the names are, for type checkers and editors
     from .solvers.scp import SCPSettings, solve_scp, solve_scp_batch
     from .solvers.solution import Solution
     from .urdf import URDFInfo, inspect_urdf
-    from .verification import Verification
+    from .verification import Evaluation, Verification
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 

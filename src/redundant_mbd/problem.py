@@ -23,7 +23,6 @@ import copy
 import os
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -41,35 +40,18 @@ from .exceptions import InputError
 from .path import CartesianPath
 from .projection import project_numpy
 from .spline import not_a_knot_spline
-from .verification import Verification, best_verified, dense_grid, meets_tolerances, verify
+from .verification import (
+    Evaluation,
+    Verification,
+    best_verified,
+    dense_grid,
+    meets_tolerances,
+    verify,
+)
 
 #: Environment variable that sets the evaluator of problems made with ``backend="auto"``
 #: (``numpy``: the float64 reference everywhere, no compiled kernels).
 BACKEND_VARIABLE = "REDUNDANT_MBD_BACKEND"
-
-
-@dataclass(frozen=True)
-class Evaluation:
-    """Batched values of the problem functions (shape ``(n_samples,)`` each, or scalars).
-
-    Attributes:
-        speed_bound: ``V(theta)``, s^2.
-        max_error: ``E(theta)``, metres.
-        position_violation: Largest excess over a joint position limit at the path points (rad or
-            m); 0 when all limits hold.
-        max_angle_error: Largest angle between the tool axis and the path's direction (rad); 0
-            for problems without an orientation task.
-    """
-
-    speed_bound: np.ndarray
-    max_error: np.ndarray
-    position_violation: np.ndarray
-    max_angle_error: np.ndarray | float = 0.0
-
-    @property
-    def duration(self) -> np.ndarray:
-        """``t_f = sqrt(V)``, seconds."""
-        return np.sqrt(self.speed_bound)
 
 
 class MinTimeProblem:
@@ -401,15 +383,7 @@ class MinTimeProblem:
         """Which evaluated trajectories meet the tolerances (:func:`.verification.meets_tolerances`:
         the one rule), with the Cartesian and the angle tolerance less ``margin`` and
         ``angle_margin``. Shape of ``ev``'s arrays."""
-        return meets_tolerances(
-            self,
-            ev.speed_bound,
-            ev.max_error,
-            ev.position_violation,
-            ev.max_angle_error,
-            margin,
-            angle_margin,
-        )
+        return meets_tolerances(self, ev, margin, angle_margin)
 
     def verify(self, theta: np.ndarray) -> Verification:
         """Re-verify one trajectory in float64 (:func:`.verification.verify`)."""

@@ -1,4 +1,5 @@
-"""The feasibility rule (:func:`meets_tolerances`), the float64 re-verification of one trajectory
+"""What the problem functions give a trajectory (:class:`Evaluation`), the feasibility rule on it
+(:func:`meets_tolerances`), the float64 re-verification of one trajectory
 (:func:`verify`, also :meth:`~redundant_mbd.problem.MinTimeProblem.verify`) and what it found
 and misses, one :class:`Shortfall` per constraint (:meth:`Verification.shortfalls`); the
 candidate every solver returns (:func:`best_verified`)."""
@@ -17,6 +18,30 @@ from .exceptions import InputError
 
 if TYPE_CHECKING:
     from .problem import MinTimeProblem
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Batched values of the problem functions (shape ``(n_samples,)`` each, or scalars).
+
+    Attributes:
+        speed_bound: ``V(theta)``, s^2.
+        max_error: ``E(theta)``, metres.
+        position_violation: Largest excess over a joint position limit at the path points (rad or
+            m); 0 when all limits hold.
+        max_angle_error: Largest angle between the tool axis and the path's direction (rad); 0
+            for problems without an orientation task.
+    """
+
+    speed_bound: np.ndarray
+    max_error: np.ndarray
+    position_violation: np.ndarray
+    max_angle_error: np.ndarray | float = 0.0
+
+    @property
+    def duration(self) -> np.ndarray:
+        """``t_f = sqrt(V)``, seconds."""
+        return np.sqrt(self.speed_bound)
 
 
 @dataclass(frozen=True)
@@ -141,27 +166,22 @@ def dense_grid(n_points: int, factor: int = DENSE_CHECK_FACTOR) -> np.ndarray:
 
 
 def meets_tolerances(
-    problem: MinTimeProblem,
-    speed_bound: np.ndarray | float,
-    max_error: np.ndarray | float,
-    position_violation: np.ndarray | float,
-    max_angle_error: np.ndarray | float,
-    margin: float = 0.0,
-    angle_margin: float = 0.0,
+    problem: MinTimeProblem, ev: Evaluation, margin: float = 0.0, angle_margin: float = 0.0
 ) -> np.ndarray:
-    """The feasibility rule, elementwise: a finite ``V`` (so a finite ``t_f``), ``E`` within the
-    tolerance less ``margin``, the position limits (up to ``POSITION_LIMIT_SLACK``) and, with an
-    orientation task, the tool-axis angle within its tolerance less ``angle_margin``.
+    """The feasibility rule, elementwise over ``ev``'s arrays: a finite ``V`` (so a finite
+    ``t_f``), ``E`` within the tolerance less ``margin``, the position limits (up to
+    ``POSITION_LIMIT_SLACK``) and, with an orientation task, the tool-axis angle within its
+    tolerance less ``angle_margin``.
     :func:`verify` adds the clearance and reachability from rest; the solvers score samples
     with it (with margins for float32 scores), SCP's own test of a step is it plus named
     margins (:mod:`.solvers.scp.model`)."""
     ok = (
-        np.isfinite(speed_bound)
-        & (np.asarray(max_error) <= problem.tolerance - margin)
-        & (np.asarray(position_violation) <= POSITION_LIMIT_SLACK)
+        np.isfinite(ev.speed_bound)
+        & (np.asarray(ev.max_error) <= problem.tolerance - margin)
+        & (np.asarray(ev.position_violation) <= POSITION_LIMIT_SLACK)
     )
     if problem.angle_tolerance is not None:
-        ok &= np.asarray(max_angle_error) <= problem.angle_tolerance - angle_margin
+        ok &= np.asarray(ev.max_angle_error) <= problem.angle_tolerance - angle_margin
     return ok
 
 
@@ -185,7 +205,8 @@ def verify(problem: MinTimeProblem, theta: np.ndarray) -> Verification:
     viol = float(problem.position_violation(theta))
     e = float(errors.max())
     angle = float(problem.max_angle_error(theta))
-    feasible = bool(meets_tolerances(problem, v, e, viol, angle))
+    point = Evaluation(np.asarray(v), np.asarray(e), np.asarray(viol), angle)
+    feasible = bool(meets_tolerances(problem, point))
     required = distance = where = None
     pair = None
     if problem.collision is not None:

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..constants import POSITION_LIMIT_SLACK
 from ..exceptions import InputError
-from ..problem import Evaluation, MinTimeProblem
+from ..problem import MinTimeProblem
 from ..solvers.mbd import (
     FLOAT32_ANGLE_MARGIN,
     FLOAT32_MARGIN,
@@ -30,6 +30,7 @@ from ..solvers.mbd import (
     sampling_map,
 )
 from ..solvers.solution import Solution
+from ..verification import Evaluation
 from ._optional import require
 
 

@@ -14,7 +14,8 @@ import numpy as np
 from ..basis import BernsteinBasis, MonomialBasis, matmul_rows
 from ..constants import COST_STD_FLOOR, POSITION_LIMIT_SLACK
 from ..exceptions import InputError
-from ..problem import Evaluation, MinTimeProblem
+from ..problem import MinTimeProblem
+from ..verification import Evaluation
 from .mbd_settings import (
     CONTACT_BAND,
     CONTACT_INTERVAL,
