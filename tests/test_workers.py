@@ -146,6 +146,17 @@ def test_a_killed_worker_is_an_error_not_a_hang(monkeypatch):
     assert workers._TASK is None
 
 
+def _two_busy_workers(code: str) -> tuple[subprocess.Popen, list[int]]:
+    """``python -c code`` (a batch whose two workers each print their pid, then sleep) started as
+    a terminal would start it; the process and the two workers' pids, once both are busy."""
+    with ctrl_c_reaches_children():
+        proc = subprocess.Popen(
+            [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+    assert proc.stdout is not None
+    return proc, [int(proc.stdout.readline()) for _ in range(2)]
+
+
 @pytest.mark.skipif(not LINUX, reason="forked workers run on Linux only")
 def test_ctrl_c_stops_the_workers():
     code = textwrap.dedent(
@@ -161,12 +172,7 @@ def test_ctrl_c_stops_the_workers():
             sys.exit(130)
         """
     )
-    with ctrl_c_reaches_children():
-        proc = subprocess.Popen(
-            [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-        )
-    assert proc.stdout is not None
-    children = [int(proc.stdout.readline()) for _ in range(2)]  # both workers are busy
+    proc, children = _two_busy_workers(code)
     began = time.monotonic()
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=30)
@@ -206,7 +212,7 @@ def test_an_ignored_ctrl_c_stays_ignored_in_a_batch():
 
 
 @pytest.mark.skipif(not LINUX, reason="forked workers run on Linux only")
-def test_stop_kills_a_worker_that_ignores_sigterm(monkeypatch):
+def test_stop_kills_a_worker_that_ignores_sigterm():
     code = textwrap.dedent(
         """
         import os, signal, sys, time
@@ -223,12 +229,7 @@ def test_stop_kills_a_worker_that_ignores_sigterm(monkeypatch):
             sys.exit(130)
         """
     )
-    with ctrl_c_reaches_children():
-        proc = subprocess.Popen(
-            [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-        )
-    assert proc.stdout is not None
-    children = [int(proc.stdout.readline()) for _ in range(2)]
+    proc, children = _two_busy_workers(code)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=30)
     assert proc.returncode == 130, stderr
