@@ -28,6 +28,7 @@ LAYERS = [
         "path",
         "shapes",
         "spline",
+        "cycle",
         "verification",
     ],
     [
@@ -35,6 +36,7 @@ LAYERS = [
         "urdf",
         "kinematics",
         "dual_arm",
+        "plan_ends",
         "_emitter",
         "_kernelgen",
         "_sphere_kernel",

@@ -34,3 +34,11 @@ RATE_LIMIT_SLACK = 1e-9
 #: Share of its velocity limit a joint may have at the ends of a plan with
 #: ``reachable_from_rest`` (the cycle time of the programs measured best with 0.5: docs/program.md).
 DEFAULT_REST_VELOCITY_FRACTION = 0.5
+#: The same share with ``objective = "cycle"``, where the objective weighs the ends' speed against
+#: ``t_f`` itself and the share only bounds it (fan-blade cycle measured best with 0.8:
+#: docs/program.md).
+CYCLE_REST_VELOCITY_FRACTION = 0.8
+
+#: A recipe's TCP speed (``tcp_speed``) needs a path whose segments differ by at most this share
+#: of their mean (the shipped paths: 3e-6).
+EVEN_SPACING_TOLERANCE = 0.01

@@ -12,9 +12,9 @@ has the closed form (Fried & Paternain, Theorem 1)::
 so that the lower level stays closed-form (each derivative scales as a power of the path speed):
 ``jerk_limited`` adds ``(|p'''_i theta_j| / jerk_lim_j)**(2/3)`` at every point, and
 ``reachable_from_rest`` adds the ends' velocity and acceleration under reduced limits (see
-:class:`MinTimeProblem`). ``E(theta)`` is the largest Euclidean
-distance over the path points between the desired relative position and ``k(q(s_i))``.
-Everything is evaluated batched, at the path points ``s_i``.
+:class:`MinTimeProblem`); ``objective = "cycle"`` adds the run-up and run-out to what is
+minimised (:mod:`.plan_ends`). ``E(theta)`` is the largest Euclidean distance over the path
+points between the desired relative position and ``k(q(s_i))``, evaluated batched.
 """
 
 from __future__ import annotations
@@ -26,15 +26,16 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from . import plan_ends
 from .basis import Basis, BernsteinBasis, MonomialBasis
 from .collision import CollisionModel
 from .constants import (
-    DEFAULT_REST_VELOCITY_FRACTION,
     DEFAULT_TOLERANCE,
     DENSE_CHECK_FACTOR,
     FIT_CONDITION_WARNING,
     PROJECTION_DAMPING,
 )
+from .cycle import EndTimes
 from .dual_arm import DualArm
 from .exceptions import InputError
 from .path import CartesianPath
@@ -85,8 +86,23 @@ class MinTimeProblem:
         jerk_limited: ``V`` also keeps the jerk limits ``|p''' theta_j| s_dot**3 <= jerk_lim_j``
             at the path points.
         rest_velocity_fraction: ``alpha`` above, in (0, 1) (default
-            :data:`~redundant_mbd.constants.DEFAULT_REST_VELOCITY_FRACTION`). A lower share
+            :data:`~redundant_mbd.constants.DEFAULT_REST_VELOCITY_FRACTION`, with ``"cycle"``
+            :data:`~redundant_mbd.constants.CYCLE_REST_VELOCITY_FRACTION`). A lower share
             lengthens ``t_f`` and shortens the run-up and run-out of a program (docs/program.md).
+        objective: What the solvers minimise: ``"t_f"`` (the paper's problem) or ``"cycle"``,
+            the program's cycle ``t_f + run-up + run-out`` (:meth:`cycle_time`): each end's
+            slowest joint's time-optimal motion from or to rest at its home under the velocity,
+            acceleration and jerk limits (:mod:`redundant_mbd.cycle`). A cycle plan runs at its
+            own speed, so ``"cycle"`` turns ``jerk_limited`` and ``reachable_from_rest`` on
+            (None: the objective decides; False with ``"cycle"`` is an error). Optimised by the
+            methods whose ``optimises_cycle`` is set (``scp``, ``mbd-scp``).
+        tcp_speed: A recipe's tool speed along the path, m/s, or None: every answer runs in
+            :func:`.plan_ends.fixed_duration` (feasible if its limits allow it; ``"cycle"``
+            minimises the run-up and run-out there).
+
+    Attributes:
+        home: Each joint's rest position at both ends of a program, shape (n_joints,), NaN for
+            the joints of an arm without a ``home`` (they rest at the plan's own configuration).
     """
 
     def __init__(
@@ -100,9 +116,11 @@ class MinTimeProblem:
         tool_axis: str | Sequence[float] = "z",
         angle_tolerance: float | None = None,
         collision: CollisionModel | None = None,
-        reachable_from_rest: bool = False,
-        jerk_limited: bool = False,
-        rest_velocity_fraction: float = DEFAULT_REST_VELOCITY_FRACTION,
+        reachable_from_rest: bool | None = None,
+        jerk_limited: bool | None = None,
+        rest_velocity_fraction: float | None = None,
+        objective: str = "t_f",
+        tcp_speed: float | None = None,
     ) -> None:
         if not np.isfinite(tolerance) or tolerance <= 0.0:
             raise InputError(f"tolerance must be a finite number > 0 (metres), got {tolerance!r}")
@@ -124,25 +142,25 @@ class MinTimeProblem:
         self.acceleration_lower = -dual_arm.acceleration_limits
         #: Jerk limits, shape (n_joints,), rad/s^3 or m/s^3 (V keeps them with ``jerk_limited``).
         self.jerk_limits = dual_arm.jerk_limits
-        self.jerk_limited = bool(jerk_limited)
         #: Third-derivative rows at the path points, shape (N, n_coeffs).
         self.p3 = self.basis.evaluate(s, 3)
-        self.reachable_from_rest = bool(reachable_from_rest)
-        if not (
-            isinstance(rest_velocity_fraction, int | float) and 0.0 < rest_velocity_fraction < 1.0
-        ):
-            raise InputError(
-                f"rest_velocity_fraction must be in (0, 1), got {rest_velocity_fraction!r}"
-            )
-        self.rest_velocity_fraction = rest_velocity_fraction
-        v, a, j = self.velocity_upper, self.acceleration_upper, self.jerk_limits
-        alpha = np.full(len(v), float(rest_velocity_fraction))
+        options = plan_ends.options(
+            objective, jerk_limited, reachable_from_rest, rest_velocity_fraction, self
+        )
+        #: ``"t_f"`` or ``"cycle"``, and the options it implies (see the class's arguments).
+        self.objective, self.jerk_limited = options.objective, options.jerk_limited
+        self.reachable_from_rest = options.reachable_from_rest
+        self.rest_velocity_fraction = options.rest_velocity_fraction
         #: Velocity and acceleration limits at the ends with ``reachable_from_rest``, (n_joints,).
-        self.rest_velocity = alpha * v
-        self.rest_acceleration = np.minimum(a, np.sqrt(2.0 * j * (1.0 - alpha) * v))
+        self.rest_velocity = options.rest_velocity
+        self.rest_acceleration = options.rest_acceleration
+        #: The recipe's tool speed (m/s) and the plan duration it fixes (s), or None.
+        self.tcp_speed, self.fixed_duration = tcp_speed, plan_ends.fixed_duration(path, tcp_speed)
         #: Rows of p' and p'' at s = 0 and s = 1, shape (2, n_coeffs) each.
         self.end_p1 = self.basis.evaluate(np.array([0.0, 1.0]), 1)
         self.end_p2 = self.basis.evaluate(np.array([0.0, 1.0]), 2)
+        self.end_p0 = self.basis.evaluate(np.array([0.0, 1.0]), 0)
+        self.home = plan_ends.homes(dual_arm)
         self.desired = path.points  # (N, m)
         self.normals = path.normals  # (N, 3) or None
         if (path.normals is None) != (angle_tolerance is None):
@@ -273,23 +291,21 @@ class MinTimeProblem:
             out = np.maximum(out, np.maximum((e1**2).max(axis=(-2, -1)), e2.max(axis=(-2, -1))))
         return out
 
-    def rest_reachability(self, theta: np.ndarray) -> tuple[float, int, int]:
-        """The exact condition of ``reachable_from_rest`` at ``t_f`` for one ``theta``: the
-        largest ratio of the velocity a joint inevitably reaches, coming from rest into the state
-        at ``s = 0`` or going on from the state at ``s = 1`` under its jerk limit
-        (``|qd| + qdd**2 / (2 jerk_lim)`` where ``qdd`` pushes the speed up; ``|qd|`` otherwise),
-        to its velocity limit (<= 1: reachable); the joint and the end (0 or 1) of that ratio."""
-        theta = self._check_theta(theta)
-        t = float(self.duration(theta))
-        qd = (theta @ self.end_p1.T) / t  # (n, 2)
-        qdd = (theta @ self.end_p2.T) / t**2
-        # Into s = 0 the motion arrives: a deceleration there (qd * qdd < 0) means a higher speed
-        # just before; at s = 1 it goes on: an acceleration (qd * qdd > 0) raises the speed.
-        worse = np.stack([qd[:, 0] * qdd[:, 0] < 0, qd[:, 1] * qdd[:, 1] > 0], axis=1)
-        peak = np.abs(qd) + np.where(worse, qdd**2 / (2.0 * self.jerk_limits[:, None]), 0.0)
-        ratio = peak / self.velocity_upper[:, None]
-        j, end = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
-        return float(ratio[j, end]), int(j), int(end)
+    def rest_reachability(
+        self, theta: np.ndarray, duration: float | None = None
+    ) -> tuple[float, int, int]:
+        """:func:`.plan_ends.rest_reachability`: the largest ratio, its joint and end (0 or 1)."""
+        return plan_ends.rest_reachability(self, self._check_theta(theta), duration)
+
+    def end_times(self, theta: np.ndarray, duration: float | None = None) -> EndTimes:
+        """Each joint's run-up and run-out to and from rest at :attr:`home`
+        (:func:`.plan_ends.end_times`)."""
+        return plan_ends.end_times(self, self._check_theta(theta), duration)
+
+    def cycle_time(self, theta: np.ndarray, duration: float | None = None) -> float:
+        """``t_f`` plus the slowest joint's run-up and run-out, s: what ``objective = "cycle"``
+        minimises (:func:`.plan_ends.cycle_time`)."""
+        return plan_ends.cycle_time(self, self._check_theta(theta), duration)
 
     def duration(self, theta: np.ndarray) -> np.ndarray:
         """``t_f = sqrt(V(theta))``, seconds, shape (...)."""
@@ -385,13 +401,11 @@ class MinTimeProblem:
         ``angle_margin``. Shape of ``ev``'s arrays."""
         return meets_tolerances(self, ev, margin, angle_margin)
 
-    def verify(self, theta: np.ndarray) -> Verification:
+    def verify(self, theta: np.ndarray, duration: float | None = None) -> Verification:
         """Re-verify one trajectory in float64 (:func:`.verification.verify`)."""
-        return verify(self, theta)
+        return verify(self, theta, duration)
 
-    def best_verified(
-        self, candidates: Sequence[tuple[str, np.ndarray]]
-    ) -> tuple[str, np.ndarray, Verification]:
+    def best_verified(self, candidates: Sequence[tuple]) -> tuple[str, np.ndarray, Verification]:
         """The candidate every solver returns (:func:`.verification.best_verified`)."""
         return best_verified(self, candidates)
 
@@ -535,8 +549,7 @@ class MinTimeProblem:
     def without_collision(self) -> MinTimeProblem:
         """The same problem without collision checking (shares the kernels)."""
         other = copy.copy(self)
-        other.collision = None
-        other._clearances = {}
+        other.collision, other._clearances = None, {}
         return other
 
     def dense_clearance(

@@ -17,11 +17,12 @@ import numpy as np
 
 from .basis import make_basis
 from .collision import CollisionModel, CollisionSettings
-from .constants import DEFAULT_REST_VELOCITY_FRACTION, DEFAULT_TOLERANCE
+from .constants import DEFAULT_TOLERANCE
 from .dual_arm import DualArm
 from .exceptions import InputError, SceneError
 from .initial_guess import InitialGuess, initial_guess, initial_guess_numerical
 from .path import CartesianPath
+from .plan_ends import OBJECTIVES
 from .problem import MinTimeProblem
 from .robot import Arm, resolve_urdf
 from .scene_keys import (
@@ -107,9 +108,14 @@ class Scene:
         tool_axis: Tool TCP axis that follows the path's normals (orientation task).
         angle_tolerance: Angle tolerance of the orientation task, radians (paths with normals).
         reachable_from_rest: The plan's end states must be reachable from rest and stoppable
-            under the jerk limits (:class:`~redundant_mbd.problem.MinTimeProblem`).
-        jerk_limited: The plan keeps the jerk limits at the path points.
-        rest_velocity_fraction: Velocity share allowed at the ends with ``reachable_from_rest``.
+            under the jerk limits (:class:`~redundant_mbd.problem.MinTimeProblem`); None: as
+            the objective decides (on with ``"cycle"``).
+        jerk_limited: The plan keeps the jerk limits at the path points; None: as the objective
+            decides.
+        objective: ``"t_f"`` (the paper's) or ``"cycle"`` (run-up + t_f + run-out).
+        tcp_speed: A recipe's tool speed along the path, m/s, or None.
+        rest_velocity_fraction: Velocity share allowed at the ends with ``reachable_from_rest``
+            (None: the objective's default).
         tool_angles: Tool TCP angles of the starts (planar 3R arms, analytic IK), radians.
         tool_rpys: Tool TCP orientations of the starts (any arms, numerical IK), roll-pitch-yaw
             in the world frame, radians.
@@ -135,9 +141,11 @@ class Scene:
     workpiece_tcp_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
     tool_axis: str = "z"
     angle_tolerance: float | None = None
-    reachable_from_rest: bool = False
-    jerk_limited: bool = False
-    rest_velocity_fraction: float = DEFAULT_REST_VELOCITY_FRACTION
+    reachable_from_rest: bool | None = None
+    jerk_limited: bool | None = None
+    rest_velocity_fraction: float | None = None
+    objective: str = "t_f"
+    tcp_speed: float | None = None
     tool_angles: tuple[float, ...] = ()
     tool_rpys: tuple[tuple[float, float, float], ...] = ()
     ik_seed: int = 0
@@ -228,6 +236,8 @@ class Scene:
                 reachable_from_rest=self.reachable_from_rest,
                 jerk_limited=self.jerk_limited,
                 rest_velocity_fraction=self.rest_velocity_fraction,
+                objective=self.objective,
+                tcp_speed=self.tcp_speed,
             )
         except InputError as exc:
             raise exc.prefixed(f"{self.file}: [problem] ") from exc
@@ -264,19 +274,30 @@ def _path_file(table: dict[str, Any], file: Path, base: Path) -> Path:
 def _problem_values(problem: dict[str, Any], file: Path) -> dict[str, Any]:
     """The ``[problem]`` table's values, checked, as :class:`Scene` fields."""
     check_known(problem, tuple(PROBLEM_TYPES), file, "problem")
-    rest = typed_value(
-        problem.get("reachable_from_rest", False), "bool", file, "problem.reachable_from_rest"
-    )
-    jerk_limited = typed_value(
-        problem.get("jerk_limited", False), "bool", file, "problem.jerk_limited"
-    )
-    fraction = typed_value(
-        problem.get("rest_velocity_fraction", DEFAULT_REST_VELOCITY_FRACTION),
-        "float",
-        file,
-        "problem.rest_velocity_fraction",
-    )
-    if not 0.0 < fraction < 1.0:
+    rest = jerk_limited = None
+    if "reachable_from_rest" in problem:
+        rest = typed_value(
+            problem["reachable_from_rest"], "bool", file, "problem.reachable_from_rest"
+        )
+    if "jerk_limited" in problem:
+        jerk_limited = typed_value(problem["jerk_limited"], "bool", file, "problem.jerk_limited")
+    objective = typed_value(problem.get("objective", "t_f"), "str", file, "problem.objective")
+    if objective not in OBJECTIVES:
+        raise SceneError(
+            f"{file}: problem.objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}"
+        )
+    for key, value in (("jerk_limited", jerk_limited), ("reachable_from_rest", rest)):
+        if objective == "cycle" and value is False:
+            raise SceneError(
+                f"{file}: problem.{key} = false: objective = 'cycle' plans run at their own "
+                "speed, so it must be true (or left out)"
+            )
+    fraction = None
+    if "rest_velocity_fraction" in problem:
+        fraction = typed_value(
+            problem["rest_velocity_fraction"], "float", file, "problem.rest_velocity_fraction"
+        )
+    if fraction is not None and not 0.0 < fraction < 1.0:
         raise SceneError(
             f"{file}: problem.rest_velocity_fraction must be in (0, 1), got {fraction}"
         )
@@ -311,7 +332,19 @@ def _problem_values(problem: dict[str, Any], file: Path) -> dict[str, Any]:
         "reachable_from_rest": rest,
         "jerk_limited": jerk_limited,
         "rest_velocity_fraction": fraction,
+        "objective": objective,
+        "tcp_speed": _tcp_speed(problem, file),
     }
+
+
+def _tcp_speed(problem: dict[str, Any], file: Path) -> float | None:
+    """``[problem] tcp_speed``, m/s > 0, or None."""
+    if "tcp_speed" not in problem:
+        return None
+    speed = typed_value(problem["tcp_speed"], "float", file, "problem.tcp_speed")
+    if not speed > 0:
+        raise SceneError(f"{file}: problem.tcp_speed must be > 0 (m/s), got {speed}")
+    return speed
 
 
 def _guess_values(guess: dict[str, Any], file: Path) -> dict[str, Any]:

@@ -67,6 +67,8 @@ PROBLEM_TYPES = {
     "reachable_from_rest": "bool",
     "jerk_limited": "bool",
     "rest_velocity_fraction": "float",
+    "objective": "str",
+    "tcp_speed": "float",
 }
 GUESS_TYPES = {
     "workpiece_tcp_xyz": "vec3",

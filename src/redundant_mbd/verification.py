@@ -71,6 +71,12 @@ class Verification:
             (:meth:`MinTimeProblem.rest_reachability`; ``feasible`` needs it <= 1), else None.
         max_jerk_ratio: With ``jerk_limited``, the largest ``|jerk| / jerk limit`` at the path
             points at ``t_f`` (<= 1 by construction), else None.
+        min_duration: The shortest duration at which the trajectory keeps its rate limits,
+            ``sqrt(V)``, s: ``duration`` itself unless the plan was given a longer one (a cycle
+            plan slowed to shorten its run-up, a recipe's TCP speed); ``feasible`` needs
+            ``duration >= min_duration``.
+        cycle: With ``objective = "cycle"``, ``duration`` plus the slowest joint's run-up and
+            run-out (:meth:`MinTimeProblem.cycle_time`), s, else None.
     """
 
     duration: float
@@ -88,6 +94,13 @@ class Verification:
     clearance_s: float | None = None
     rest_reachability: float | None = None
     max_jerk_ratio: float | None = None
+    min_duration: float = float("nan")
+    cycle: float | None = None
+
+    @property
+    def objective(self) -> float:
+        """What the problem minimises: ``cycle`` where there is one, else ``duration``."""
+        return self.duration if self.cycle is None else self.cycle
 
     def shortfalls(self) -> tuple[Shortfall, ...]:
         """What the trajectory misses and by how much, one entry per missed constraint (empty
@@ -95,6 +108,9 @@ class Verification:
         out = []
         if not (math.isfinite(self.duration) and math.isfinite(self.max_error)):
             out.append(Shortfall("duration", math.inf, "s", 1.0))
+        elif self.duration < self.min_duration * (1.0 - RATE_LIMIT_SLACK):
+            short = self.min_duration - self.duration
+            out.append(Shortfall("duration", short, "s", self.min_duration))
         elif self.max_error > self.tolerance:
             out.append(Shortfall("error", self.max_error - self.tolerance, "m", self.tolerance))
         if self.position_violation > POSITION_LIMIT_SLACK:
@@ -146,7 +162,9 @@ class Shortfall:
     def __str__(self) -> str:
         """``error 0.12 mm over``, ``clearance 3.1 mm short (tool/forearm_link-obstacle/post)``."""
         if self.constraint == "duration":
-            return "no finite t_f"
+            if math.isinf(self.amount):
+                return "no finite t_f"
+            return f"t_f {1e3 * self.amount:.3g} ms shorter than the limits allow"
         if self.unit == "m":
             amount = f"{1e3 * self.amount:.3g} mm"
         elif self.unit == "rad":
@@ -185,8 +203,12 @@ def meets_tolerances(
     return ok
 
 
-def verify(problem: MinTimeProblem, theta: np.ndarray) -> Verification:
-    """Re-verify one trajectory in float64 at the path points.
+def verify(
+    problem: MinTimeProblem, theta: np.ndarray, duration: float | None = None
+) -> Verification:
+    """Re-verify one trajectory in float64 at the path points, run in ``duration`` (s; default:
+    the duration a recipe's ``tcp_speed`` fixes, else the shortest its rate limits allow,
+    ``sqrt(V)``; never shorter than that).
 
     ``feasible`` holds when :func:`meets_tolerances` does (the Cartesian error within the
     tolerance at every path point, every joint position limit at every path point up to
@@ -195,7 +217,8 @@ def verify(problem: MinTimeProblem, theta: np.ndarray) -> Verification:
     (:meth:`~.MinTimeProblem.dense_clearance`) and, with ``reachable_from_rest``, the ends are
     reachable from rest (:meth:`~.MinTimeProblem.rest_reachability`, the exact condition).
     Velocity, acceleration and, with ``jerk_limited``, jerk limits hold by construction at
-    the path points at the reported ``t_f`` (it is the smallest time at which they do).
+    the path points at ``sqrt(V)`` (the smallest time at which they do), so at any longer
+    ``duration`` too; a ``duration`` shorter than that is not ``feasible``.
     """
     theta = problem._check_theta(theta)
     if theta.ndim != 2:
@@ -207,21 +230,30 @@ def verify(problem: MinTimeProblem, theta: np.ndarray) -> Verification:
     angle = float(problem.max_angle_error(theta))
     point = Evaluation(np.asarray(v), np.asarray(e), np.asarray(viol), angle)
     feasible = bool(meets_tolerances(problem, point))
+    t_min = float(np.sqrt(v))
+    if problem.fixed_duration is not None:  # a recipe's plan runs in its duration, always
+        duration = problem.fixed_duration
+    t = t_min if duration is None else float(duration)
+    if duration is not None:
+        feasible = feasible and math.isfinite(t) and t >= t_min * (1.0 - RATE_LIMIT_SLACK)
     required = distance = where = None
     pair = None
     if problem.collision is not None:
         required = problem.collision.clearance
         distance, pair, where = problem.dense_clearance(theta)
         feasible = feasible and bool(distance >= required)
-    reach = jerk = None
-    if problem.reachable_from_rest and np.isfinite(v) and v > 0:
-        reach = problem.rest_reachability(theta)[0]
+    reach = jerk = cycle = None
+    moves = bool(np.isfinite(t) and t > 0)
+    if problem.reachable_from_rest and moves:
+        reach = problem.rest_reachability(theta, t)[0]
         feasible = feasible and reach <= 1.0 + RATE_LIMIT_SLACK
-    if problem.jerk_limited and np.isfinite(v) and v > 0:
-        d3 = np.abs(theta @ problem.p3.T) / v**1.5
+    if problem.jerk_limited and moves:
+        d3 = np.abs(theta @ problem.p3.T) / t**3
         jerk = float((d3 / problem.jerk_limits[:, None]).max())
+    if problem.objective == "cycle" and moves:
+        cycle = problem.cycle_time(theta, t)
     return Verification(
-        duration=float(np.sqrt(v)),
+        duration=t,
         max_error=e,
         tolerance=problem.tolerance,
         position_violation=viol,
@@ -236,19 +268,27 @@ def verify(problem: MinTimeProblem, theta: np.ndarray) -> Verification:
         clearance_s=where,
         rest_reachability=reach,
         max_jerk_ratio=jerk,
+        min_duration=t_min,
+        cycle=cycle,
     )
 
 
 def best_verified(
-    problem: MinTimeProblem, candidates: Sequence[tuple[str, np.ndarray]]
+    problem: MinTimeProblem, candidates: Sequence[tuple]
 ) -> tuple[str, np.ndarray, Verification]:
-    """The candidate every solver returns: each ``(name, theta)`` re-verified in float64
-    (:func:`verify`); the fastest feasible one wins or, if none is feasible, the one with the
-    smallest error. Returns ``(name, theta, verification)``."""
+    """The candidate every solver returns: each ``(name, theta)`` or ``(name, theta,
+    duration)`` re-verified in float64 (:func:`verify`); the feasible one with the lowest
+    objective (``t_f``, or the cycle) wins or, if none is feasible, the one with the smallest
+    error. Returns ``(name, theta, verification)``."""
     if not candidates:
         raise InputError("best_verified needs at least one candidate")
-    verified = [(name, theta, verify(problem, theta)) for name, theta in candidates]
+    verified = [
+        (c[0], c[1], verify(problem, c[1], c[2] if len(c) > 2 else None)) for c in candidates
+    ]
     feasible = [c for c in verified if c[2].feasible]
     if feasible:
-        return min(feasible, key=lambda c: c[2].duration)
+        # (The shortest duration breaks ties where the duration is a recipe's.)
+        return min(feasible, key=lambda c: (c[2].objective, c[2].min_duration))
+    if problem.fixed_duration is not None:  # a recipe's speed: the one closest to it
+        return min(verified, key=lambda c: (c[2].violation, c[2].min_duration))
     return min(verified, key=lambda c: c[2].max_error)

@@ -208,6 +208,16 @@ def run(args: argparse.Namespace) -> int:
         write_json_atomic(doc, out)
         rows.append((_start_label(phi), result, out, guess.branch))
     print(solve_table(rows, problem, time.perf_counter() - began))
+    for label, result, _, _ in rows:
+        ver = result.verification
+        if problem.tcp_speed is not None and ver.duration < ver.min_duration:
+            print(
+                f"redundant-mbd: start {label}: tcp_speed {problem.tcp_speed:g} m/s is faster than "
+                f"this plan can go: at most {problem.path.length / ver.min_duration:.4g} m/s "
+                f"(t_f {ver.min_duration:.4f} s against {ver.duration:.4f} s); lower "
+                "[problem] tcp_speed",
+                file=sys.stderr,
+            )
     return EXIT_OK if all(r.feasible for _, r, _, _ in rows) else EXIT_MISSED
 
 

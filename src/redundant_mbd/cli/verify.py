@@ -15,7 +15,9 @@ from .common import EXIT_MISSED, EXIT_OK, clearance_of, load_result
 def run(args: argparse.Namespace) -> int:
     doc, scene = load_result(args)
     problem = scene.problem
-    ver = problem.verify(np.asarray(doc["theta"], dtype=float))
+    # A cycle plan's duration is its own (at least the shortest its limits allow): checked there.
+    duration = float(doc["t_f"]) if problem.objective == "cycle" else None
+    ver = problem.verify(np.asarray(doc["theta"], dtype=float), duration)
     recorded: dict[str, Any] = {
         "t_f": doc["t_f"],
         "max_error": doc["max_error"],
@@ -35,6 +37,12 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"{args.result}: smallest clearance {1e3 * clearance_of(ver):.2f} mm{was} between {pair} at "
             f"s = {ver.clearance_s:.4f} (required {1e3 * ver.clearance:g} mm, on 10x the points)"
+        )
+    if duration is not None:
+        print(
+            f"{args.result}: objective cycle: the plan runs in {ver.duration:.6f} s, its limits "
+            f"allow {ver.min_duration:.6f} s; run-up + t_f + run-out {ver.cycle:.6f} s (the "
+            "slowest joint at each end)"
         )
     if ver.rest_reachability is not None:
         print(

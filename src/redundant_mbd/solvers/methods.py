@@ -71,6 +71,8 @@ class MethodSpec:
             (the others' answers are only checked for it).
         reads_mbd_settings: Whether MBD's settings (a scene's ``[solver]``, the CLI's MBD
             options) change what the method does.
+        optimises_cycle: Whether the method minimises a problem's ``objective = "cycle"``
+            (the others minimise ``t_f`` only and refuse such a problem).
         extra: The install extra the method needs (``pip install '.[EXTRA]'``), or None.
         from_scene: The method's settings from a scene, or None where a scene has none.
         defaults: The method's default settings (to apply the CLI's overrides to), or None.
@@ -83,6 +85,7 @@ class MethodSpec:
     run: Runner
     avoids_collisions: bool = False
     reads_mbd_settings: bool = False
+    optimises_cycle: bool = False
     extra: str | None = None
     from_scene: Callable[[Any], Any] | None = None
     defaults: Callable[[], Any] | None = None
@@ -202,6 +205,7 @@ METHOD_TABLE: dict[str, MethodSpec] = {
             "sequential convex programming from theta0 (the default)",
             _scp,
             avoids_collisions=True,
+            optimises_cycle=True,
             from_scene=_scene_scp,
             iterations_field="iterations",
         ),
@@ -210,6 +214,7 @@ METHOD_TABLE: dict[str, MethodSpec] = {
             "MBD, then SCP from its answers (the better of the two per start)",
             _mbd_scp,
             avoids_collisions=True,
+            optimises_cycle=True,
             reads_mbd_settings=True,
             from_scene=_scene_scp,
             iterations_field="iterations",

@@ -53,9 +53,16 @@ def solve(
         One re-verified :class:`~redundant_mbd.solvers.solution.Solution` per start.
 
     Raises:
-        InputError: An unknown method (the message lists them) or a theta0 of the wrong rank.
+        InputError: An unknown method (the message lists them), a method that does not minimise
+            the problem's objective, or a theta0 of the wrong rank.
     """
     spec = method_spec(method)
+    if problem.objective != "t_f" and not spec.optimises_cycle:
+        cycle = ", ".join(name for name in METHODS if method_spec(name).optimises_cycle)
+        raise InputError(
+            f"method {method!r} minimises t_f only; objective = {problem.objective!r} is "
+            f"minimised by {cycle}: choose one of them, or [problem] objective = 't_f'"
+        )
     theta0 = np.asarray(theta0, dtype=float)
     if theta0.ndim != 3:
         raise InputError(

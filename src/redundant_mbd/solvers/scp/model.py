@@ -11,6 +11,7 @@ import numpy as np
 
 from ...basis import BernsteinBasis, MonomialBasis, poly_range
 from ...constants import DENSE_CHECK_FACTOR
+from ...cycle import EndTimes
 from ...problem import MinTimeProblem
 from .constants import (
     CLEARANCE_BAND,
@@ -29,6 +30,9 @@ class Point:
 
     c: np.ndarray  # (n, d)
     duration: float
+    #: What the run minimises: ``duration``, or with ``objective = "cycle"`` the duration plus
+    #: the slowest joint's run-up and run-out (:meth:`MinTimeProblem.cycle_time`).
+    objective: float
     residual: np.ndarray  # (task_dim, N): k(q_i) - chi_i, metres
     error: np.ndarray  # (N,) metres
     cos: np.ndarray | None  # (N,) n_i . a_i
@@ -39,6 +43,12 @@ class Point:
     # Linearised distances near the clearance: basis rows (P, d), distance (P,), gradient (P, n).
     contacts: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     too_close: np.ndarray | None = None  # s of dense samples below the clearance (path points ok)
+    ends: EndTimes | None = None  # objective "cycle": the joints' run-up and run-out times
+
+    def end_times(self) -> EndTimes:
+        if self.ends is None:
+            raise AssertionError("this point's problem has no cycle objective")
+        return self.ends
 
     def jac(self) -> np.ndarray:
         if self.jacobian is None:
@@ -99,6 +109,10 @@ class Model:
         #: The two ends (s = 0 and s = 1), where ``reachable_from_rest`` adds rows.
         self.ends = np.zeros(len(s), dtype=bool)
         self.ends[[0, -1]] = True
+        #: ``objective = "cycle"``: the subproblems hold the ends' times (:mod:`.rows`).
+        self.cycle = problem.objective == "cycle"
+        #: A recipe's TCP speed fixes the plan's duration (s), else None.
+        self.fixed = problem.fixed_duration
         #: theta = c @ to_theta.T (Bernstein control points to the problem's coefficients).
         self.to_theta = bern.change_to(problem.basis)
         self.to_control = np.linalg.inv(self.to_theta)
@@ -254,7 +268,10 @@ class Model:
             and np.all(hi <= p.upper[near] - FEASIBILITY_MARGIN)
         )
 
-    def point(self, c: np.ndarray, jacobians: bool = False) -> Point:
+    def point(self, c: np.ndarray, jacobians: bool = False, duration: float | None = None) -> Point:
+        """The true values at control points ``c``, run in the shortest duration its rate limits
+        allow or, with ``objective = "cycle"``, in ``duration`` where that is longer (the plan's
+        own duration, a variable of the cycle's subproblems)."""
         p = self.problem
         q = c @ self.b0.T  # (n, N)
         d1, d2 = c @ self.b1.T, c @ self.b2.T
@@ -262,7 +279,14 @@ class Model:
         acc = np.maximum(d2 / self.au[:, None], d2 / self.al[:, None])
         bound = max(float((vel**2).max()), float(acc.max()))
         extra = p.extra_speed_bound(self.theta(c))
-        duration = math.sqrt(bound if extra is None else max(bound, float(extra)))
+        shortest = math.sqrt(bound if extra is None else max(bound, float(extra)))
+        duration = shortest if duration is None or not self.cycle else max(shortest, duration)
+        if self.fixed is not None:  # the recipe's duration, feasible if the rates hold there
+            duration = self.fixed
+        objective, ends = duration, None
+        if self.cycle and math.isfinite(duration) and duration > 0:
+            ends = p.end_times(self.theta(c), duration)
+            objective = duration + ends.total
         q_cm = np.ascontiguousarray(q)
         jac = None
         if jacobians:
@@ -285,6 +309,7 @@ class Model:
         below = (p.lower[:, None] - q).max()
         above = (q - p.upper[:, None]).max()
         ok = ok and max(below, above) <= -FEASIBILITY_MARGIN and math.isfinite(duration)
+        ok = ok and (self.fixed is None or shortest <= self.fixed)
         # Between the path points too, where a program checks them (redundant_mbd.program).
         ok = ok and self.within_limits(c, q)
         # Between the path points, where the re-verification's dense check looks.
@@ -309,6 +334,7 @@ class Model:
         return Point(
             c=c,
             duration=duration,
+            objective=objective,
             residual=residual,
             error=error,
             cos=cos,
@@ -318,4 +344,5 @@ class Model:
             clear=clear,
             contacts=contacts,
             too_close=too_close,
+            ends=ends,
         )

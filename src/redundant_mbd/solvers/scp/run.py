@@ -84,8 +84,8 @@ class Run:
         self.radius = self.settings.trust_radius
         self.stage = 0
         self.penalty = self.settings.penalty
-        #: ``t_0`` of the feasibility phase: the duration where it began.
-        self.reference = current.duration
+        #: ``t_0`` of the feasibility phase: the objective where it began.
+        self.reference = current.objective
         self.evaluations = 1
         self.finished = False
         #: Whether this stage's box was reset to ``trust_radius`` already (:meth:`_converged`).
@@ -113,13 +113,13 @@ class Run:
     def merit(self, point: Point, elastic: Elastic) -> float:
         """The true value of the elastic objective at ``point`` (every path point)."""
         violation = self.model.excess(point, self.margin).total
-        return elastic.time * point.duration + elastic.violation * violation
+        return elastic.time * point.objective + elastic.violation * violation
 
     def _judge(
         self, trial: Point, before: float, model_gain: float, elastic: Elastic | None
     ) -> tuple[bool, float]:
         """(accepted, true gain) of a step to ``trial``."""
-        true_gain = before - (self.merit(trial, elastic) if elastic else trial.duration)
+        true_gain = before - (self.merit(trial, elastic) if elastic else trial.objective)
         if elastic is not None and self.feasibility_phase:
             # Meeting the tolerances ends the phase, whatever the ratio.
             ratio_ok = true_gain >= self.settings.accept_ratio * model_gain
@@ -142,15 +142,15 @@ class Run:
             rows += more
         return sub, dc, value, status, rows, objective
 
-    def _restore(self, trial: Point, duration: float) -> tuple[Point | None, int, int, int]:
-        """Restoration of a rejected step from a feasible iterate whose duration is
-        ``duration``: from the step's trajectory ``trial``, subproblems linearised there (hard at
+    def _restore(self, trial: Point, objective: float) -> tuple[Point | None, int, int, int]:
+        """Restoration of a rejected step from a feasible iterate whose objective is
+        ``objective``: from the step's trajectory ``trial``, subproblems linearised there (hard at
         the stage's level, elastic if that has no solution; objective ``t``, box
         ``restoration_radius`` times the trust radius) until a trajectory meets the real
-        tolerances. ``(that trajectory if it is also faster than duration, else None; solves,
+        tolerances. ``(that trajectory if its objective is also lower, else None; solves,
         worst status, rows)``."""
         st, model = self.settings, self.model
-        point = model.point(trial.c, jacobians=True)
+        point = model.point(trial.c, jacobians=True, duration=trial.duration)
         self.evaluations += 1
         radius = st.restoration_radius * self.radius
         status = rows = 0
@@ -161,10 +161,10 @@ class Run:
             if dc is None:
                 return None, k + 1, status, rows
             self.working = sub.working
-            point = model.point(point.c + dc, jacobians=True)
+            point = model.point(point.c + dc, jacobians=True, duration=sub.t)
             self.evaluations += 1
             if point.feasible:
-                return (point if point.duration < duration else None), k + 1, status, rows
+                return (point if point.objective < objective else None), k + 1, status, rows
             sub.learn(point)
         return None, st.restorations, status, rows
 
@@ -191,7 +191,7 @@ class Run:
         )
         if dc is not None:
             self.working = sub.working
-        before = self.merit(current, elastic) if elastic else current.duration
+        before = self.merit(current, elastic) if elastic else current.objective
         return _Iteration(
             sub,
             dc,
@@ -206,7 +206,7 @@ class Run:
     def _try(self, it: _Iteration) -> Point:
         """The step's true trajectory, judged; a rejected one teaches the working set."""
         assert it.dc is not None
-        trial = self.model.point(self.current.c + it.dc)
+        trial = self.model.point(self.current.c + it.dc, duration=it.sub.t)
         self.evaluations += 1
         it.linearisation = _linearisation_error(self.model, it.sub, it.dc, trial)
         it.accepted, it.true_gain = self._judge(trial, it.before, it.model_gain, it.elastic)
@@ -235,7 +235,7 @@ class Run:
             it.status = max(it.status, status2)
             if dc2 is None:
                 break
-            it.dc, trial = dc2, self.model.point(current.c + dc2)
+            it.dc, trial = dc2, self.model.point(current.c + dc2, duration=sub.t)
             self.evaluations += 1
             it.accepted, it.true_gain = self._judge(trial, it.before, it.model_gain, it.elastic)
             if not it.accepted:
@@ -248,12 +248,12 @@ class Run:
         a feasible trajectory faster than the iterate."""
         if it.accepted or it.elastic is not None or not self.settings.restorations:
             return trial
-        restored, it.restorations, status, more = self._restore(trial, self.current.duration)
+        restored, it.restorations, status, more = self._restore(trial, self.current.objective)
         it.rows += more
         it.status = max(it.status, status)
         if restored is None:
             return trial
-        it.accepted, it.true_gain = True, it.before - restored.duration
+        it.accepted, it.true_gain = True, it.before - restored.objective
         return restored
 
     def _move(self, it: _Iteration, trial: Point) -> None:
@@ -261,9 +261,13 @@ class Run:
         st, current = self.settings, self.current
         if it.accepted:
             self.radius = min(self.radius * st.expand, st.max_trust_radius)
-            self.current = trial if trial.jacobian is not None else self.model.point(trial.c, True)
+            self.current = (
+                trial
+                if trial.jacobian is not None
+                else self.model.point(trial.c, True, trial.duration)
+            )
             if self.current.feasible and (
-                self.best is None or self.current.duration < self.best.duration
+                self.best is None or self.current.objective < self.best.objective
             ):
                 self.best = self.current
         else:

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from ... import plan_ends
 from ...exceptions import InputError
 from ...problem import MinTimeProblem
 from ...progress import Board, Show
@@ -66,21 +67,22 @@ def solve_scp(
         """One solve from ``start_theta``; its candidates (also added to ``candidates``)."""
         run, model = _run(target, start_theta, settings, numbered)
         runs.append(run)
-        found = [(f"{name}iterate", model.theta(run.current.c))]
+        found = [(f"{name}iterate", *_plan(model, run.current))]
         if run.best is not None and run.best is not run.current:
-            found.append((f"{name}best feasible iterate", model.theta(run.best.c)))
+            found.append((f"{name}best feasible iterate", *_plan(model, run.best)))
         candidates.extend(found)
         return found
 
     with _blas_scope(settings):
-        if problem.collision is not None and settings.collision_first:
-            _, free, ver = problem.best_verified(
-                phase(problem.without_collision(), theta0, "collision-free problem's ")
-            )
-            if not ver.feasible and not problem.best_verified(phase(problem, free, ""))[2].feasible:
-                phase(problem, theta0, "from theta0: ")
+        if problem.fixed_duration is not None:
+            # A recipe's duration: the plan's shape first with the duration free; then, for the
+            # cycle, the run-up and run-out at the recipe's duration from it.
+            free = plan_ends.free_duration(problem)
+            _, shaped, ver = problem.best_verified(_phases(free, theta0, settings, phase))
+            if ver.feasible and problem.objective == "cycle":
+                phase(problem, shaped, "at the recipe's speed: ")
         else:
-            phase(problem, theta0, "")
+            _phases(problem, theta0, settings, phase)
     source, theta, ver = problem.best_verified(candidates)
     return Solution.verified(
         problem,
@@ -96,6 +98,26 @@ def solve_scp(
         settings,
         verification=ver,
     )
+
+
+def _phases(problem: MinTimeProblem, theta0: np.ndarray, settings: SCPSettings, phase: Any) -> list:
+    """The candidates of the collision-first phases (or the one phase) from ``theta0``."""
+    if problem.collision is None or not settings.collision_first:
+        return phase(problem, theta0, "")
+    found = phase(problem.without_collision(), theta0, "collision-free problem's ")
+    _, free, ver = problem.best_verified(found)
+    if ver.feasible:
+        return found
+    more = phase(problem, free, "")
+    if not problem.best_verified(more)[2].feasible:
+        more += phase(problem, theta0, "from theta0: ")
+    return found + more
+
+
+def _plan(model: Model, point: Any) -> tuple[np.ndarray, float | None]:
+    """A candidate's ``(theta, duration)``: the iterate's own duration where the objective makes
+    it a variable (``"cycle"``), else None (the shortest its limits allow)."""
+    return model.theta(point.c), (point.duration if model.cycle and model.fixed is None else None)
 
 
 def _blas_scope(settings: SCPSettings) -> AbstractContextManager[None]:

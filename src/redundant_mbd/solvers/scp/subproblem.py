@@ -10,15 +10,20 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ...cycle import end_slopes
+from ...plan_ends import rate_limits
 from . import conic
 from .conic import Matrices, Rows
 from .constants import CONTACT_SCREEN, STATUS_FAILED
 from .model import Model, Point
 from .rows import (
+    EndTimeRows,
     LinearKind,
     acceleration_kinds,
     angle_rows,
     clearance_rows,
+    end_time_model,
+    end_time_rows,
     error_cones,
     jerk_kinds,
     linear_rows,
@@ -34,6 +39,13 @@ logger = logging.getLogger(__name__)
 #: rows costs clarabel twice the time of the copies, by 800 or more three times, while below 200
 #: the copies cost 5 % more (docs/benchmarks.md#where-a-spatial-starts-time-goes).
 SPLIT_T_ROWS = 400
+
+#: objective "cycle": the largest relative change of the plan's duration in one subproblem (the
+#: trust radius where it is smaller).
+CYCLE_TIME_BOX = 0.1
+#: objective "cycle": the smallest secant step of an end state, relative to the joint's velocity
+#: (position, velocity) or acceleration limit.
+SECANT_FLOOR = 1e-6
 
 
 @dataclass
@@ -141,6 +153,7 @@ class Subproblem:
             if kind.points is m.candidates:  # a kind held at the ends only has no neighbours
                 with_neighbours(mask, m.candidate_index, m.settings.neighbours)
         self._hold_the_merit()
+        self.end_model = self._end_time_model() if m.cycle else None
 
     def _hold_the_merit(self) -> None:
         """Holds the rows that set the iterate's own merit, at any path point: each rate kind's
@@ -198,6 +211,9 @@ class Subproblem:
         else:
             self.t_columns = np.full(m.n, col_t)
         nx = first_copy + (m.n if split else 0)
+        #: objective "cycle": the columns of the run-up's and the run-out's time.
+        self.tau_cols: tuple[int, int] | None = (nx, nx + 1) if m.cycle else None
+        nx += 2 if m.cycle else 0
         n_zero = rows.n
         for kind, mask in zip(self.kinds, self.rows, strict=True):
             linear_rows(rows, kind, mask, self.t_columns)
@@ -214,6 +230,8 @@ class Subproblem:
             basis, dist, grad = contacts
             col = self.slack_cols[2] if elastic else None
             clearance_rows(rows, dist, self.clear_level, grad, basis, col)
+        if self.tau_cols is not None:
+            self._cycle_rows(rows, col_t)
         # Bounds as rows: the trust box on dc, t >= t_k / 2 (the tangent stays positive),
         # slacks >= 0.
         idx = rows.add(np.full(2 * nt, self.radius))
@@ -226,6 +244,10 @@ class Subproblem:
         if self.elastic is not None:
             cost[col_t] = self.elastic.time
             cost[nt + 1 : first_copy] = self.elastic.violation
+        if self.tau_cols is not None:
+            cost[list(self.tau_cols)] = cost[col_t]
+        if m.fixed is not None:  # a recipe's duration: t only bounds the rates, it costs nothing
+            cost[col_t] = 0.0
         size = error_cones(
             rows,
             self.at.jac()[:, :, cone_idx].transpose(2, 0, 1),
@@ -246,6 +268,37 @@ class Subproblem:
             (size, len(cone_idx)),
             n_zero,
         )
+
+    def _end_time_model(self) -> EndTimeRows:
+        """objective "cycle": the model of the ends' times at this iterate, with secants over
+        half the largest change of each end state that the trust box allows
+        (:func:`.rows.end_time_model`)."""
+        m, at, t_k = self.model, self.at, self.t_k
+        bases = np.stack([np.stack([b[0], b[-1]]) for b in (m.b0, m.b1, m.b2)], axis=1)
+        power = np.array([1.0, 1.0 / t_k, 1.0 / t_k**2])
+        states = np.einsum("ekd,jd->ekj", bases, at.c) * power[None, :, None]
+        reach = np.abs(bases).sum(axis=2) * power[None, :] * self.radius  # (2, 3)
+        limits = rate_limits(m.problem)
+        floor = SECANT_FLOOR * np.stack([limits.velocity, limits.velocity, limits.acceleration])
+        steps = np.maximum(0.5 * reach[:, :, None], floor[None])
+        slopes = end_slopes(states, m.problem.home, limits, steps)
+        fixed = m.fixed is not None  # the ends' states do not move with t
+        return end_time_model(at.end_times().times, slopes, states, bases, t_k, fixed)
+
+    def _cycle_rows(self, rows: Rows, col_t: int) -> None:
+        """objective "cycle": the ends' times (:func:`.rows.end_time_rows`), both at least 0,
+        and a box on ``t`` of the trust radius's size relative to ``t_k`` (the plan's duration is
+        a variable: without it, slowing the plan could be predicted to gain without a bound)."""
+        assert self.tau_cols is not None and self.end_model is not None
+        end_time_rows(rows, self.end_model, col_t, self.tau_cols)
+        idx = rows.add(np.zeros(2))
+        rows.put(idx, list(self.tau_cols), [-1.0, -1.0])
+        if self.model.fixed is not None:  # the recipe's duration: the rates must hold there
+            rows.put(rows.add(np.array([self.model.fixed])), [col_t], [1.0])
+            return
+        box = min(self.radius, CYCLE_TIME_BOX)
+        idx = rows.add(np.array([self.t_k * (1.0 + box), -self.t_k * (1.0 - box)]))
+        rows.put(idx, [col_t, col_t], [1.0, -1.0])
 
     def linearised(self, dc: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """The model's error (N,) in metres and tool-axis cosines (N,) after the step ``dc``."""
@@ -342,6 +395,10 @@ class Subproblem:
             if held.any():
                 with np.errstate(divide="ignore", invalid="ignore"):
                     t = max(t, float((kind.rhs / a[:, None])[held].max()))
+        if m.cycle:  # the plan's duration t_k (>= what the rows ask) and the ends' times there
+            t = max(t, self.t_k) + at.end_times().total
+            if m.fixed is not None:
+                t = m.fixed + at.end_times().total
         if self.elastic is None:
             return t
         error = float((at.error[self.cones] / m.eps - self.level[self.cones]).max(initial=0.0))

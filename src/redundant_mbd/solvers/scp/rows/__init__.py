@@ -13,6 +13,7 @@ one candidate row per joint and path point; the other builders add their selecte
 from .acceleration import acceleration_kinds
 from .angle import angle_rows
 from .clearance import clearance_rows
+from .end_times import EndTimeRows, end_time_model, end_time_rows
 from .error import error_cones
 from .jerk import jerk_kinds
 from .linear import LinearKind, linear_rows
@@ -20,10 +21,13 @@ from .position import position_kinds
 from .velocity import velocity_kinds
 
 __all__ = [
+    "EndTimeRows",
     "LinearKind",
     "acceleration_kinds",
     "angle_rows",
     "clearance_rows",
+    "end_time_model",
+    "end_time_rows",
     "error_cones",
     "jerk_kinds",
     "linear_rows",
