@@ -1,20 +1,25 @@
-"""What a cell pays: t_f and the cycle time (run-up + process + run-out) of plans with and
-without the plan options that make them programmable.
+"""What a cell pays: t_f and the cycle time (run-up + process + run-out) of plans made for
+``t_f`` and for the cycle.
 
 Per scene and start, the default solver (``scp``) on:
-- ``paper``: the scene's problem as shipped (no jerk limit, ends at full speed); its program
-  runs at the largest speed scale the limits allow (``program --speed-scale auto``);
-- ``reachable``: ``reachable_from_rest = true``; program at the largest speed scale;
-- ``reachable+jerk``: ``reachable_from_rest`` and ``jerk_limited``, the default
-  ``rest_velocity_fraction`` (0.5) and others (``a=...``); program at the largest speed scale
-  too (1 unless a run-up near the path's start would pass a position limit).
-Every program is checked against every limit in every phase (exact) and, with a ``[collision]``
-table, its run-up and run-out against the clearance (``clear``: their smallest distance) before
-its numbers count
-(``fastest_program``: the largest speed scale <= 1 at which it keeps them); its build time at that
-scale is the median of 5.
+- ``paper``: the scene's problem as shipped (objective ``t_f``, no jerk limit, ends at full
+  speed); its program runs at the largest speed scale the limits allow (``program --speed-scale
+  auto``);
+- ``reachable+jerk``: ``reachable_from_rest`` and ``jerk_limited`` with the default
+  ``rest_velocity_fraction`` (0.5), objective ``t_f`` (``robots/fanblade_program.toml`` before
+  the cycle objective);
+- ``cycle``: ``objective = "cycle"`` (run-up + t_f + run-out minimised; its share 0.8) and
+  others (``a=...``).
+Every program is built by ``fastest_program`` (the largest speed scale <= 1 at which it keeps
+every limit: a ``scale`` of 1 is the plan's own speed), which checks every phase exactly and, with
+a ``[collision]`` table, the run-up and run-out against the clearance (``clear``: their smallest
+distance); then independently here: the whole cycle sampled at 20 kHz, every velocity and
+acceleration within its limit and the jerk (finite differences of the accelerations) within its
+limit, and (``[collision]``) the run-up and run-out within the clearance on samples 1 mrad of
+joint motion apart. ``tcp m/s``: the tool's speed along the path in the process phase (path length
+over its duration; the shipped paths' points are evenly spaced to 3e-6). Build time: median of 5.
 
-Run: ``python benchmarks/program.py [--scenes fanblade,two_ur5_helix,panda_ur5_helix]``
+Run: ``python benchmarks/program.py [--scenes fanblade,two_ur5_helix_post,panda_ur5_helix]``
 (the spatial scenes need the ``robots`` extra). Output: ``benchmarks/results/program.txt``.
 """
 
@@ -22,87 +27,143 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import statistics
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import ROOT, machine, median_time
 from redundant_mbd import Scene
+from redundant_mbd.constants import POSITION_LIMIT_SLACK
 from redundant_mbd.program import build_program, fastest_program
 from redundant_mbd.solvers.registry import solve
 
-FRACTIONS = (0.3, 0.7)
+FRACTIONS = (0.5, 0.9)
+#: The independent check's sampling rate, Hz, and its slack on the finite-difference jerk (the
+#: difference of two samples 50 us apart across a ruckig segment boundary mixes two constant jerks
+#: and never exceeds the larger of them; rounding of accelerations of order 10-100 rad/s^2 over
+#: 5e-5 s adds about 1e-9 relative).
+CHECK_RATE = 20000.0
+JERK_SLACK = 1e-6
 
 
 def variants(name: str) -> list[tuple[str, dict]]:
     out: list[tuple[str, dict]] = [
         ("paper", {}),
-        ("reachable", {"reachable_from_rest": True}),
         ("reachable+jerk", {"reachable_from_rest": True, "jerk_limited": True}),
+        ("cycle", {"objective": "cycle"}),
     ]
     out += [
-        (
-            f"reachable+jerk a={f:g}",
-            {"reachable_from_rest": True, "jerk_limited": True, "rest_velocity_fraction": f},
-        )
-        for f in FRACTIONS
+        (f"cycle a={f:g}", {"objective": "cycle", "rest_velocity_fraction": f}) for f in FRACTIONS
     ]
     return out
+
+
+def independent_check(prog, scene) -> float | None:
+    """Every limit on 20 kHz samples of the whole cycle and, with a collision model, the run-up
+    and run-out's clearance on samples 1 mrad of joint motion apart; raises if one is broken.
+    Returns the smallest distance (m) or None."""
+    n = int(prog.cycle_time * CHECK_RATE) + 1
+    times = np.linspace(0.0, prog.cycle_time, n)
+    _, qd, qdd = prog.evaluate(times)
+    v, a, j = prog.velocity_limits, prog.acceleration_limits, prog.jerk_limits
+    assert np.all(np.abs(qd) <= v * (1 + 1e-9)), "velocity"
+    assert np.all(np.abs(qdd) <= a * (1 + 1e-9)), "acceleration"
+    jerk = np.abs(np.diff(qdd, axis=0)) / np.diff(times)[:, None]
+    assert np.all(jerk <= j * (1 + JERK_SLACK)), f"jerk {float((jerk / j).max())}"
+    q = prog.evaluate(times)[0]
+    slack = POSITION_LIMIT_SLACK
+    assert np.all(q >= prog.lower - slack) and np.all(q <= prog.upper + slack), "position"
+    collision = scene.problem.collision
+    if collision is None:
+        return None
+    low = math.inf
+    for t0, t1 in ((0.0, prog.run_up_duration), tuple(prog.boundaries[2:])):
+        count = max(2, math.ceil((t1 - t0) * float(v.max()) / 1e-3) + 1)
+        qs = prog.evaluate(np.linspace(t0, t1, count))[0]
+        low = min(low, float(collision.profile(qs, cap=collision.clearance + 1.0).distance.min()))
+    assert low >= collision.clearance, f"clearance {low}"
+    return low
 
 
 def run_scene(name: str, out: list[str]) -> None:
     base = Scene.load(ROOT / "robots" / f"{name}.toml")
     out.append(f"\n{name}: {len(base.starts)} starts, jerk limits = acceleration limits / 0.05 s")
     out.append(
-        f"{'variant':<22} {'start':>5} {'t_f (s)':>8} {'scale':>6} {'run-up':>7} {'process':>8} "
-        f"{'run-out':>8} {'cycle (s)':>9} {'feasible':>8} {'solve (s)':>9} {'program (ms)':>12} "
-        f"{'clear (mm)':>10}"
+        f"{'variant':<22} {'start':>5} {'t_f (s)':>8} {'scale':>6} {'tcp m/s':>7} {'run-up':>7} "
+        f"{'process':>8} {'run-out':>8} {'cycle (s)':>9} {'feasible':>8} {'solve (s)':>9} "
+        f"{'program (ms)':>12} {'clear (mm)':>10}"
     )
     summary = []
     for label, options in variants(name):
         scene = dataclasses.replace(base, **options)
         problem = scene.problem
         theta0 = [scene.initial_guess(s).theta0 for s in scene.starts]
-        cycles, tfs = [], []
+        cycles, tfs, scales, walls = [], [], [], []
         for k, th in enumerate(theta0):
             began = time.perf_counter()
             (result,) = solve(
                 "scp", problem, th[None], scene.solver, rng=scene.seed, method_settings=scene.scp
             )
             wall = time.perf_counter() - began
-            ver = problem.verify(result.theta)
+            ver = result.verification
             prog = fastest_program(result, scene)
             if prog is None:
                 out.append(f"{label:<22} {k:>5} {ver.duration:8.4f}  no program within the limits")
                 print(out[-1], flush=True)
                 continue
             assert all(lim.within for lim in prog.limit_ratios().values())
+            low = independent_check(prog, scene)
             scale = prog.speed_scale
-            clear = "" if prog.clearance is None else f"{1e3 * min(prog.clearance.values()):.1f}"
+            clear = "" if low is None else f"{1e3 * low:.1f}"
+            tcp = problem.path.length / prog.process_duration
             build = median_time(
                 lambda r=result, c=scene, s=scale: build_program(r, c, speed_scale=s), 5
             )
             cycles.append(prog.cycle_time)
             tfs.append(ver.duration)
+            scales.append(scale)
+            walls.append(wall)
             out.append(
-                f"{label:<22} {k:>5} {ver.duration:8.4f} {scale:6.3f} {prog.run_up_duration:7.4f} "
+                f"{label:<22} {k:>5} {ver.duration:8.4f} {scale:6.3f} {tcp:7.3f} "
+                f"{prog.run_up_duration:7.4f} "
                 f"{prog.process_duration:8.4f} {prog.run_out_duration:8.4f} "
                 f"{prog.cycle_time:9.4f} {ver.feasible!s:>8} {wall:9.1f} {1e3 * build:12.1f} "
                 f"{clear:>10}"
             )
             print(out[-1], flush=True)
         if cycles:
-            summary.append((label, statistics.mean(tfs), statistics.mean(cycles), len(cycles)))
-    out.append(f"{'mean over the programs':<22} {'t_f (s)':>14} {'cycle (s)':>9} {'programs':>8}")
-    for label, tf, cycle, count in summary:
-        out.append(f"{label:<22} {tf:14.4f} {cycle:9.4f} {count:>8}")
+            low, high = min(scales), max(scales)
+            spread = f"{low:.3f}" if low == high else f"{low:.2f}-{high:.2f}"
+            summary.append(
+                (
+                    label,
+                    statistics.mean(tfs),
+                    statistics.mean(cycles),
+                    spread,
+                    len(cycles),
+                    statistics.mean(walls),
+                )
+            )
+    out.append("")
+    out.append(
+        f"{name} means: {'variant':<22} {'t_f (s)':>8} {'cycle (s)':>9} {'scale':>11} "
+        f"{'programs':>8} {'solve (s)':>9}"
+    )
+    for label, tf, cycle, scales, count, solve_s in summary:
+        out.append(
+            f"{name} means: {label:<22} {tf:8.4f} {cycle:9.4f} {scales:>11} {count:>8} "
+            f"{solve_s:9.1f}"
+        )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenes", default="fanblade,two_ur5_helix,panda_ur5_helix")
+    parser.add_argument("--scenes", default="fanblade,two_ur5_helix_post,panda_ur5_helix")
     args = parser.parse_args()
     out = [f"machine: {machine()}"]
     for name in args.scenes.split(","):

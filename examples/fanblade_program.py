@@ -1,5 +1,6 @@
-"""From a plan to a program a cell runs: the fan-blade plan of the paper's problem and the plan
-made for a program, each turned into run-up + process + run-out, with their cycle times.
+"""From a plan to a program a cell runs: the fan-blade plan of the paper's problem (minimum t_f)
+and the plan made for the cycle (``objective = "cycle"``: run-up + t_f + run-out minimised), each
+turned into run-up + process + run-out, with their speed scales and cycle times.
 
 Run: ``python examples/fanblade_program.py [--start K] [--out DIR]`` (DIR gets the CSV, the ROS 2
 YAML per arm and the summary of the second plan's program).
@@ -30,7 +31,7 @@ def main() -> None:
     )
     for label, file in (
         ("paper's problem", "fanblade.toml"),
-        ("for a program", "fanblade_program.toml"),
+        ("for the cycle", "fanblade_program.toml"),
     ):
         scene = Scene.load(ROBOTS / file)
         guess = scene.initial_guess(scene.tool_angles[args.start])
