@@ -138,7 +138,7 @@ def run_scene(name: str, out: list[str]) -> None:
             print(out[-1], flush=True)
         if cycles:
             low, high = min(scales), max(scales)
-            spread = f"{low:.3f}" if low == high else f"{low:.2f}-{high:.2f}"
+            spread = f"{low:.3f}" if f"{low:.3f}" == f"{high:.3f}" else f"{low:.2f}-{high:.2f}"
             summary.append(
                 (
                     label,

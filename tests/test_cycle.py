@@ -249,7 +249,8 @@ def test_a_recipe_speed_fixes_the_duration_and_the_program_keeps_it(problem, gue
     assert plan.verification.min_duration <= plan.duration
     program = build_program(plan, recipe)
     assert program.speed_scale == 1.0
-    assert problem.path.length / program.process_duration == pytest.approx(speed, rel=1e-4)
+    assert program.tcp_speed == pytest.approx(problem.path.length / program.process_duration)
+    assert program.summary()["tcp_speed"] == pytest.approx(speed, rel=1e-4)
     assert program.cycle_time == pytest.approx(plan.verification.cycle, rel=1e-3)
 
 

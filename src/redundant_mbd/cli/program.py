@@ -26,11 +26,12 @@ def run(args: argparse.Namespace) -> int:
     summary["samples"] = len(samples.t)
     write_json_atomic(summary, args.out / "program.json")
     up, proc, out = (summary["durations"][p] for p in ("run-up", "process", "run-out"))
+    speed = "" if prog.tcp_speed is None else f", tool speed {prog.tcp_speed:.4g} m/s"
     print(
         f"cycle {prog.cycle_time:.4f} s: run-up {up:.4f} s, process {proc:.4f} s (plan t_f "
         f"{prog.plan_duration:.4f} s, speed scale {prog.speed_scale:g}, stretch "
-        f"{prog.stretch:.7f}), run-out {out:.4f} s; tool on from {prog.tool_on[0]:.4f} s to "
-        f"{prog.tool_on[1]:.4f} s"
+        f"{prog.stretch:.7f}{speed}), run-out {out:.4f} s; tool on from {prog.tool_on[0]:.4f} s "
+        f"to {prog.tool_on[1]:.4f} s"
     )
     for phase, lim in prog.limit_ratios().items():
         print(

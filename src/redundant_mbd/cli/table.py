@@ -57,7 +57,10 @@ def solve_table(rows: list[tuple[str, Solution, Path, str]], problem: Any, wall:
     initial = [problem.verify(r.theta0) for r in results]  # float64, like every answer
     programs = [fastest_program(r, problem) for r in results]  # with its collision check
     cycles = [
-        (math.nan, math.nan) if p is None else (p.cycle_time, p.speed_scale) for p in programs
+        (math.nan, math.nan, math.nan)
+        if p is None
+        else (p.cycle_time, p.speed_scale, math.nan if p.tcp_speed is None else p.tcp_speed)
+        for p in programs
     ]
     angles = problem.angle_tolerance is not None  # an orientation task
     labels = [label for label, _, _, _ in rows]
@@ -98,6 +101,7 @@ def solve_table(rows: list[tuple[str, Solution, Path, str]], problem: Any, wall:
         _Column("missed", [missed(r.verification) for r in results]),
         _Column("cycle (s)", [c[0] for c in cycles]),
         _Column("speed scale", [c[1] for c in cycles]),
+        _Column("tool speed (m/s)", [c[2] for c in cycles]),
         _Column("runtime (s)", [r.runtime_s for r in results], 2),
     ]
     widths = [max(len(c.name), *(len(c.cell(v)) for v in c.values)) for c in columns]
@@ -147,6 +151,6 @@ def solve_table(rows: list[tuple[str, Solution, Path, str]], problem: Any, wall:
 _CYCLE_NOTE = (
     "cycle: run-up from rest + process + run-out to rest of `redundant-mbd program` (homes: the "
     "scene's, else the path's ends), at the largest speed scale <= 1 that keeps every limit "
-    "(1: the plan runs at its own speed; below 1: solve with [problem] reachable_from_rest and "
-    "jerk_limited for a plan that does)"
+    '(1: the plan runs at its own speed; below 1: solve with [problem] objective = "cycle" for a '
+    "plan that does); tool speed: along the path while the tool is on"
 )

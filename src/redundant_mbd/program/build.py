@@ -96,6 +96,8 @@ def build_program(
     # a Scene or a problem: its collision model, if any (a DualArm has none)
     problem = arms if isinstance(arms, MinTimeProblem) else getattr(arms, "problem", None)
     collision = None if problem is None else problem.collision
+    if problem is not None:
+        program.path_length = problem.path.length
     if collision is not None:
         program.clearance = {
             phase: _phase_clearance(program, collision, phase) for phase in ("run-up", "run-out")

@@ -123,6 +123,7 @@ class Program:
         prismatic: Which joints are prismatic (units m instead of rad), (n_joints,).
         run_up, run_out: Ruckig's trajectories of the two phases (``at_time(t)``, ``profiles``).
         source: The result file it came from, for ``program.json`` (set by the caller).
+        path_length: The path's length (m) where the program knows its problem, else None.
     """
 
     joints: tuple[JointRef, ...]
@@ -144,6 +145,7 @@ class Program:
     #: With a scene's ``[collision]`` table: the smallest checked-pair distance (m) in the
     #: run-up and the run-out (each at least the clearance); None without one.
     clearance: dict[str, float] | None = None
+    path_length: float | None = None
 
     # --- timing ---------------------------------------------------------------------------------
 
@@ -158,6 +160,12 @@ class Program:
     @property
     def run_out_duration(self) -> float:
         return float(self.run_out.duration)
+
+    @property
+    def tcp_speed(self) -> float | None:
+        """The tool's speed along the path while it is on, m/s (path length over the process's
+        duration: constant, the path's points being evenly spaced), or None without the path."""
+        return None if self.path_length is None else self.path_length / self.process_duration
 
     @property
     def duration(self) -> float:
@@ -377,6 +385,7 @@ class Program:
             "plan_t_f": self.plan_duration,
             "speed_scale": self.speed_scale,
             "stretch": self.stretch,
+            "tcp_speed": self.tcp_speed,
             "limits": {name: lim.to_dict() for name, lim in self.limit_ratios().items()},
             "home_start": by_arm(self.home_start),
             "home_end": by_arm(self.home_end),
