@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import itertools
 import json
 from pathlib import Path
 from types import SimpleNamespace
@@ -566,10 +567,13 @@ def test_a_process_that_passes_a_position_limit_gets_no_speed_scale(planned):
     assert fastest_program(doc, tight) is None
 
 
-def test_run_up_that_hits_an_obstacle_is_refused(tmp_path):
+def test_run_up_that_hits_an_obstacle_is_refused(tmp_path, monkeypatch):
     """Ruckig does not avoid collisions: with a ball where the tool passes during the run-up
-    only (the plan itself stays clear of it), the program is refused in one line naming the
-    bodies; without the ball it builds, with the run-up's and run-out's clearance recorded."""
+    only (the plan itself stays clear of it) and no via configuration allowed, the program is
+    refused in one line naming the bodies; without the ball it builds, with the run-up's and
+    run-out's clearance recorded."""
+    from redundant_mbd.program import detour
+
     raised = {"base_xyz = [0.0, 4.0, 0.0]": "base_xyz = [0.0, 4.0, 0.2]", PROGRAM_KEYS: FOR_PROGRAM}
     table = '\n[collision]\nclearance = 0.02\ngeometry = "visual"\n'
     free = Scene.load(fanblade_copy(tmp_path, name="free.toml", replace=raised))
@@ -582,7 +586,8 @@ def test_run_up_that_hits_an_obstacle_is_refused(tmp_path):
     home = checked.dual_arm.split(q0)[0] + np.array([0.6, -0.5, 0.4])
     prog = build_program(doc, checked, home_tool=home)
     assert prog.clearance is not None and min(prog.clearance.values()) >= 0.02
-    # The tool TCP during the run-up, where it is farthest from its sweep during the process.
+    # The tool TCP during the run-up, where it is farthest from its sweep during the process and
+    # from the home (a home inside an obstacle is another error).
     dual = checked.dual_arm
     t_up = np.linspace(0.0, prog.run_up_duration, 200)
     t_proc = np.linspace(*prog.tool_on, 400)
@@ -591,16 +596,78 @@ def test_run_up_that_hits_an_obstacle_is_refused(tmp_path):
     )
     up, sweep = tcp(t_up), tcp(t_proc)
     gap = np.linalg.norm(up[:, None] - sweep[None], axis=-1).min(axis=1)
+    gap = np.minimum(gap, np.linalg.norm(up - up[0], axis=1))
     ball = up[int(np.argmax(gap))]
-    assert gap.max() > 0.2  # the run-up passes far from the process's sweep
+    assert gap.max() > 0.2  # the run-up passes far from the process's sweep and the home
     obstacle = (
         f'{table}\n[[collision.obstacle]]\nname = "ball"\nshape = "sphere"\nradius = 0.05\n'
         f"xyz = [{float(ball[0])!r}, {float(ball[1])!r}, {float(ball[2])!r}]\n"
     )
     blocked = Scene.load(fanblade_copy(tmp_path, name="ball.toml", replace=raised, append=obstacle))
     assert blocked.problem.dense_clearance(np.asarray(doc["theta"]))[0] >= 0.02  # the plan: clear
+    monkeypatch.setattr(detour, "MAX_VIAS", 0)
     with pytest.raises(
         ProgramError, match=r"the run-up brings tool/\S+ [\d.]+ mm into obstacle/ball"
     ) as info:
         build_program(doc, blocked, home_tool=home)
     assert "\n" not in str(info.value) and "ruckig does not avoid collisions" in str(info.value)
+
+
+@pytest.fixture(scope="module")
+def post_plan(post_scene):
+    """The post scene's collision-free plan of start 0 and a workpiece home (its configuration at
+    the path's start) from which ruckig's direct run-out drives link 3 into the post."""
+    from redundant_mbd.solvers import solve_scp
+
+    problem = post_scene.problem
+    plan = solve_scp(problem, post_scene.initial_guess(post_scene.starts[0]).theta0)
+    assert plan.feasible
+    start = (plan.theta @ problem.end_p0.T)[:, 0]
+    return plan, problem.dual_arm.split(start)[1]
+
+
+def test_a_run_out_into_an_obstacle_goes_around_it(post_plan, post_scene, monkeypatch):
+    """Where ruckig's direct run-out comes closer than the clearance (the premise: without via
+    configurations the program is refused, naming the post), the program goes through via
+    configurations at rest: every sample 1 mrad of joint motion apart keeps the clearance, the
+    limits hold on 20 kHz samples, and the parts join with continuous states (at rest at the
+    vias)."""
+    from redundant_mbd.program import detour
+    from redundant_mbd.program.model import Chain
+
+    plan, home = post_plan
+    collision = post_scene.problem.collision
+    monkeypatch.setattr(detour, "MAX_VIAS", 0)
+    with pytest.raises(ProgramError, match=r"run-out brings workpiece/link3 .* obstacle/post"):
+        build_program(plan, post_scene, home_workpiece=home, speed_scale=0.3)
+    monkeypatch.undo()
+    program = build_program(plan, post_scene, home_workpiece=home, speed_scale=0.3)
+    out = program.run_out
+    assert isinstance(out, Chain) and out.vias >= 1
+    assert program.summary()["vias"] == {"run-up": 0, "run-out": out.vias}
+    t0, t1 = program.boundaries[2:]
+    count = int((t1 - t0) * program.velocity_limits.max() / 1e-3) + 2
+    q = program.evaluate(np.linspace(t0, t1, count))[0]
+    assert np.abs(np.diff(q, axis=0)).max() <= 1.01e-3
+    assert collision.profile(q).distance.min() >= collision.clearance
+    dense = np.linspace(0.0, program.cycle_time, int(2e4 * program.cycle_time))
+    _, v, a = program.evaluate(dense)
+    assert np.all(np.abs(v) <= program.velocity_limits * LIMIT)
+    assert np.all(np.abs(a) <= program.acceleration_limits * LIMIT)
+    for first, second in itertools.pairwise(out.parts):  # ruckig reaches its target exactly
+        ended = np.array(first.at_time(first.duration))
+        np.testing.assert_allclose(ended, np.array(second.at_time(0.0)), atol=1e-9)
+        np.testing.assert_allclose(ended[1:], 0.0, atol=1e-9)  # at rest at the via
+    end = np.array(out.at_time(out.duration))
+    np.testing.assert_allclose(end[0], program.home_end, atol=1e-9)
+
+
+def test_a_home_in_an_obstacle_is_named(post_plan, post_scene):
+    plan, home = post_plan
+    inside = home.copy()
+    inside[0] -= 1.0  # swings link 3 into the post
+    with pytest.raises(
+        ProgramError, match="home at the program's start puts workpiece/link3"
+    ) as info:
+        build_program(plan, post_scene, home_workpiece=inside, speed_scale=0.3)
+    assert "\n" not in str(info.value)

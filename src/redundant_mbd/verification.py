@@ -248,7 +248,7 @@ def verify(
         reach = problem.rest_reachability(theta, t)[0]
         feasible = feasible and reach <= 1.0 + RATE_LIMIT_SLACK
     if problem.jerk_limited and moves:
-        d3 = np.abs(theta @ problem.p3.T) / t**3
+        d3 = np.abs(theta @ problem.p3.T) / (v**1.5 if duration is None else t**3)
         jerk = float((d3 / problem.jerk_limits[:, None]).max())
     if problem.objective == "cycle" and moves:
         cycle = problem.cycle_time(theta, t)

@@ -24,15 +24,28 @@ that cannot be stopped without passing a limit it does not refuse (it brakes and
 Both are caught here with one line that names the joint and the fix: a lower ``speed_scale``,
 larger jerk limits, or a plan solved with ``[problem] reachable_from_rest = true``.
 
-The modules: :mod:`.model` (the program, its checks and exports), :mod:`.build` (from a plan).
+With collision checking, a run-up or run-out that ruckig's direct motion brings closer than the
+clearance goes through via configurations at rest pushed clear of the obstacles (:mod:`.detour`).
+
+The modules: :mod:`.model` (the program, its checks and exports), :mod:`.build` (from a plan),
+:mod:`.detour` (around obstacles).
 """
 
 from .build import MIN_SPEED_SCALE, build_program, fastest_program, largest_speed_scale
-from .model import PHASES, PhaseLimits, Program, ProgramError, ProgramSamples, ruckig_segments
+from .model import (
+    PHASES,
+    Chain,
+    PhaseLimits,
+    Program,
+    ProgramError,
+    ProgramSamples,
+    ruckig_segments,
+)
 
 __all__ = [
     "MIN_SPEED_SCALE",
     "PHASES",
+    "Chain",
     "PhaseLimits",
     "Program",
     "ProgramError",

@@ -16,6 +16,7 @@ from ..constants import POSITION_LIMIT_SLACK, RATE_LIMIT_SLACK
 from ..dual_arm import DualArm
 from ..exceptions import InputError
 from ..trajectory import Trajectory
+from .detour import MAX_VIAS, Closest, State, around, closest
 from .model import PhaseLimits, Program, ProgramError
 
 
@@ -99,42 +100,75 @@ def build_program(
     if problem is not None:
         program.path_length = problem.path.length
     if collision is not None:
-        program.clearance = {
-            phase: _phase_clearance(program, collision, phase) for phase in ("run-up", "run-out")
-        }
+        _clear_phases(program, collision, limits, (q, qd, qdd))
     return program
 
 
-#: Largest joint motion between two configurations of a run-up's or run-out's collision check,
-#: rad (or m): about 2 mm at the tool of a 1 m arm.
-CLEARANCE_STEP = 2e-3
+def _clear_phases(program: Program, collision: Any, limits: _Limits, ends: tuple) -> None:
+    """Each ruckig phase kept clear of the obstacles: as it is, or through via configurations
+    (:func:`.detour.around`) where the direct motion comes closer than the clearance; then
+    every limit checked again on what changed, and each phase's smallest distance recorded. A
+    phase that no detour clears is an error naming the two bodies of its closest approach."""
+    q, qd, qdd = ends
+    zero = np.zeros(len(q[0]))
+    states = {
+        "run-up": (State(program.home_start, zero, zero), State(q[0], qd[0], qdd[0])),
+        "run-out": (State(q[1], qd[1], qdd[1]), State(program.home_end, zero, zero)),
+    }
+    speed = float(limits.v.max())
+    homes = np.array([program.home_start, program.home_end])
+    profile = collision.profile(homes, cap=collision.clearance + 1.0)
+    for k, which in enumerate(("start", "end")):
+        if profile.distance[k] < collision.clearance:
+            a, b = collision.pair_names(int(profile.pair[k]))
+            raise ProgramError(
+                f"the home at the program's {which} puts {a} {_how_close(profile.distance[k])} "
+                f"{b} (clearance {1e3 * collision.clearance:g} mm): give the arms homes clear of "
+                "the obstacles and of each other"
+            )
+    program.clearance = {}
+    for phase, (start, end) in states.items():
+        motion = program.run_up if phase == "run-up" else program.run_out
+        worst = closest(motion, collision, speed)
+        if worst.distance < collision.clearance:
+            detour = around(
+                start,
+                end,
+                motion,
+                collision,
+                limits,
+                lambda a, b, phase=phase: _ruckig(*a, *b, limits, phase),
+            )
+            if detour is None:
+                t0 = 0.0 if phase == "run-up" else program.boundaries[2]
+                raise ProgramError(_too_close(phase, worst, collision, t0))
+            if phase == "run-up":
+                program.run_up = detour
+            else:
+                program.run_out = detour
+            worst = closest(detour, collision, speed)
+        program.clearance[phase] = worst.distance
+    for phase, lim in program.limit_ratios().items():
+        if not lim.within:
+            raise ProgramError(_broken(phase, lim))
 
 
-def _phase_clearance(program: Program, collision: Any, phase: str) -> float:
-    """The smallest distance of any checked pair over a ruckig phase (the process phase is the
-    plan, checked by its own verification), sampled so that no joint moves more than
-    :data:`CLEARANCE_STEP` between samples; a phase closer than the clearance is an error."""
-    t0, t1 = (0.0, program.run_up_duration) if phase == "run-up" else program.boundaries[2:]
-    count = max(2, math.ceil((t1 - t0) * float(program.velocity_limits.max()) / CLEARANCE_STEP) + 1)
-    times = np.linspace(t0, t1, count)
-    q = program.evaluate(times)[0]
-    profile = collision.profile(q, cap=collision.clearance + 1.0)
-    k = profile.worst
-    distance = float(profile.distance[k])
-    if distance < collision.clearance:
-        a, b = collision.pair_names(int(profile.pair[k]))
-        where = (
-            f"within {1e3 * distance:.1f} mm of"
-            if distance >= 0
-            else f"{-1e3 * distance:.1f} mm into"
-        )
-        raise ProgramError(
-            f"the {phase} brings {a} {where} {b} at t = "
-            f"{times[k]:.3f} s (clearance {1e3 * collision.clearance:g} mm; ruckig does not avoid "
-            "collisions): give the arms homes (--home-tool / --home-workpiece or the arms' home "
-            "keys) from which they come to the path clear of each other"
-        )
-    return distance
+def _too_close(phase: str, worst: Closest, collision: Any, t0: float) -> str:
+    a, b = collision.pair_names(worst.pair)
+    return (
+        f"the {phase} brings {a} {_how_close(worst.distance)} {b} at t = {t0 + worst.time:.3f} s "
+        "(clearance "
+        f"{1e3 * collision.clearance:g} mm; ruckig does not avoid collisions, and no detour through "
+        f"{MAX_VIAS} via configurations cleared it): give the arms homes (--home-tool / "
+        "--home-workpiece or the arms' home keys) from which they come to the path clear of each "
+        "other"
+    )
+
+
+def _how_close(distance: float) -> str:
+    return (
+        f"within {1e3 * distance:.1f} mm of" if distance >= 0 else f"{-1e3 * distance:.1f} mm into"
+    )
 
 
 def _plan(result: Any, dual: DualArm) -> Trajectory:

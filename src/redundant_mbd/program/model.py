@@ -8,7 +8,7 @@ import csv
 import io
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -121,7 +121,8 @@ class Program:
         home_start, home_end: Rest configurations at the start and the end, (n_joints,).
         velocity_limits, acceleration_limits, jerk_limits, lower, upper: The limits, (n_joints,).
         prismatic: Which joints are prismatic (units m instead of rad), (n_joints,).
-        run_up, run_out: Ruckig's trajectories of the two phases (``at_time(t)``, ``profiles``).
+        run_up, run_out: Ruckig's trajectories of the two phases (``at_time(t)``, ``profiles``),
+            or a :class:`Chain` of them through via configurations around an obstacle.
         source: The result file it came from, for ``program.json`` (set by the caller).
         path_length: The path's length (m) where the program knows its problem, else None.
     """
@@ -391,12 +392,49 @@ class Program:
             "home_end": by_arm(self.home_end),
             "jerk_limits": dict(zip(names, map(float, self.jerk_limits), strict=True)),
             "clearance": self.clearance,
+            "vias": {
+                "run-up": getattr(self.run_up, "vias", 0),
+                "run-out": getattr(self.run_out, "vias", 0),
+            },
         }
 
 
+class Chain:
+    """Ruckig motions one after the other, each from where the last one ended (a run-up or
+    run-out through via configurations at rest: :mod:`.detour`); read like one (``duration``,
+    ``at_time``)."""
+
+    def __init__(self, parts: list[Any]) -> None:
+        self.parts = list(parts)
+        #: Start time of each part, and the end of the last.
+        self.offsets = np.concatenate([[0.0], np.cumsum([float(p.duration) for p in parts])])
+
+    @property
+    def duration(self) -> float:
+        return float(self.offsets[-1])
+
+    @property
+    def vias(self) -> int:
+        """The via configurations it stops at."""
+        return len(self.parts) - 1
+
+    def at_time(self, t: float) -> tuple[Any, Any, Any]:
+        k = int(np.clip(np.searchsorted(self.offsets, t, side="right") - 1, 0, len(self.parts) - 1))
+        return self.parts[k].at_time(
+            min(max(t - float(self.offsets[k]), 0.0), self.parts[k].duration)
+        )
+
+
 def ruckig_segments(trajectory: Any, dof: int) -> list[_Segment]:
-    """The constant-jerk segments of one joint of a single-section ruckig trajectory, in time
-    order: its brake (or acceleration) pre-phase, then its seven-segment profile."""
+    """The constant-jerk segments of one joint of a single-section ruckig trajectory (or of each
+    part of a :class:`Chain`, one after the other), in time order: its brake (or acceleration)
+    pre-phase, then its seven-segment profile."""
+    if isinstance(trajectory, Chain):
+        return [
+            replace(seg, t0=seg.t0 + float(offset))
+            for offset, part in zip(trajectory.offsets[:-1], trajectory.parts, strict=True)
+            for seg in ruckig_segments(part, dof)
+        ]
     profile = trajectory.profiles[0][dof]
     segments = []
     t = 0.0
