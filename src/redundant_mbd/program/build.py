@@ -16,7 +16,8 @@ from ..constants import POSITION_LIMIT_SLACK, RATE_LIMIT_SLACK
 from ..dual_arm import DualArm
 from ..exceptions import InputError
 from ..trajectory import Trajectory
-from .detour import MAX_VIAS, Closest, State, around, closest
+from . import detour
+from .detour import Closest, State, around, closest
 from .model import PhaseLimits, Program, ProgramError
 
 
@@ -131,7 +132,7 @@ def _clear_phases(program: Program, collision: Any, limits: _Limits, ends: tuple
         motion = program.run_up if phase == "run-up" else program.run_out
         worst = closest(motion, collision, speed)
         if worst.distance < collision.clearance:
-            detour = around(
+            chain = around(
                 start,
                 end,
                 motion,
@@ -139,14 +140,14 @@ def _clear_phases(program: Program, collision: Any, limits: _Limits, ends: tuple
                 limits,
                 lambda a, b, phase=phase: _ruckig(*a, *b, limits, phase),
             )
-            if detour is None:
+            if chain is None:
                 t0 = 0.0 if phase == "run-up" else program.boundaries[2]
                 raise ProgramError(_too_close(phase, worst, collision, t0))
             if phase == "run-up":
-                program.run_up = detour
+                program.run_up = chain
             else:
-                program.run_out = detour
-            worst = closest(detour, collision, speed)
+                program.run_out = chain
+            worst = closest(chain, collision, speed)
         program.clearance[phase] = worst.distance
     for phase, lim in program.limit_ratios().items():
         if not lim.within:
@@ -157,9 +158,8 @@ def _too_close(phase: str, worst: Closest, collision: Any, t0: float) -> str:
     a, b = collision.pair_names(worst.pair)
     return (
         f"the {phase} brings {a} {_how_close(worst.distance)} {b} at t = {t0 + worst.time:.3f} s "
-        "(clearance "
-        f"{1e3 * collision.clearance:g} mm; ruckig does not avoid collisions, and no detour through "
-        f"{MAX_VIAS} via configurations cleared it): give the arms homes (--home-tool / "
+        f"(clearance {1e3 * collision.clearance:g} mm; ruckig does not avoid collisions, and no detour through "
+        f"{detour.MAX_VIAS} via configurations cleared it): give the arms homes (--home-tool / "
         "--home-workpiece or the arms' home keys) from which they come to the path clear of each "
         "other"
     )

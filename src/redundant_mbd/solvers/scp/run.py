@@ -73,7 +73,9 @@ class Run:
     above the stage's level that the box cannot bring back) is solved again elastic with the
     exact penalty ``t + mu * violation``. The model's value at zero step is the true merit at
     the iterate in both (:meth:`Subproblem.value_at_zero`), so a predicted gain goes to zero
-    with the step.
+    with the step. With ``objective = "cycle"`` the merit is ``t`` plus the slowest joint's
+    run-up and run-out (:attr:`Point.objective`) and the plan's duration is a variable of the
+    subproblems; with a recipe's ``tcp_speed`` the duration is fixed.
     """
 
     def __init__(self, model: Model, current: Point) -> None:

@@ -26,7 +26,11 @@ def solve_scp(
     settings: SCPSettings | None = None,
     callback: Any = None,
 ) -> Solution:
-    """Minimise ``t_f`` s.t. the tolerances and the joint limits by sequential convex programming.
+    """Minimise ``t_f`` (or, with ``objective = "cycle"``, run-up + t_f + run-out) s.t. the
+    tolerances and the joint limits by sequential convex programming.
+
+    With a recipe's ``tcp_speed`` the plan is shaped with its duration free first; a cycle
+    problem then minimises the run-up and run-out at the recipe's duration from that answer.
 
     With collision checking (``problem.collision``) and ``settings.collision_first`` (the
     default), the problem is first solved without it: if that answer keeps the clearance it is
