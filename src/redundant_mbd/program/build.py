@@ -131,7 +131,7 @@ def _clear_phases(program: Program, collision: Any, limits: _Limits, ends: tuple
     for phase, (start, end) in states.items():
         motion = program.run_up if phase == "run-up" else program.run_out
         worst = closest(motion, collision, speed)
-        if worst.distance < collision.clearance:
+        if not worst.clear:
             chain = around(
                 start,
                 end,
@@ -167,7 +167,7 @@ def _too_close(phase: str, worst: Closest, collision: Any, t0: float) -> str:
 
 def _how_close(distance: float) -> str:
     return (
-        f"within {1e3 * distance:.1f} mm of" if distance >= 0 else f"{-1e3 * distance:.1f} mm into"
+        f"within {1e3 * distance:.2f} mm of" if distance >= 0 else f"{-1e3 * distance:.2f} mm into"
     )
 
 

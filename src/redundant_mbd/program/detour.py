@@ -29,6 +29,10 @@ from .model import Chain
 #: Largest joint motion between two configurations of a clearance check, rad (or m): about 2 mm
 #: at the tool of a 1 m arm.
 CLEARANCE_STEP = 2e-3
+#: What a clear motion keeps above the clearance on its samples, m: room for the dip of a
+#: distance between two samples (measured: 67 nm on the post scene at 2 mrad) and for GJK's
+#: precision on curved shapes (SCP's own margin at the path points).
+SAMPLE_MARGIN = 1e-4
 #: A via configuration stands at least the clearance plus this share of it from everything
 #: checked (or 5 mm beyond the clearance where that is more).
 VIA_MARGIN = 0.5
@@ -48,12 +52,14 @@ class State(NamedTuple):
 
 
 class Closest(NamedTuple):
-    """The smallest checked-pair distance over a motion's samples (m), where, and its pair."""
+    """The smallest checked-pair distance over a motion's samples (m), where, its pair, and
+    whether the motion is clear (:func:`closest`)."""
 
     distance: float
     time: float
     q: np.ndarray
     pair: int
+    clear: bool
 
 
 def _sampled(motion: Any, collision: Any, speed: float) -> tuple[np.ndarray, np.ndarray, Any]:
@@ -69,10 +75,15 @@ def _sampled(motion: Any, collision: Any, speed: float) -> tuple[np.ndarray, np.
 
 def closest(motion: Any, collision: Any, speed: float) -> Closest:
     """The closest approach of a ruckig motion (or :class:`Chain`) on its samples
-    (:func:`_sampled`)."""
+    (:func:`_sampled`). The motion is clear when every sample keeps the clearance plus
+    :data:`SAMPLE_MARGIN` (room for the dip of a distance between two samples), or, near an end
+    that is itself closer than that (the plan's own configuration may be), that end's
+    distance, and never less than the clearance."""
     times, q, profile = _sampled(motion, collision, speed)
     k = int(profile.worst)
-    return Closest(float(profile.distance[k]), float(times[k]), q[k], int(profile.pair[k]))
+    d = profile.distance
+    need = max(collision.clearance, min(collision.clearance + SAMPLE_MARGIN, d[0], d[-1]))
+    return Closest(float(d[k]), float(times[k]), q[k], int(profile.pair[k]), bool(d[k] >= need))
 
 
 def clear_configuration(
@@ -128,7 +139,7 @@ def _split(
     """The parts of a clear motion from ``start`` to ``end`` with at most ``vias`` vias: split
     at its closest sample, pushed clear, and each half split again."""
     worst = closest(motion, collision, speed)
-    if worst.distance >= collision.clearance:
+    if worst.clear:
         return [motion]
     if vias == 0:
         return None
