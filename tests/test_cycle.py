@@ -169,7 +169,8 @@ def test_the_model_at_zero_step_is_the_cycle(cycle_problem, guesses):
         dc, value, _, _ = sub.solve()
         assert dc is not None
         gains.append(point.objective - value)
-    assert 0 <= gains[1] <= 0.2 * gains[0] + 1e-9
+    tol = 1e-7 * (1.0 + point.objective)  # the conic solve's accuracy, relative to the merit
+    assert -tol <= gains[1] <= 0.2 * gains[0] + tol
 
 
 @pytest.fixture(scope="module")

@@ -116,14 +116,28 @@ def rest_reachability(
     qdd**2 / (2 jerk_lim)`` where ``qdd`` pushes the speed up; ``|qd|`` otherwise), to its
     velocity limit (<= 1: reachable); the joint and the end (0 or 1) of that ratio."""
     states = end_states(problem, theta, duration)
-    qd, qdd = states[:, 1].T, states[:, 2].T  # (n, 2)
-    # Into s = 0 the motion arrives: a deceleration there (qd * qdd < 0) means a higher speed
-    # just before; at s = 1 it goes on: an acceleration (qd * qdd > 0) raises the speed.
-    worse = np.stack([qd[:, 0] * qdd[:, 0] < 0, qd[:, 1] * qdd[:, 1] > 0], axis=1)
-    peak = np.abs(qd) + np.where(worse, qdd**2 / (2.0 * problem.jerk_limits[:, None]), 0.0)
-    ratio = peak / problem.velocity_upper[:, None]
+    ratio = np.stack(
+        [
+            rest_ratio(states[k, 1], states[k, 2], problem.jerk_limits, problem.velocity_upper, k)
+            for k in (0, 1)
+        ],
+        axis=1,
+    )  # (n, 2)
     j, end = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
     return float(ratio[j, end]), int(j), int(end)
+
+
+def rest_ratio(
+    qd: np.ndarray, qdd: np.ndarray, jerk: np.ndarray, velocity: np.ndarray, end: int
+) -> np.ndarray:
+    """Per joint, the velocity it inevitably passes under its jerk limit coming from rest into
+    the state ``(qd, qdd)`` at the start (``end`` 0) or going on from it to rest at the end
+    (``end`` 1), over its velocity limit. Into s = 0 the motion arrives: a deceleration there
+    (``qd * qdd < 0``) means a higher speed just before; at s = 1 it goes on: an acceleration
+    (``qd * qdd > 0``) raises the speed, by ``qdd**2 / (2 jerk)``."""
+    sign = -1.0 if end == 0 else 1.0
+    worse = sign * qd * qdd > 0
+    return (np.abs(qd) + np.where(worse, qdd**2 / (2.0 * jerk), 0.0)) / velocity
 
 
 def end_times(problem: Any, theta: np.ndarray, duration: float | None = None) -> EndTimes:

@@ -15,6 +15,7 @@ from ..basis import poly_range
 from ..constants import POSITION_LIMIT_SLACK, RATE_LIMIT_SLACK
 from ..dual_arm import DualArm
 from ..exceptions import InputError
+from ..plan_ends import rest_ratio
 from ..trajectory import Trajectory
 from . import detour
 from .detour import Closest, State, around, closest
@@ -256,11 +257,8 @@ def _check_reachable(
 
 
 def _rest_ratio(qd: np.ndarray, qdd: np.ndarray, limits: _Limits, end: str) -> np.ndarray:
-    """Per joint, the velocity passed on the way from rest into the state (``end`` "start") or
-    from it to rest ("end"), over the velocity limit."""
-    sign = -1.0 if end == "start" else 1.0
-    worse = sign * qd * qdd > 0
-    return (np.abs(qd) + np.where(worse, qdd**2 / (2.0 * limits.j), 0.0)) / limits.v
+    """:func:`~redundant_mbd.plan_ends.rest_ratio` of the state at ``end`` ("start" or "end")."""
+    return rest_ratio(qd, qdd, limits.j, limits.v, 0 if end == "start" else 1)
 
 
 def _largest_scale(theta: np.ndarray, t_f: float, limits: _Limits, end: str) -> float:

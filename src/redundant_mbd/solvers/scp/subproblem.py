@@ -276,6 +276,7 @@ class Subproblem:
         m, at, t_k = self.model, self.at, self.t_k
         bases = np.stack([np.stack([b[0], b[-1]]) for b in (m.b0, m.b1, m.b2)], axis=1)
         power = np.array([1.0, 1.0 / t_k, 1.0 / t_k**2])
+        # The end states in SCP's own Bernstein rows (as every row of the subproblem is built).
         states = np.einsum("ekd,jd->ekj", bases, at.c) * power[None, :, None]
         reach = np.abs(bases).sum(axis=2) * power[None, :] * self.radius  # (2, 3)
         limits = rate_limits(m.problem)
