@@ -48,7 +48,7 @@ def plan(quick: bool) -> dict[str, tuple[str, MBDSettings | None, object]]:
     """name -> (method, MBD settings, the method's own settings)."""
     k = 10 if quick else 1
     ipopt_iterations = 25 if quick else 500
-    wall = 5.0 if quick else IpoptSettings().max_wall_time
+    wall = 2.0 if quick else IpoptSettings().max_wall_time
     mbd = MBDSettings(steps=200 // k)
     scp = SCPSettings(iterations=200 // k)
     return {
@@ -94,6 +94,7 @@ def run(quick: bool, only: list[str] | None = None) -> dict:
         "quick": quick,
         "tool_angles": list(angles),
         "tolerance": problem.tolerance,
+        "path_length": problem.path.length,
         "methods": {},
     }
     for name, (method, settings, own) in plan(quick).items():
@@ -162,6 +163,13 @@ def _cell(value: float | None, digits: int = 3) -> str:
     return "–" if value is None or not np.isfinite(value) else f"{value:.{digits}f}"
 
 
+def _tool_speed(run: dict, path_length: float) -> float | None:
+    """The tool's speed along the path (m/s) in the answer's program: the plan's
+    ``length / t_f`` times the program's speed scale; None where there is no program."""
+    scale = run.get("speed_scale")
+    return None if scale is None else path_length * scale / run["t_f"]
+
+
 def goals(report: dict) -> list[str]:
     """The issue's goals, each with the measured numbers and whether it holds."""
     m = report["methods"]
@@ -215,6 +223,7 @@ def markdown(report: dict) -> str:
     s = {name: _stats(data["runs"]) for name, data in m.items()}
     init = np.mean([r["initial_t_f"] for r in next(iter(m.values()))["runs"]])
     n = len(report["tool_angles"])
+    length = report.get("path_length") or Scene.load(SCENE).path.length  # older reports
     out = [
         "# Fan-blade comparison",
         "",
@@ -251,7 +260,11 @@ def markdown(report: dict) -> str:
         "(`redundant-mbd program`: default homes and jerk limits, at the largest speed scale ≤ 1 "
         "that keeps every limit, [program](../../docs/program.md)); the mean over the starts when "
         "every start's answer is feasible and was run with it (– otherwise: rows run before the "
-        "cycle was recorded, or an infeasible answer).",
+        "cycle was recorded, or an infeasible answer). Tool speed: the speed along the path "
+        f"({length:.4f} m) in that program, the plan's length / t_f times the speed scale; "
+        "below the plan's own speed wherever the scale is below 1 (the program slows the "
+        "process to fit its run-up: `[problem] objective = \"cycle\"` plans avoid that, "
+        "[program](../../docs/program.md)).",
     ]
     out += [
         "",
@@ -274,21 +287,22 @@ def markdown(report: dict) -> str:
             "",
             f"Settings: `{json.dumps(data['settings'])}`",
             "",
-            "| φ (rad) | optimized t_f (s) | cycle (s) | speed scale | max Cart. err. (mm) "
-            "| runtime (s) | returned |",
-            "| --- | --- | --- | --- | --- | --- | --- |",
+            "| φ (rad) | optimized t_f (s) | cycle (s) | speed scale | tool speed (m/s) "
+            "| max Cart. err. (mm) | runtime (s) | returned |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
         for r in data["runs"]:
             flag = "" if r["feasible"] else " (over)"
             out.append(
                 f"| {r['tool_angle']:.2f} | {r['t_f']:.3f} | {_cell(r.get('cycle_time'))} | "
-                f"{_cell(r.get('speed_scale'))} | {1e3 * r['max_error']:.2f}{flag} | "
+                f"{_cell(r.get('speed_scale'))} | {_cell(_tool_speed(r, length))} | "
+                f"{1e3 * r['max_error']:.2f}{flag} | "
                 f"{r['runtime_s']:.2f} | {r['source']} |"
             )
         out += [
-            f"| Avg | {st['tf']:.3f} | {_cell(st['cycle'])} | | {st['err']:.2f} | "
+            f"| Avg | {st['tf']:.3f} | {_cell(st['cycle'])} | | | {st['err']:.2f} | "
             f"{st['rt']:.2f} | |",
-            f"| Std | {st['tf_std']:.3f} | | | "
+            f"| Std | {st['tf_std']:.3f} | | | | "
             f"{np.std([1e3 * r['max_error'] for r in data['runs']]):.2f} | {st['rt_std']:.2f} | |",
             "",
         ]
@@ -367,7 +381,7 @@ def plot_time(report: dict, file: Path) -> bool:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="3 starts, a tenth of the budgets")
+    parser.add_argument("--quick", action="store_true", help="3 starts, a tenth of the budgets (IPOPT 25 iterations, 2 s)")
     parser.add_argument("--out", type=Path, default=OUT)
     parser.add_argument(
         "--from-json", type=Path, help="re-render the report and plot from a raw-numbers file"
