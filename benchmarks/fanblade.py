@@ -263,7 +263,7 @@ def markdown(report: dict) -> str:
         "cycle was recorded, or an infeasible answer). Tool speed: the speed along the path "
         f"({length:.4f} m) in that program, the plan's length / t_f times the speed scale; "
         "below the plan's own speed wherever the scale is below 1 (the program slows the "
-        "process to fit its run-up: `[problem] objective = \"cycle\"` plans avoid that, "
+        'process to fit its run-up: `[problem] objective = "cycle"` plans avoid that, '
         "[program](../../docs/program.md)).",
     ]
     out += [
@@ -381,7 +381,11 @@ def plot_time(report: dict, file: Path) -> bool:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="3 starts, a tenth of the budgets (IPOPT 25 iterations, 2 s)")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="3 starts, a tenth of the budgets (IPOPT 25 iterations, 2 s)",
+    )
     parser.add_argument("--out", type=Path, default=OUT)
     parser.add_argument(
         "--from-json", type=Path, help="re-render the report and plot from a raw-numbers file"
