@@ -30,6 +30,7 @@ LAYERS = [
         "spline",
         "cycle",
         "verification",
+        "raster",
     ],
     [
         "robot",

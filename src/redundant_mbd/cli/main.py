@@ -23,6 +23,7 @@ COMMANDS = {
     "program": ".program",
     "sweep": ".sweep",
     "inspect": ".urdf_info",
+    "raster": ".raster",
 }
 
 

@@ -15,7 +15,7 @@ from .common import EXIT_INPUT
 #: The first line of ``redundant-mbd --help``.
 DESCRIPTION = (
     "Minimum-time dual-arm path following: solve, verify, collisions, replay, plot, export, "
-    "program, sweep, inspect"
+    "program, sweep, inspect, raster"
 )
 
 #: Budget of ``--fast``: the smallest steps x samples whose mean t_f over the fan-blade scene's eight
@@ -72,6 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     _export_command(sub)
     _program_command(sub)
     _sweep_command(sub)
+    _raster_command(sub)
     return parser
 
 
@@ -279,6 +280,74 @@ def _program_command(sub: Any) -> None:
         "--rate", type=_finite_float, default=250.0, help="samples per second (default 250)"
     )
     _program_options(program)
+
+
+def _vector(text: str) -> tuple[float, float, float]:
+    parts = text.replace(",", " ").split()
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"{text!r}: give three numbers, e.g. '0,0,1'")
+    values = tuple(_finite_float(p) for p in parts)
+    return values  # type: ignore[return-value]
+
+
+def _raster_command(sub: Any) -> None:
+    """The ``raster`` command's options (defaults: :class:`~redundant_mbd.raster.RasterSettings`)."""
+    raster = sub.add_parser(
+        "raster",
+        help="cover a part's mesh with strokes: one path CSV per stroke in the workpiece TCP "
+        "frame, raster.json and a preview (docs/raster.md)",
+    )
+    raster.add_argument("mesh", type=Path, help="the part (STL, OBJ, PLY, ...)")
+    raster.add_argument("--out", type=Path, required=True, help="folder for the files")
+    metres = "m (default %(default)s)"
+    raster.add_argument(
+        "--spacing", type=_finite_float, default=0.01, help="between strokes, " + metres
+    )
+    raster.add_argument(
+        "--point-spacing", type=_finite_float, default=0.002, help="between points, " + metres
+    )
+    raster.add_argument(
+        "--standoff", type=_finite_float, default=0.0, help="nozzle above the surface, " + metres
+    )
+    raster.add_argument(
+        "--extend", type=_finite_float, default=0.0, help="lead-in and lead-out, " + metres
+    )
+    raster.add_argument(
+        "--gap", type=_finite_float, default=0.01, help="bridge gaps narrower than this, " + metres
+    )
+    raster.add_argument(
+        "--min-length", type=_finite_float, default=0.01, help="drop shorter strokes, " + metres
+    )
+    raster.add_argument(
+        "--direction", type=_vector, default=(1.0, 0.0, 0.0), help="the strokes' way, 'x,y,z'"
+    )
+    raster.add_argument(
+        "--side",
+        default="0,0,1",
+        help="cover faces facing this way 'x,y,z' (within --side-angle), or 'all'",
+    )
+    raster.add_argument(
+        "--side-angle", type=_finite_float, default=60.0, help="degrees (default %(default)s)"
+    )
+    raster.add_argument(
+        "--step",
+        type=_vector,
+        default=None,
+        help="the planes' normal 'x,y,z' (default side x direction)",
+    )
+    raster.add_argument("--order", choices=("snake", "one-way"), default="snake")
+    raster.add_argument("--cross-hatch", action="store_true", help="a second pass across the first")
+    raster.add_argument("--units", choices=("m", "cm", "mm", "in"), default="m", help="the mesh's")
+    raster.add_argument(
+        "--xyz",
+        type=_vector,
+        default=(0.0, 0.0, 0.0),
+        help="the mesh in the workpiece TCP frame, m",
+    )
+    raster.add_argument(
+        "--rpy", type=_vector, default=(0.0, 0.0, 0.0), help="its roll-pitch-yaw, rad"
+    )
+    raster.add_argument("--no-preview", action="store_true", help="no raster.png")
 
 
 def _sweep_command(sub: Any) -> None:
