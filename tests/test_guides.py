@@ -1,4 +1,5 @@
-"""The guides' commands run as written (docs/your-own-cell.md, docs/troubleshooting.md): each
+"""The guides' commands run as written (docs/your-own-cell.md, docs/troubleshooting.md,
+docs/raster.md): each
 ``$ redundant-mbd ...`` line of a ``console`` block, in order, from a folder that sees the
 repository's files as its root does (its outputs land there, not in the repository)."""
 
@@ -13,7 +14,7 @@ import pytest
 
 from conftest import ROOT
 
-GUIDES = ("your-own-cell.md", "troubleshooting.md")
+GUIDES = ("your-own-cell.md", "troubleshooting.md", "raster.md")
 #: Commands that the guides show failing on purpose, with their exit code (2: a refusal).
 EXPECTED_EXIT = {"redundant-mbd program results/fanblade_start0.json --out program": 2}
 #: What each refusal must say (the guide's text explains it).

@@ -285,11 +285,12 @@ def test_the_command_writes_strokes_json_and_preview(tmp_path):
         ("flat", [], "has no area"),
         ("box", ["--spacing", "0"], "spacing must be a number > 0"),
         ("box", ["--point-spacing", "-1"], "point_spacing must be a number > 0"),
-        ("box", ["--direction", "0,0,0"], "direction must not have zero length"),
-        ("box", ["--side", "0,0,1", "--side-angle", "200"], "side_angle must be in (0, 180]"),
-        ("plate", ["--side", "0,0,-1", "--side-angle", "30"], "selects no face"),
+        ("box", ["--direction", "0", "0", "0"], "direction must not have zero length"),
+        ("box", ["--side", "0", "0", "1", "--side-angle", "200"], "side_angle must be in (0, 180]"),
+        ("plate", ["--side", "0", "0", "-1", "--side-angle", "30"], "selects no face"),
         ("box", ["--side", "all"], "step is needed"),
-        ("box", ["--side", "up"], "--side: give 'x,y,z' or 'all'"),
+        ("box", ["--side", "up"], "--side: give X Y Z or all"),
+        ("box", ["--xyz", "0", "1"], "--xyz: expected 3 arguments"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, case, args, expected):
@@ -320,3 +321,25 @@ def test_settings_name_the_option():
         RasterSettings(step=(1, 0, 0))
     with pytest.raises(InputError, match="order must be one of snake, one-way"):
         RasterSettings(order="zigzag")
+
+
+def test_the_shipped_panel_and_its_raster_are_what_the_script_makes():
+    """paths/panel/ is robots/parts/make_panel.py's raster of robots/parts/panel.stl: the same
+    strokes to the CSV's 9 decimals, and the STL is a closed mesh (float32 vertices)."""
+    from conftest import ROOT
+
+    sys.path.insert(0, str(ROOT / "robots" / "parts"))
+    try:
+        import make_panel
+    finally:
+        sys.path.pop(0)
+    shipped = trimesh.load(ROOT / "robots" / "parts" / "panel.stl", force="mesh")
+    assert shipped.is_watertight and shipped.volume > 0
+    np.testing.assert_allclose(shipped.bounds, make_panel.panel().bounds, atol=1e-7)
+    made = raster(ROOT / "robots" / "parts" / "panel.stl", RasterSettings(**make_panel.RASTER))
+    doc = json.loads((ROOT / "paths" / "panel" / "raster.json").read_text())
+    assert doc["mesh_sha256"] == made.mesh.sha256 and len(doc["strokes"]) == len(made.strokes)
+    for entry, stroke in zip(doc["strokes"], made.strokes, strict=True):
+        path = CartesianPath.from_csv(ROOT / "paths" / "panel" / entry["file"])
+        np.testing.assert_allclose(path.points, stroke.points, atol=1e-9)
+        np.testing.assert_allclose(path.normals, stroke.normals, atol=2e-9)

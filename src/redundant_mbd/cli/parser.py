@@ -282,14 +282,6 @@ def _program_command(sub: Any) -> None:
     _program_options(program)
 
 
-def _vector(text: str) -> tuple[float, float, float]:
-    parts = text.replace(",", " ").split()
-    if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"{text!r}: give three numbers, e.g. '0,0,1'")
-    values = tuple(_finite_float(p) for p in parts)
-    return values  # type: ignore[return-value]
-
-
 def _raster_command(sub: Any) -> None:
     """The ``raster`` command's options (defaults: :class:`~redundant_mbd.raster.RasterSettings`)."""
     raster = sub.add_parser(
@@ -318,35 +310,36 @@ def _raster_command(sub: Any) -> None:
     raster.add_argument(
         "--min-length", type=_finite_float, default=0.01, help="drop shorter strokes, " + metres
     )
+    xyz = {"nargs": 3, "type": _finite_float, "metavar": ("X", "Y", "Z")}
     raster.add_argument(
-        "--direction", type=_vector, default=(1.0, 0.0, 0.0), help="the strokes' way, 'x,y,z'"
+        "--direction", **xyz, default=(1.0, 0.0, 0.0), help="the strokes' way (default 1 0 0)"
     )
     raster.add_argument(
         "--side",
-        default="0,0,1",
-        help="cover faces facing this way 'x,y,z' (within --side-angle), or 'all'",
+        nargs="+",
+        default=["0", "0", "1"],
+        metavar="X Y Z | all",
+        help="cover the faces facing this way (within --side-angle; default 0 0 1), or all",
     )
     raster.add_argument(
         "--side-angle", type=_finite_float, default=60.0, help="degrees (default %(default)s)"
     )
     raster.add_argument(
         "--step",
-        type=_vector,
+        **xyz,
         default=None,
-        help="the planes' normal 'x,y,z' (default side x direction)",
+        help="the planes' normal (default: side x direction)",
     )
     raster.add_argument("--order", choices=("snake", "one-way"), default="snake")
     raster.add_argument("--cross-hatch", action="store_true", help="a second pass across the first")
     raster.add_argument("--units", choices=("m", "cm", "mm", "in"), default="m", help="the mesh's")
     raster.add_argument(
         "--xyz",
-        type=_vector,
+        **xyz,
         default=(0.0, 0.0, 0.0),
         help="the mesh in the workpiece TCP frame, m",
     )
-    raster.add_argument(
-        "--rpy", type=_vector, default=(0.0, 0.0, 0.0), help="its roll-pitch-yaw, rad"
-    )
+    raster.add_argument("--rpy", **xyz, default=(0.0, 0.0, 0.0), help="its roll-pitch-yaw, rad")
     raster.add_argument("--no-preview", action="store_true", help="no raster.png")
 
 

@@ -12,7 +12,7 @@ from .common import EXIT_OK
 def run(args: argparse.Namespace) -> int:
     from ..raster import RasterSettings, raster, write_raster
 
-    side = None if args.side.strip().lower() == "all" else _side(args.side)
+    side = None if [w.lower() for w in args.side] == ["all"] else _side(args.side)
     settings = RasterSettings(
         spacing=args.spacing,
         point_spacing=args.point_spacing,
@@ -20,15 +20,15 @@ def run(args: argparse.Namespace) -> int:
         extend=args.extend,
         gap=args.gap,
         min_length=args.min_length,
-        direction=args.direction,
+        direction=tuple(args.direction),
         side=side,
         side_angle=args.side_angle,
-        step=args.step,
+        step=None if args.step is None else tuple(args.step),
         order=args.order,
         cross_hatch=args.cross_hatch,
         units=args.units,
-        xyz=args.xyz,
-        rpy=args.rpy,
+        xyz=tuple(args.xyz),
+        rpy=tuple(args.rpy),
     )
     t0 = time.perf_counter()
     made = raster(args.mesh, settings)  # every check before anything is written
@@ -44,10 +44,9 @@ def run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _side(text: str) -> tuple[float, float, float]:
-    parts = text.replace(",", " ").split()
+def _side(words: list[str]) -> tuple[float, float, float]:
     try:
-        x, y, z = (float(p) for p in parts)
+        x, y, z = (float(w) for w in words)
     except ValueError:  # not numbers, or not three
-        raise InputError(f"--side: give 'x,y,z' or 'all', got {text!r}") from None
+        raise InputError(f"--side: give X Y Z or all, got {' '.join(words)!r}") from None
     return x, y, z

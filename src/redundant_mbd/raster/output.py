@@ -18,7 +18,8 @@ PREVIEW_FACES = 20_000
 
 def write_raster(raster: Raster, out: str | Path, preview: bool = True) -> dict[str, Any]:
     """Write ``raster`` into the folder ``out`` (made if missing; strokes of an earlier raster
-    there are removed) and return what ``raster.json`` holds. The preview (``raster.png``)
+    there are removed) and return what ``raster.json`` holds (the mesh's path relative to
+    ``out``). The preview (``raster.png``)
     needs matplotlib (the ``plots`` extra); without it ``preview`` is null in the JSON."""
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
@@ -47,7 +48,7 @@ def write_raster(raster: Raster, out: str | Path, preview: bool = True) -> dict[
     doc = {
         "frame": "workpiece TCP",
         "units": "m",
-        "mesh": raster.mesh.source,
+        "mesh": _relative(raster.mesh.source, folder),
         "mesh_sha256": raster.mesh.sha256,
         "settings": raster.settings.to_dict(),
         "strokes": strokes,
@@ -56,6 +57,15 @@ def write_raster(raster: Raster, out: str | Path, preview: bool = True) -> dict[
     }
     _atomic(folder / "raster.json", json.dumps(doc, indent=2) + "\n")
     return doc
+
+
+def _relative(source: str, folder: Path) -> str:
+    """A mesh file's path relative to the raster's folder (as a scene file names its files);
+    a mesh made in memory keeps its name."""
+    path = Path(source)
+    if not path.is_file():
+        return source
+    return Path(os.path.relpath(path.resolve(), folder.resolve())).as_posix()
 
 
 def _csv(table: np.ndarray) -> str:
@@ -103,10 +113,10 @@ def _preview(raster: Raster, file: Path) -> str | None:
     ax.set_ylim(centre[1] - half, centre[1] + half)
     ax.set_zlim(centre[2] - half, centre[2] + half)
     side = raster.settings.frame[2]
-    if side is not None:
+    if side is not None:  # from the covered side, turned a little to show the relief
         ax.view_init(
-            elev=float(np.degrees(np.arcsin(np.clip(side[2], -1, 1)))),
-            azim=float(np.degrees(np.arctan2(side[1], side[0]))),
+            elev=float(np.degrees(np.arcsin(np.clip(side[2], -1, 1)))) + 20.0,
+            azim=float(np.degrees(np.arctan2(side[1], side[0]))) + 30.0,
         )
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
