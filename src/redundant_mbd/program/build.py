@@ -139,7 +139,7 @@ def _clear_phases(program: Program, collision: Any, limits: _Limits, ends: tuple
                 motion,
                 collision,
                 limits,
-                lambda a, b, phase=phase: _ruckig(*a, *b, limits, phase),
+                lambda a, b, phase=phase: _ruckig(*a, *b, limits, phase),  # type: ignore[call-arg]
             )
             if chain is None:
                 t0 = 0.0 if phase == "run-up" else program.boundaries[2]

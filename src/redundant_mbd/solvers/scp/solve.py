@@ -60,7 +60,7 @@ def solve_scp(
         raise InputError(f"theta0 must have shape {problem.theta_shape}, got {theta0.shape}")
     start = time.perf_counter()
     runs: list[Run] = []
-    candidates = [("initial", theta0)]
+    candidates: list[tuple[Any, ...]] = [("initial", theta0)]
     counter = itertools.count()
 
     def numbered(k: int, entry: dict[str, float]) -> None:
