@@ -343,3 +343,15 @@ def test_the_shipped_panel_and_its_raster_are_what_the_script_makes():
         path = CartesianPath.from_csv(ROOT / "paths" / "panel" / entry["file"])
         np.testing.assert_allclose(path.points, stroke.points, atol=1e-9)
         np.testing.assert_allclose(path.normals, stroke.normals, atol=2e-9)
+
+
+def test_the_command_line_defaults_are_the_settings_defaults():
+    from redundant_mbd.cli.parser import build_parser
+
+    args = build_parser().parse_args(["raster", "part.stl", "--out", "r"])
+    defaults = RasterSettings()
+    for name in ("spacing", "point_spacing", "standoff", "extend", "gap", "min_length"):
+        assert getattr(args, name) == getattr(defaults, name), name
+    assert tuple(args.direction) == defaults.direction and args.side_angle == defaults.side_angle
+    assert [float(v) for v in args.side] == list(defaults.side)
+    assert args.order == defaults.order and args.units == defaults.units

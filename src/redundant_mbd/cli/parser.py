@@ -282,6 +282,17 @@ def _program_command(sub: Any) -> None:
     _program_options(program)
 
 
+#: The raster's lengths on the command line: flag, default (RasterSettings'), what it is.
+RASTER_LENGTHS = (
+    ("--spacing", 0.01, "between strokes"),
+    ("--point-spacing", 0.002, "between points"),
+    ("--standoff", 0.0, "nozzle above the surface"),
+    ("--extend", 0.0, "lead-in and lead-out"),
+    ("--gap", 0.01, "bridge gaps narrower than this"),
+    ("--min-length", 0.01, "drop shorter strokes"),
+)
+
+
 def _raster_command(sub: Any) -> None:
     """The ``raster`` command's options (defaults: :class:`~redundant_mbd.raster.RasterSettings`)."""
     raster = sub.add_parser(
@@ -291,25 +302,10 @@ def _raster_command(sub: Any) -> None:
     )
     raster.add_argument("mesh", type=Path, help="the part (STL, OBJ, PLY, ...)")
     raster.add_argument("--out", type=Path, required=True, help="folder for the files")
-    metres = "m (default %(default)s)"
-    raster.add_argument(
-        "--spacing", type=_finite_float, default=0.01, help="between strokes, " + metres
-    )
-    raster.add_argument(
-        "--point-spacing", type=_finite_float, default=0.002, help="between points, " + metres
-    )
-    raster.add_argument(
-        "--standoff", type=_finite_float, default=0.0, help="nozzle above the surface, " + metres
-    )
-    raster.add_argument(
-        "--extend", type=_finite_float, default=0.0, help="lead-in and lead-out, " + metres
-    )
-    raster.add_argument(
-        "--gap", type=_finite_float, default=0.01, help="bridge gaps narrower than this, " + metres
-    )
-    raster.add_argument(
-        "--min-length", type=_finite_float, default=0.01, help="drop shorter strokes, " + metres
-    )
+    for flag, default, what in RASTER_LENGTHS:
+        raster.add_argument(
+            flag, type=_finite_float, default=default, help=f"{what}, m (default %(default)s)"
+        )
     xyz = {"nargs": 3, "type": _finite_float, "metavar": ("X", "Y", "Z")}
     raster.add_argument(
         "--direction", **xyz, default=(1.0, 0.0, 0.0), help="the strokes' way (default 1 0 0)"
