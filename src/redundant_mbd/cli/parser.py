@@ -314,8 +314,8 @@ def _raster_command(sub: Any) -> None:
         "--side",
         nargs="+",
         default=["0", "0", "1"],
-        metavar="X Y Z | all",
-        help="cover the faces facing this way (within --side-angle; default 0 0 1), or all",
+        metavar="SIDE",
+        help="X Y Z: cover the faces facing this way (within --side-angle; default 0 0 1), or all",
     )
     raster.add_argument(
         "--side-angle", type=_finite_float, default=60.0, help="degrees (default %(default)s)"
