@@ -26,6 +26,7 @@ LAYERS = [
         "cache",
         "basis",
         "path",
+        "decompose",
         "shapes",
         "spline",
         "cycle",

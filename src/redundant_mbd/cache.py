@@ -1,5 +1,5 @@
-"""The folder this package caches in: generated kernels with numba's machine code, and the
-markers of URDF files already checked."""
+"""The folders this package caches in: generated kernels with numba's machine code, the
+markers of URDF files already checked, and convex decompositions of meshes."""
 
 from __future__ import annotations
 
@@ -15,21 +15,32 @@ def kernel_directory() -> Path:
     not writable (the kernels are then compiled again in every process)."""
     global _KERNEL_DIR
     if _KERNEL_DIR is None:
-        try:
-            env = os.environ.get("REDUNDANT_MBD_KERNEL_DIR")
-            if env:
-                folder = Path(env)
-            else:
-                base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-                folder = Path(base) / "redundant_mbd" / "kernels"
-            folder.mkdir(parents=True, exist_ok=True)
-            probe = folder / f".probe-{os.getpid()}"
-            probe.write_text("")
-            probe.unlink()
-        except (OSError, RuntimeError):  # RuntimeError: no home directory
-            folder = Path(tempfile.mkdtemp(prefix="redundant_mbd_kernels_"))
-        _KERNEL_DIR = folder
+        _KERNEL_DIR = _writable("REDUNDANT_MBD_KERNEL_DIR", "kernels")
     return _KERNEL_DIR
+
+
+def decomposition_directory() -> Path:
+    """Where convex decompositions of meshes are kept, by the mesh's content hash:
+    ``REDUNDANT_MBD_DECOMPOSITION_DIR``, else ``$XDG_CACHE_HOME/redundant_mbd/decompositions``
+    (a temporary folder if that is not writable)."""
+    return _writable("REDUNDANT_MBD_DECOMPOSITION_DIR", "decompositions")
+
+
+def _writable(variable: str, name: str) -> Path:
+    try:
+        env = os.environ.get(variable)
+        if env:
+            folder = Path(env)
+        else:
+            base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+            folder = Path(base) / "redundant_mbd" / name
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".probe-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except (OSError, RuntimeError):  # RuntimeError: no home directory
+        folder = Path(tempfile.mkdtemp(prefix=f"redundant_mbd_{name}_"))
+    return folder
 
 
 _KERNEL_DIR: Path | None = None

@@ -55,6 +55,8 @@ SHAPE_TYPES = {
     "scale": "vec3",
     "xyz": "vec3",
     "rpy": "vec3",
+    "decomposition": "str",
+    "concavity": "float",
 }
 SOLVER_TYPES = {f.name: f.type for f in fields(MBDSettings)}
 #: Keys of ``[problem]`` and ``[initial_guess]`` with their TOML types.

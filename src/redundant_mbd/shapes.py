@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from .decompose import DECOMPOSITIONS, DEFAULT_CONCAVITY
 from .exceptions import InputError
 
 #: Shapes of parts and obstacles and the keys each needs.
@@ -35,6 +36,9 @@ class Shape:
         scale: Mesh scale per axis.
         xyz: Position in its frame (part: the workpiece TCP frame; obstacle: the world), m.
         rpy: Orientation, roll-pitch-yaw, rad.
+        decomposition: How a mesh is checked: ``"hull"`` (its convex hull) or ``"coacd"``
+            (the union of CoACD's convex pieces, :mod:`.decompose`; the ``parts`` extra).
+        concavity: CoACD's concavity threshold, in (0, 1] (smaller: more, tighter pieces).
     """
 
     kind: str
@@ -45,6 +49,8 @@ class Shape:
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    decomposition: str = "hull"
+    concavity: float = DEFAULT_CONCAVITY
 
     def __post_init__(self) -> None:
         if self.kind not in SHAPES:
@@ -63,6 +69,17 @@ class Shape:
                 raise InputError(f"{key} must be > 0, got {value!r}")
         if self.file is not None and not Path(self.file).is_file():
             raise InputError(f"file {str(self.file)!r} not found")
+        if self.decomposition not in DECOMPOSITIONS:
+            raise InputError(
+                f"decomposition must be one of {', '.join(DECOMPOSITIONS)}, "
+                f"got {self.decomposition!r}"
+            )
+        if self.decomposition != "hull" and self.kind != "mesh":
+            raise InputError(
+                f"decomposition = {self.decomposition!r} is for meshes, not a {self.kind}"
+            )
+        if not (isinstance(self.concavity, int | float) and 0.0 < self.concavity <= 1.0):
+            raise InputError(f"concavity must be in (0, 1], got {self.concavity!r}")
 
     def geometry(self) -> Any:
         """The coal geometry (meshes: their convex hull)."""
@@ -83,6 +100,21 @@ class Shape:
                 f"file {str(self.file)!r}: cannot read the mesh ({_loader_reason(str(exc))})"
             ) from None
         return mesh
+
+    def convex_pieces(self) -> list[Any]:
+        """Convex coal geometries whose union is checked for this body: a primitive itself, a
+        mesh's hull, or (``decomposition = "coacd"``) the hulls of its CoACD pieces."""
+        import coal
+
+        if self.decomposition == "coacd":
+            assert self.file is not None
+            from .decompose import pieces
+
+            return [
+                coal.ConvexBase.convexHull(list(v), True, "Qt")
+                for v in pieces(self.file, self.scale, self.concavity)
+            ]
+        return [self.geometry()]
 
     @property
     def placement(self) -> pin.SE3:

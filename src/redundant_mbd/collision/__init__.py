@@ -9,7 +9,8 @@ penetration) between:
 - meshes as their **convex hulls** (as TrajOpt does): a hull contains its mesh, so the distance
   between hulls is a lower bound of the distance between the meshes: a plan whose hulls keep
   the clearance keeps it with the meshes too, never the other way round. A concave part (a bowl)
-  is conservative: split it into convex pieces (several ``[[collision.part]]`` entries).
+  is conservative: give it ``decomposition = "coacd"`` (the union of CoACD's convex pieces,
+  :mod:`redundant_mbd.decompose`) or split it by hand (several ``[[collision.part]]`` entries).
 
 A checked pair's distance along a trajectory is screened with spheres that cover each body (a
 lower bound: :func:`covering_spheres`, compiled and batched over configurations:

@@ -46,17 +46,24 @@ class CollisionModel:
         work = dual_arm.workpiece
         tcp_joint = int(work.model.frames[work.tcp_frame_id].parentJoint)
         tcp_in_joint = work.model.frames[work.tcp_frame_id].placement
-        for shape in settings.part:
-            geom = convex(shape.geometry())
+        for shape in settings.part:  # a decomposed mesh: one body per piece, one name
             placement = tcp_in_joint * shape.placement
-            self.bodies.append(
-                Body("part", "part", tcp_joint, placement, geom, covering_spheres(geom))
-            )
+            for geom in map(convex, shape.convex_pieces()):
+                self.bodies.append(
+                    Body("part", "part", tcp_joint, placement, geom, covering_spheres(geom))
+                )
         for name, shape in settings.obstacles:
-            geom = convex(shape.geometry())
-            self.bodies.append(
-                Body(f"obstacle/{name}", "world", 0, shape.placement, geom, covering_spheres(geom))
-            )
+            for geom in map(convex, shape.convex_pieces()):
+                self.bodies.append(
+                    Body(
+                        f"obstacle/{name}",
+                        "world",
+                        0,
+                        shape.placement,
+                        geom,
+                        covering_spheres(geom),
+                    )
+                )
         self.pairs, self.allowed, self.static_pairs = self._pairs()
         self._sphere_tables()
         self._owner_joint = {
