@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -25,19 +26,28 @@ class PartMesh:
     Attributes:
         vertices: (V, 3) positions.
         faces: (F, 3) vertex indices, counter-clockwise seen from outside.
-        corner_normals: (F, 3, 3) unit outward normals at each face's corners: the angle-weighted
-            mean of the faces around the corner's vertex that bend less than
-            :data:`SMOOTH_ANGLE` from this face. Interpolated across a face they vary smoothly
-            from face to face, and a crease (a box's edge, a blade's rim) stays sharp.
         source: The file, for messages.
         sha256: The file's content hash (None for a mesh made in memory).
     """
 
     vertices: np.ndarray
     faces: np.ndarray
-    corner_normals: np.ndarray
     source: str = "<mesh>"
     sha256: str | None = None
+
+    @cached_property
+    def corner_normals(self) -> np.ndarray:
+        """(F, 3, 3) unit outward normals at each face's corners: the angle-weighted mean of
+        the faces around the corner's vertex that bend less than :data:`SMOOTH_ANGLE` from this
+        face. Interpolated across a face they vary smoothly from face to face, and a crease (a
+        box's edge, a blade's rim) stays sharp. Computed when first needed."""
+        return corner_normals(self.vertices, self.faces)
+
+    @cached_property
+    def _trimesh(self) -> Any:
+        import trimesh
+
+        return trimesh.Trimesh(self.vertices, self.faces, process=False)
 
     @property
     def face_normals(self) -> np.ndarray:
@@ -46,9 +56,8 @@ class PartMesh:
         return n / np.linalg.norm(n, axis=1, keepdims=True)
 
     def trimesh(self) -> Any:
-        import trimesh
-
-        return trimesh.Trimesh(self.vertices, self.faces, process=False)
+        """The mesh as a :class:`trimesh.Trimesh` (made once; do not change it)."""
+        return self._trimesh
 
     def normals_at(self, face: np.ndarray, points: np.ndarray) -> np.ndarray:
         """Unit normals at ``points`` (n, 3) on faces ``face`` (n,): the vertex normals
@@ -84,9 +93,7 @@ def load_part_mesh(file: str | Path, settings: RasterSettings) -> PartMesh:
         settings,
         source=str(path),
     )
-    return PartMesh(
-        mesh.vertices, mesh.faces, mesh.corner_normals, str(path), hashlib.sha256(data).hexdigest()
-    )
+    return PartMesh(mesh.vertices, mesh.faces, str(path), hashlib.sha256(data).hexdigest())
 
 
 def from_arrays(
@@ -110,7 +117,7 @@ def from_arrays(
     if len(tm.faces) == 0 or tm.area <= 0.0:
         raise InputError(f"{source}: the mesh has no area")
     vertices, faces = np.array(tm.vertices), np.array(tm.faces)
-    return PartMesh(vertices, faces, corner_normals(vertices, faces), source)
+    return PartMesh(vertices, faces, source)
 
 
 def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
@@ -143,7 +150,7 @@ def select_faces(mesh: PartMesh, settings: RasterSettings) -> PartMesh:
     used, faces = np.unique(mesh.faces[keep], return_inverse=True)
     vertices = mesh.vertices[used]
     faces = faces.reshape(-1, 3)
-    return PartMesh(vertices, faces, corner_normals(vertices, faces), mesh.source, mesh.sha256)
+    return PartMesh(vertices, faces, mesh.source, mesh.sha256)
 
 
 def corner_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
