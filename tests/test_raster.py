@@ -14,6 +14,7 @@ import pytest
 import trimesh
 from scipy.spatial import Delaunay
 
+from conftest import ROOT
 from redundant_mbd import CartesianPath
 from redundant_mbd.exceptions import InputError
 from redundant_mbd.raster import RasterSettings, from_arrays, raster, write_raster
@@ -326,8 +327,6 @@ def test_settings_name_the_option():
 def test_the_shipped_panel_and_its_raster_are_what_the_script_makes():
     """paths/panel/ is robots/parts/make_panel.py's raster of robots/parts/panel.stl: the same
     strokes to the CSV's 9 decimals, and the STL is a closed mesh (float32 vertices)."""
-    from conftest import ROOT
-
     sys.path.insert(0, str(ROOT / "robots" / "parts"))
     try:
         import make_panel
@@ -355,3 +354,13 @@ def test_the_command_line_defaults_are_the_settings_defaults():
     assert tuple(args.direction) == defaults.direction and args.side_angle == defaults.side_angle
     assert [float(v) for v in args.side] == list(defaults.side)
     assert args.order == defaults.order and args.units == defaults.units
+
+
+def test_the_shipped_sweep_solves_every_stroke_of_the_raster():
+    """sweeps/panel_strokes.toml has one job per stroke that paths/panel/raster.json lists."""
+    from redundant_mbd.sweep.spec import load_sweep
+
+    sweep = load_sweep(ROOT / "sweeps" / "panel_strokes.toml")
+    doc = json.loads((ROOT / "paths" / "panel" / "raster.json").read_text())
+    listed = sorted(str(ROOT / "paths" / "panel" / s["file"]) for s in doc["strokes"])
+    assert sorted(job.path for job in sweep.jobs) == listed
