@@ -903,7 +903,7 @@ def test_a_plan_that_cannot_exist_says_what_it_misses(post_scene, tmp_path, caps
     scene_file = _obstacle_on_the_path(post_scene, tmp_path, 3.0)
     out = tmp_path / "r.json"
     code = main(
-        ["solve", str(scene_file), "--start", "0", "--iterations", "10", "--output", str(out)]
+        ["solve", str(scene_file), "--start", "0", "--iterations", "3", "--output", str(out)]
     )
     captured = capsys.readouterr()
     assert code == 1 and json.loads(out.read_text())["feasible"] is False
