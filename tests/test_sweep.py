@@ -550,3 +550,27 @@ def test_an_unreachable_ray_cluster_is_a_one_line_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no Ray cluster reachable there" in err
     assert not out.exists()
+
+
+def test_a_collision_mesh_enters_a_job_id_by_its_contents(tmp_path):
+    """A part's mesh file changed under the same name: another job (its old record would be
+    stale); the same bytes in another folder: the same job."""
+    import trimesh
+
+    from conftest import fanblade_copy
+
+    def job_id(folder: Path) -> str:
+        part = '\n[collision]\ngeometry = "visual"\n\n[[collision.part]]\nshape = "mesh"\n'
+        scene = fanblade_copy(folder, append=part + 'file = "part.stl"\n')
+        text = TINY.replace(FANBLADE.as_posix(), scene.as_posix())
+        return load_sweep(_write(folder, text, "s.toml")).jobs[0].id
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    trimesh.creation.box((0.1, 0.1, 0.1)).export(a / "part.stl")
+    (b / "part.stl").write_bytes((a / "part.stl").read_bytes())
+    first = job_id(a)
+    assert job_id(b) == first
+    trimesh.creation.box((0.1, 0.1, 0.2)).export(a / "part.stl")
+    assert job_id(a) != first

@@ -338,16 +338,28 @@ def _job_id(
     method: str,
     hashes: dict[Path, str],
 ) -> str:
-    """Hash of the resolved scene with the contents of the files it names (not where they
-    are), the overrides and the method."""
+    """Hash of the resolved scene with the contents of the files it names (URDFs, the path,
+    the collision meshes; not where they are), the overrides and the method."""
     # Files enter by their contents, not by where they are (the same id on every machine).
     located = copy.deepcopy(scene)
-    for key, name in _file_keys(scene):
+
+    def digest(name: str) -> dict[str, str] | None:
         target = (scene_file.parent / name).resolve()
-        if target.is_file():
-            if target not in hashes:
-                hashes[target] = hashlib.sha256(target.read_bytes()).hexdigest()
-            _set(located, key, {"sha256": hashes[target]})
+        if not target.is_file():
+            return None
+        if target not in hashes:
+            hashes[target] = hashlib.sha256(target.read_bytes()).hexdigest()
+        return {"sha256": hashes[target]}
+
+    for key, name in _file_keys(scene):
+        found = digest(name)
+        if found is not None:
+            _set(located, key, found)
+    for kind in ("part", "obstacle"):  # the meshes of [[collision.part]] / [[collision.obstacle]]
+        entries = located.get("collision", {}).get(kind, [])
+        for entry in entries if isinstance(entries, list) else []:
+            if isinstance(entry, dict) and isinstance(entry.get("file"), str):
+                entry["file"] = digest(entry["file"]) or entry["file"]
     doc = {
         "schema": JOB_SCHEMA,
         "scene": located,
