@@ -27,6 +27,7 @@ SHOTS = [
     ("two_ur5_helix", "replay_two_ur5_helix_path", {"frame": "path", "colours": "mesh"}),
     ("panda_ur5_helix", "replay_panda_ur5_helix", {}),
     ("two_ur5_helix_post", "replay_two_ur5_helix_post", {"colours": "mesh"}),
+    ("two_ur5_panel", "replay_two_ur5_panel", {"colours": "mesh"}),
 ]
 #: Chromium flags of the browser test (tests/test_viz_export.py): software GL, no sandbox.
 FLAGS = [
