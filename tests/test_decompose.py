@@ -154,3 +154,16 @@ def test_the_scene_keys(tmp_path, u_file):
     message = str(err.value)
     assert "bad.toml" in message and "collision.part[0]" in message and "hull, coacd" in message
     assert "\n" not in message
+
+
+def test_an_unwritable_cache_falls_back_to_one_temporary_folder(tmp_path, monkeypatch):
+    """A cache folder that cannot be made: one temporary folder for the process (not one per
+    call), so a second decomposition in the process is still a cache hit."""
+    from redundant_mbd.cache import decomposition_directory
+
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    monkeypatch.setenv("REDUNDANT_MBD_DECOMPOSITION_DIR", str(blocker / "cache"))
+    first = decomposition_directory()
+    assert first.is_dir() and first != blocker / "cache"
+    assert decomposition_directory() == first

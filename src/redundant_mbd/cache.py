@@ -22,8 +22,16 @@ def kernel_directory() -> Path:
 def decomposition_directory() -> Path:
     """Where convex decompositions of meshes are kept, by the mesh's content hash:
     ``REDUNDANT_MBD_DECOMPOSITION_DIR``, else ``$XDG_CACHE_HOME/redundant_mbd/decompositions``
-    (a temporary folder if that is not writable)."""
-    return _writable("REDUNDANT_MBD_DECOMPOSITION_DIR", "decompositions")
+    (a temporary folder if that is not writable, one per process and setting)."""
+    setting = (
+        os.environ.get("REDUNDANT_MBD_DECOMPOSITION_DIR"),
+        os.environ.get("XDG_CACHE_HOME"),
+    )
+    folder = _DECOMPOSITION_DIRS.get(setting)
+    if folder is None or not folder.is_dir():  # first use, or removed since
+        folder = _writable("REDUNDANT_MBD_DECOMPOSITION_DIR", "decompositions")
+        _DECOMPOSITION_DIRS[setting] = folder
+    return folder
 
 
 def _writable(variable: str, name: str) -> Path:
@@ -44,3 +52,4 @@ def _writable(variable: str, name: str) -> Path:
 
 
 _KERNEL_DIR: Path | None = None
+_DECOMPOSITION_DIRS: dict[tuple[str | None, str | None], Path] = {}
