@@ -24,6 +24,7 @@ LAYERS = [
         "_network",
         "_lazy",
         "cache",
+        "files",
         "basis",
         "path",
         "decompose",

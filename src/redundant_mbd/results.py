@@ -8,9 +8,7 @@ belongs to. docs/result-file.md lists the keys.
 from __future__ import annotations
 
 import json
-import os
 import platform
-import tempfile
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -19,6 +17,7 @@ import numpy as np
 
 from .constants import RESULT_SCHEMA
 from .exceptions import ResultError
+from .files import write_text_atomic
 from .problem import MinTimeProblem
 from .solvers.solution import Solution
 
@@ -114,24 +113,6 @@ def _clearance_keys(result: Solution) -> dict[str, Any]:
         "clearance_pair": None if ver.clearance_pair is None else list(ver.clearance_pair),
         "clearance_s": ver.clearance_s,
     }
-
-
-def write_text_atomic(text: str, file: str | Path) -> Path:
-    """Write ``text`` to ``file`` through a temporary file and a rename (no half-written file)."""
-    file = Path(file)
-    file.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{file.name}.", suffix=".tmp", dir=file.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; give the usual permissions
-        os.replace(tmp, file)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return file
 
 
 def write_json_atomic(doc: dict[str, Any], file: str | Path) -> Path:

@@ -102,8 +102,9 @@ class Shape:
         return mesh
 
     def convex_pieces(self) -> list[Any]:
-        """Convex coal geometries whose union is checked for this body: a primitive itself, a
-        mesh's hull, or (``decomposition = "coacd"``) the hulls of its CoACD pieces."""
+        """The coal geometries whose union is checked for this body: a primitive itself, a
+        mesh as loaded (the collision model checks its hull, ``collision.convex``), or
+        (``decomposition = "coacd"``) the hulls of its CoACD pieces."""
         import coal
 
         if self.decomposition == "coacd":

@@ -16,7 +16,7 @@ import numpy as np
 from .basis import MonomialBasis
 from .dual_arm import JointRef
 from .exceptions import InputError
-from .results import write_text_atomic
+from .files import write_text_atomic
 
 
 @dataclass(frozen=True)

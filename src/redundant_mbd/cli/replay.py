@@ -7,7 +7,7 @@ import sys
 from typing import Any
 
 from ..exceptions import RedundantMBDError
-from ..results import write_text_atomic
+from ..files import write_text_atomic
 from .common import EXIT_OK, load_result
 from .program import build_from_args
 

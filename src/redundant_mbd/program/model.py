@@ -18,7 +18,7 @@ from ..basis import poly_range
 from ..constants import POSITION_LIMIT_SLACK, RATE_LIMIT_SLACK
 from ..dual_arm import JointRef
 from ..exceptions import InputError, RedundantMBDError
-from ..results import write_text_atomic
+from ..files import write_text_atomic
 from ..trajectory import Trajectory
 
 #: Names of the three phases, in order.

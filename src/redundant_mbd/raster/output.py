@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from ..files import write_text_atomic
 from .strokes import Raster
 
 #: Triangles drawn in the preview at most (a larger mesh is drawn with every k-th face).
@@ -30,7 +31,7 @@ def write_raster(raster: Raster, out: str | Path, preview: bool = True) -> dict[
     for k, stroke in enumerate(raster.strokes):
         name = f"stroke_{k:0{width}d}.csv"
         table = np.hstack([stroke.points, stroke.normals])
-        _atomic(folder / name, _csv(table))
+        write_text_atomic(_csv(table), folder / name)
         strokes.append(
             {
                 "file": name,
@@ -55,7 +56,7 @@ def write_raster(raster: Raster, out: str | Path, preview: bool = True) -> dict[
         "length": raster.length,
         "preview": picture,
     }
-    _atomic(folder / "raster.json", json.dumps(doc, indent=2) + "\n")
+    write_text_atomic(json.dumps(doc, indent=2) + "\n", folder / "raster.json")
     return doc
 
 
@@ -71,12 +72,6 @@ def _relative(source: str, folder: Path) -> str:
 def _csv(table: np.ndarray) -> str:
     rows = "\n".join(",".join(f"{v:.9f}" for v in row) for row in table)
     return "x,y,z,nx,ny,nz\n" + rows + "\n"
-
-
-def _atomic(file: Path, text: str) -> None:
-    tmp = file.with_name(file.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, file)
 
 
 def _preview(raster: Raster, file: Path) -> str | None:

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ..results import write_text_atomic
+from ..files import write_text_atomic
 from .job import job_file, read_record
 from .spec import Sweep
 
