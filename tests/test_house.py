@@ -50,7 +50,7 @@ LAYERS = [
     ],
     ["problem", "projection", "initial_guess"],
     ["solvers", "baselines"],
-    ["scene", "scene_keys", "results", "trajectory", "program", "sweep", "viz"],
+    ["scene", "scene_keys", "results", "trajectory", "program", "sweep", "job", "viz"],
     ["cli"],
 ]
 

@@ -22,6 +22,7 @@ COMMANDS = {
     "collisions": ".collisions",
     "program": ".program",
     "sweep": ".sweep",
+    "job": ".job",
     "inspect": ".urdf_info",
     "raster": ".raster",
 }

@@ -15,7 +15,7 @@ from .common import EXIT_INPUT
 #: The first line of ``redundant-mbd --help``.
 DESCRIPTION = (
     "Minimum-time dual-arm path following: solve, verify, collisions, replay, plot, export, "
-    "program, sweep, inspect, raster"
+    "program, sweep, job, inspect, raster"
 )
 
 #: Budget of ``--fast``: the smallest steps x samples whose mean t_f over the fan-blade scene's eight
@@ -72,6 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     _export_command(sub)
     _program_command(sub)
     _sweep_command(sub)
+    _job_command(sub)
     _raster_command(sub)
     return parser
 
@@ -170,8 +171,10 @@ def _solve_command(sub: Any) -> None:
 
 def _verify_command(sub: Any) -> None:
     """The ``verify`` command's options."""
-    verify = sub.add_parser("verify", help="re-verify a result file against its scene")
-    verify.add_argument("result", type=Path)
+    verify = sub.add_parser(
+        "verify", help="re-verify a result file against its scene, or a job folder"
+    )
+    verify.add_argument("result", type=Path, help="result file, or a job folder (job.json)")
     _scene_option(verify)
 
 
@@ -251,8 +254,10 @@ def _replay_command(sub: Any) -> None:
 
 def _plot_command(sub: Any) -> None:
     """The ``plot`` command's options."""
-    plot = sub.add_parser("plot", help="write PNG plots of a result (needs matplotlib)")
-    plot.add_argument("result", type=Path)
+    plot = sub.add_parser(
+        "plot", help="write PNG plots of a result, or a job folder's timeline (needs matplotlib)"
+    )
+    plot.add_argument("result", type=Path, help="result file, or a job folder (job.json)")
     _scene_option(plot)
     plot.add_argument("--out", type=Path, required=True, help="folder for the PNG files")
 
@@ -347,29 +352,45 @@ def _sweep_command(sub: Any) -> None:
     )
     sweep.add_argument("sweep", type=Path, help="sweep file (TOML, docs/sweeps.md)")
     sweep.add_argument("--out", type=Path, required=True, help="folder of the study")
-    sweep.add_argument(
+    _engine_options(sweep, "job")
+
+
+def _job_command(sub: Any) -> None:
+    """The ``job`` command's options."""
+    job = sub.add_parser(
+        "job",
+        help="plan a whole part as one program: every stroke, the transitions, the best order",
+    )
+    job.add_argument("job", type=Path, help="job file (TOML, docs/job.md)")
+    job.add_argument("--out", type=Path, required=True, help="folder of the job's program")
+    _engine_options(job, "stroke")
+
+
+def _engine_options(parser: argparse.ArgumentParser, what: str) -> None:
+    """Where the jobs (of a sweep) or strokes (of a job) are solved."""
+    parser.add_argument(
         "--engine",
         choices=("local", "ray"),
         default="local",
         help="local worker processes (default) or Ray tasks (the 'cluster' extra)",
     )
-    sweep.add_argument(
+    parser.add_argument(
         "--address",
         default=None,
         help="Ray cluster address (auto, ray://host:10001); default: a new local Ray that "
         "listens on loopback only",
     )
-    sweep.add_argument(
+    parser.add_argument(
         "--workers",
         type=_positive_int,
         default=None,
         help="worker processes / CPUs of a local Ray (default: the CPU count)",
     )
-    sweep.add_argument(
+    parser.add_argument(
         "--retries",
         type=int,
         default=None,
-        help="runs of a job whose worker died, beyond the first (default 3)",
+        help=f"runs of a {what} whose worker died, beyond the first (default 3)",
     )
 
 

@@ -11,11 +11,13 @@ from ..exceptions import RedundantMBDError
 from .common import EXIT_INTERRUPTED, EXIT_MISSED, EXIT_OK
 
 
-class _SweepProgress:
-    """A one-line progress bar of a sweep on stderr, shown only when stderr is a terminal."""
+class SweepProgress:
+    """A one-line progress bar of a sweep (or a job's strokes) on stderr, shown only when
+    stderr is a terminal."""
 
-    def __init__(self) -> None:
+    def __init__(self, label: str = "sweep") -> None:
         self.enabled = sys.stderr.isatty()
+        self.label = label
 
     def __call__(self, state: Any) -> None:
         if not self.enabled:
@@ -23,7 +25,7 @@ class _SweepProgress:
         done = int(30 * state.done / max(state.total, 1))
         eta = "?" if not math.isfinite(state.eta_s) else f"{state.eta_s:.0f} s"
         sys.stderr.write(
-            f"\rsweep [{'#' * done}{'.' * (30 - done)}] {state.done}/{state.total} done, "
+            f"\r{self.label} [{'#' * done}{'.' * (30 - done)}] {state.done}/{state.total} done, "
             f"{state.failed} failed, {state.running} running, {state.rate:.1f} jobs/min, "
             f"ETA {eta}\033[K"
         )
@@ -35,16 +37,9 @@ class _SweepProgress:
             sys.stderr.flush()
 
 
-def run(args: argparse.Namespace) -> int:
-    from ..sweep import (
-        DEFAULT_RETRIES,
-        LocalEngine,
-        RayEngine,
-        best_per_job,
-        load_sweep,
-        run_sweep,
-        table_rows,
-    )
+def engine_from_args(args: argparse.Namespace) -> Any:
+    """The engine of ``--engine``, ``--address``, ``--workers`` and ``--retries``."""
+    from ..sweep import DEFAULT_RETRIES, LocalEngine, RayEngine
 
     if args.address is not None and args.engine != "ray":
         raise RedundantMBDError("--address names a Ray cluster: use it with --engine ray")
@@ -55,15 +50,19 @@ def run(args: argparse.Namespace) -> int:
     retries = DEFAULT_RETRIES if args.retries is None else args.retries
     if retries < 0:
         raise RedundantMBDError(f"--retries must be >= 0, got {retries}")
+    if args.engine == "ray":
+        return RayEngine(address=args.address, workers=args.workers, max_retries=retries)
+    return LocalEngine(workers=args.workers, max_retries=retries)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..sweep import best_per_job, load_sweep, run_sweep, table_rows
+
+    engine = engine_from_args(args)
     sweep = load_sweep(args.sweep)
     if args.out.exists() and not args.out.is_dir():
         raise RedundantMBDError(f"--out {args.out}: exists and is not a folder")
-    engine: LocalEngine | RayEngine
-    if args.engine == "ray":
-        engine = RayEngine(address=args.address, workers=args.workers, max_retries=retries)
-    else:
-        engine = LocalEngine(workers=args.workers, max_retries=retries)
-    bar = _SweepProgress()
+    bar = SweepProgress()
     try:
         report = run_sweep(sweep, args.out, engine, progress=bar)
     finally:

@@ -1,4 +1,5 @@
-"""``redundant-mbd verify RESULT``: a result file re-verified against its scene."""
+"""``redundant-mbd verify RESULT``: a result file re-verified against its scene, or a job folder's
+program rebuilt and re-checked."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ from .common import EXIT_MISSED, EXIT_OK, clearance_of, load_result
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.result.is_dir():
+        return _job_folder(args)
     doc, scene = load_result(args)
     problem = scene.problem
     # A cycle plan's duration is its own (at least the shortest its limits allow): checked there.
@@ -58,3 +61,27 @@ def run(args: argparse.Namespace) -> int:
         print(f"{args.result}: recorded values do not match the re-verification", file=sys.stderr)
         return EXIT_MISSED
     return EXIT_OK if ver.feasible else EXIT_MISSED
+
+
+def _job_folder(args: argparse.Namespace) -> int:
+    """A job folder (``redundant-mbd job``): its exact motion rebuilt and re-checked."""
+    from ..exceptions import InputError
+    from ..job import verify_job
+
+    if args.scene is not None:
+        raise InputError(f"{args.result}: a job folder names its own scene; drop --scene")
+    check = verify_job(args.result)
+    clear = (
+        ""
+        if check.smallest_clearance is None or check.clearance_required is None
+        else f", smallest clearance {1e3 * check.smallest_clearance:.2f} mm (required "
+        f"{1e3 * check.clearance_required:g})"
+    )
+    print(
+        f"{args.result}: cycle {check.cycle_time:.4f} s rebuilt from job.json; worst limit ratio "
+        f"{check.worst_ratio:.6f}{clear}; program.csv: {check.samples} samples checked against "
+        "the rebuilt motion"
+    )
+    for line in check.problems:
+        print(f"{args.result}: {line}", file=sys.stderr)
+    return EXIT_OK if check.ok else EXIT_MISSED

@@ -61,19 +61,19 @@ def build_program(
         and 0.0 < speed_scale <= 1.0
     ):
         raise InputError(f"speed scale must be in (0, 1], got {speed_scale!r}")
-    limits = _Limits(dual)
+    limits = JointLimits(dual)
     theta, t_f = trajectory.theta, trajectory.duration
-    stretch = _stretch(theta, t_f, limits, speed_scale)
+    stretch = stretch_factor(theta, t_f, limits, speed_scale)
     T = t_f * stretch / speed_scale
     process = Trajectory(theta, T, trajectory.joints)
     q, qd, qdd = process.sample(np.array([0.0, T]))
-    starts = _home(dual, home_tool, home_workpiece, q[0])
-    ends = _home(dual, home_tool, home_workpiece, q[1])
+    starts = rest_configuration(dual, home_tool, home_workpiece, q[0])
+    ends = rest_configuration(dual, home_tool, home_workpiece, q[1])
     _check_reachable(qd[0], qdd[0], limits, theta, t_f * stretch, "start")
     _check_reachable(qd[1], qdd[1], limits, theta, t_f * stretch, "end")
     zero = np.zeros(len(q[0]))
-    run_up = _ruckig(starts, zero, zero, q[0], qd[0], qdd[0], limits, "run-up")
-    run_out = _ruckig(q[1], qd[1], qdd[1], ends, zero, zero, limits, "run-out")
+    run_up = ruckig_motion(starts, zero, zero, q[0], qd[0], qdd[0], limits, "run-up")
+    run_out = ruckig_motion(q[1], qd[1], qdd[1], ends, zero, zero, limits, "run-out")
     program = Program(
         joints=trajectory.joints,
         process=process,
@@ -93,7 +93,7 @@ def build_program(
     )
     for phase, lim in program.limit_ratios().items():
         if not lim.within:
-            raise ProgramError(_broken(phase, lim))
+            raise ProgramError(broken_message(phase, lim))
     from ..problem import MinTimeProblem
 
     # a Scene or a problem: its collision model, if any (a DualArm has none)
@@ -106,7 +106,7 @@ def build_program(
     return program
 
 
-def _clear_phases(program: Program, collision: Any, limits: _Limits, ends: tuple) -> None:
+def _clear_phases(program: Program, collision: Any, limits: JointLimits, ends: tuple) -> None:
     """Each ruckig phase kept clear of the obstacles: as it is, or through via configurations
     (:func:`.detour.around`) where the direct motion comes closer than the clearance; then
     every limit checked again on what changed, and each phase's smallest distance recorded. A
@@ -124,7 +124,7 @@ def _clear_phases(program: Program, collision: Any, limits: _Limits, ends: tuple
         if profile.distance[k] < collision.clearance:
             a, b = collision.pair_names(int(profile.pair[k]))
             raise ProgramError(
-                f"the home at the program's {which} puts {a} {_how_close(profile.distance[k])} "
+                f"the home at the program's {which} puts {a} {how_close(profile.distance[k])} "
                 f"{b} (clearance {1e3 * collision.clearance:g} mm): give the arms homes clear of "
                 "the obstacles and of each other"
             )
@@ -139,7 +139,7 @@ def _clear_phases(program: Program, collision: Any, limits: _Limits, ends: tuple
                 motion,
                 collision,
                 limits,
-                lambda a, b, phase=phase: _ruckig(*a, *b, limits, phase),  # type: ignore[call-arg]
+                lambda a, b, phase=phase: ruckig_motion(*a, *b, limits, phase),  # type: ignore[call-arg]
             )
             if chain is None:
                 t0 = 0.0 if phase == "run-up" else program.boundaries[2]
@@ -152,13 +152,13 @@ def _clear_phases(program: Program, collision: Any, limits: _Limits, ends: tuple
         program.clearance[phase] = worst.distance
     for phase, lim in program.limit_ratios().items():
         if not lim.within:
-            raise ProgramError(_broken(phase, lim))
+            raise ProgramError(broken_message(phase, lim))
 
 
 def _too_close(phase: str, worst: Closest, collision: Any, t0: float) -> str:
     a, b = collision.pair_names(worst.pair)
     return (
-        f"the {phase} brings {a} {_how_close(worst.distance)} {b} at t = {t0 + worst.time:.3f} s "
+        f"the {phase} brings {a} {how_close(worst.distance)} {b} at t = {t0 + worst.time:.3f} s "
         f"(clearance {1e3 * collision.clearance:g} mm; ruckig does not avoid collisions, and no detour through "
         f"{detour.MAX_VIAS} via configurations cleared it): give the arms homes (--home-tool / "
         "--home-workpiece or the arms' home keys) from which they come to the path clear of each "
@@ -166,7 +166,7 @@ def _too_close(phase: str, worst: Closest, collision: Any, t0: float) -> str:
     )
 
 
-def _how_close(distance: float) -> str:
+def how_close(distance: float) -> str:
     return (
         f"within {1e3 * distance:.2f} mm of" if distance >= 0 else f"{-1e3 * distance:.2f} mm into"
     )
@@ -188,19 +188,24 @@ def _plan(result: Any, dual: DualArm) -> Trajectory:
     return trajectory
 
 
-class _Limits:
+class JointLimits:
+    """Every joint's limits, stacked like the plan's joints: ``v``, ``a``, ``j`` (velocity,
+    acceleration, jerk), ``lower``, ``upper`` (positions), ``names`` (``arm/joint``)."""
+
     def __init__(self, dual: DualArm) -> None:
         self.v, self.a, self.j = dual.velocity_limits, dual.acceleration_limits, dual.jerk_limits
         self.lower, self.upper = dual.lower, dual.upper
         self.names = dual.joint_names
 
 
-def _stretch(theta: np.ndarray, t_f: float, limits: _Limits, scale: float) -> float:
+def stretch_factor(
+    theta: np.ndarray, t_f: float, limits: JointLimits, scale: float, strict: bool = True
+) -> float:
     """The smallest factor (>= 1) on ``t_f / scale`` that keeps the velocity, acceleration and
     jerk limits on the whole polynomial, not only at the path points. A plan passes its limits
     between the points by parts per million at most; one that needs more than ``PLAN_EXCESS``
     (a plan that ignores jerk, or one solved for other limits) is refused with the speed scale
-    that would do."""
+    that would do, unless not ``strict`` (a job's stroke: slowed, its speed reported)."""
     peaks = [np.max(np.abs(poly_range(theta, k)), axis=0) for k in (1, 2, 3)]
     kinds = (("velocity", limits.v), ("acceleration", limits.a), ("jerk", limits.j))
     factor = 1.0
@@ -208,7 +213,7 @@ def _stretch(theta: np.ndarray, t_f: float, limits: _Limits, scale: float) -> fl
         value = peak * (scale / t_f) ** power  # at the requested speed
         ratio = value / limit
         k = int(np.argmax(ratio))
-        if ratio[k] > 1.0 + PLAN_EXCESS:
+        if strict and ratio[k] > 1.0 + PLAN_EXCESS:
             advice = (
                 "solve the plan with [problem] jerk_limited = true, raise jerk_limits"
                 if kind == "jerk"
@@ -234,7 +239,7 @@ MIN_SPEED_SCALE = 1e-3
 
 
 def _check_reachable(
-    qd: np.ndarray, qdd: np.ndarray, limits: _Limits, theta: np.ndarray, t_f: float, end: str
+    qd: np.ndarray, qdd: np.ndarray, limits: JointLimits, theta: np.ndarray, t_f: float, end: str
 ) -> None:
     """The start state must be reachable from rest (a deceleration there means a higher speed
     just before: ``|qd| + qdd**2 / (2 j)``), the end state stoppable (an acceleration there
@@ -256,12 +261,12 @@ def _check_reachable(
     )
 
 
-def _rest_ratio(qd: np.ndarray, qdd: np.ndarray, limits: _Limits, end: str) -> np.ndarray:
+def _rest_ratio(qd: np.ndarray, qdd: np.ndarray, limits: JointLimits, end: str) -> np.ndarray:
     """:func:`~redundant_mbd.plan_ends.rest_ratio` of the state at ``end`` ("start" or "end")."""
     return rest_ratio(qd, qdd, limits.j, limits.v, 0 if end == "start" else 1)
 
 
-def _largest_scale(theta: np.ndarray, t_f: float, limits: _Limits, end: str) -> float:
+def _largest_scale(theta: np.ndarray, t_f: float, limits: JointLimits, end: str) -> float:
     """The largest path-speed factor ``F`` in (0, 1] at which the state at ``end`` (at the
     duration ``t_f / F``) is reachable from rest (bisection: the velocity passed grows with F)."""
     from ..basis import MonomialBasis
@@ -293,7 +298,7 @@ def largest_speed_scale(
     :func:`build_program` succeeds (bisection to 0.1 %)."""
     dual: DualArm = getattr(arms, "dual_arm", arms)
     trajectory = _plan(result, dual)
-    limits = _Limits(dual)
+    limits = JointLimits(dual)
     theta, t_f = trajectory.theta, trajectory.duration
     lo_q, hi_q = poly_range(theta, 0)
     if max((limits.lower - lo_q).max(), (hi_q - limits.upper).max()) > POSITION_LIMIT_SLACK:
@@ -328,7 +333,7 @@ def _floor3(x: float) -> str:
     return f"{math.floor(x * 10**digits) / 10**digits:.{max(digits, 0)}f}"
 
 
-def _home(
+def rest_configuration(
     dual: DualArm,
     home_tool: Sequence[float] | None,
     home_workpiece: Sequence[float] | None,
@@ -351,14 +356,14 @@ def _home(
     return dual.stack(parts[dual.tool.name], parts[dual.workpiece.name])
 
 
-def _ruckig(
+def ruckig_motion(
     p0: np.ndarray,
     v0: np.ndarray,
     a0: np.ndarray,
     p1: np.ndarray,
     v1: np.ndarray,
     a1: np.ndarray,
-    limits: _Limits,
+    limits: JointLimits,
     phase: str,
 ) -> Any:
     """Ruckig's time-optimal, time-synchronised motion from one state to the other."""
@@ -380,13 +385,13 @@ def _ruckig(
     out = RuckigTrajectory(n)
     try:
         Ruckig(n).calculate(inp, out)
-    except RuckigError as exc:
+    except (RuckigError, ValueError) as exc:  # ValueError: a result code the binding lacks
         message = " ".join(str(exc).replace("[ruckig]", "").split())
         raise ProgramError(f"the {phase} is impossible (ruckig: {message})") from None
     return out
 
 
-def _broken(phase: str, lim: PhaseLimits) -> str:
+def broken_message(phase: str, lim: PhaseLimits) -> str:
     worst = max(
         ("velocity", lim.velocity, lim.velocity_joint),
         ("acceleration", lim.acceleration, lim.acceleration_joint),

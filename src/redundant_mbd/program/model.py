@@ -10,7 +10,7 @@ import itertools
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -242,121 +242,43 @@ class Program:
             "run-out": self._ruckig_limits(self.run_out),
         }
 
-    def _phase_limits(
-        self,
-        peak_v: np.ndarray,
-        peak_a: np.ndarray,
-        peak_j: np.ndarray,
-        lo: np.ndarray,
-        hi: np.ndarray,
-    ) -> PhaseLimits:
-        names = [f"{j.arm}/{j.name}" for j in self.joints]
-        rv, ra, rj = (
-            peak_v / self.velocity_limits,
-            peak_a / self.acceleration_limits,
-            peak_j / self.jerk_limits,
-        )
-        excess = np.maximum(self.lower - lo, hi - self.upper)
-        return PhaseLimits(
-            velocity=float(rv.max()),
-            acceleration=float(ra.max()),
-            jerk=float(rj.max()),
-            velocity_joint=names[int(np.argmax(rv))],
-            acceleration_joint=names[int(np.argmax(ra))],
-            jerk_joint=names[int(np.argmax(rj))],
-            position_excess=float(excess.max()),
-            position_joint=names[int(np.argmax(excess))],
+    def _phase_limits(self, peaks: Peaks) -> PhaseLimits:
+        return phase_limits(
+            [f"{j.arm}/{j.name}" for j in self.joints],
+            peaks,
+            (self.velocity_limits, self.acceleration_limits, self.jerk_limits),
+            self.lower,
+            self.upper,
         )
 
     def _ruckig_limits(self, trajectory: Any) -> PhaseLimits:
-        n = len(self.joints)
-        peaks = np.zeros((3, n))
-        lo, hi = np.full(n, np.inf), np.full(n, -np.inf)
-        for k in range(n):
-            for seg in ruckig_segments(trajectory, k):
-                v, a, p = _segment_extrema(seg)
-                peaks[0, k] = max(peaks[0, k], v)
-                peaks[1, k] = max(peaks[1, k], a)
-                if seg.duration > 0:
-                    peaks[2, k] = max(peaks[2, k], abs(seg.j))
-                lo[k], hi[k] = min(lo[k], p[0]), max(hi[k], p[1])
-        return self._phase_limits(peaks[0], peaks[1], peaks[2], lo, hi)
+        return self._phase_limits(ruckig_peaks(trajectory, len(self.joints)))
 
     def _process_limits(self) -> PhaseLimits:
-        theta, T = self.process.theta, self.process.duration
-        lo, hi = poly_range(theta, 0)
-        peaks = [
-            np.maximum(np.abs(a), np.abs(b)) for a, b in (poly_range(theta, k) for k in (1, 2, 3))
-        ]
-        return self._phase_limits(peaks[0] / T, peaks[1] / T**2, peaks[2] / T**3, lo, hi)
+        return self._phase_limits(polynomial_peaks(self.process.theta, self.process.duration))
 
     # --- writing --------------------------------------------------------------------------------
 
     def to_csv(self, file: str | Path, rate: float) -> ProgramSamples:
         """Write ``t [s], phase, tool_on`` then every joint's q, qd, qdd at ``rate`` Hz."""
         smp = self.sample(rate)
-        names = [f"{j.arm}/{j.name}" for j in self.joints]
-        units = {"q": ("rad", "m"), "qd": ("rad/s", "m/s"), "qdd": ("rad/s^2", "m/s^2")}
-        header = ["t [s]", "phase", "tool_on"] + [
-            f"{n}/{k} [{units[k][int(lin)]}]"
-            for k in ("q", "qd", "qdd")
-            for n, lin in zip(names, self.prismatic, strict=True)
-        ]
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(header)
-        values = np.column_stack([smp.q, smp.qd, smp.qdd])
-        for k in range(len(smp.t)):
-            writer.writerow(
-                [repr(float(smp.t[k])), PHASES[smp.phase[k]], int(smp.tool_on[k])]
-                + [repr(float(v)) for v in values[k]]
-            )
-        write_text_atomic(buf.getvalue(), file)
+        write_samples_csv(
+            file,
+            self.joints,
+            self.prismatic,
+            smp,
+            {"phase": [PHASES[k] for k in smp.phase], "tool_on": smp.tool_on.astype(int)},
+        )
         return smp
 
     def ros2_messages(self, rate: float) -> dict[str, dict[str, Any]]:
         """One ``trajectory_msgs/msg/JointTrajectory`` per arm (``"tool"``, ``"workpiece"``) as
         plain data, shaped like ``ros2 topic echo`` prints it."""
-        smp = self.sample(rate)
-        out: dict[str, dict[str, Any]] = {}
-        for arm in ("workpiece", "tool"):
-            cols = [k for k, j in enumerate(self.joints) if j.arm == arm]
-            points = []
-            for k in range(len(smp.t)):
-                sec, nanosec = _ros_time(float(smp.t[k]))
-                points.append(
-                    {
-                        "positions": [float(v) for v in smp.q[k, cols]],
-                        "velocities": [float(v) for v in smp.qd[k, cols]],
-                        "accelerations": [float(v) for v in smp.qdd[k, cols]],
-                        "effort": [],
-                        "time_from_start": {"sec": sec, "nanosec": nanosec},
-                    }
-                )
-            out[arm] = {
-                "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
-                "joint_names": [self.joints[k].name for k in cols],
-                "points": points,
-            }
-        return out
+        return ros2_messages(self.joints, self.sample(rate))
 
     def to_ros2_yaml(self, folder: str | Path, rate: float) -> list[Path]:
         """Write ``<folder>/<arm>_trajectory.yaml`` per arm (see :meth:`ros2_messages`)."""
-        import yaml
-
-        folder = Path(folder)
-        files = []
-        for arm, message in self.ros2_messages(rate).items():
-            file = folder / f"{arm}_trajectory.yaml"
-            text = yaml.dump(  # libyaml's emitter where PyYAML has it (ten times faster)
-                message,
-                Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper),
-                sort_keys=False,
-                default_flow_style=False,
-            )
-            write_text_atomic(text, file)
-            files.append(file)
-        return files
+        return write_ros2_yaml(self.ros2_messages(rate), folder)
 
     def summary(self) -> dict[str, Any]:
         """The program's facts for ``program.json``."""
@@ -397,6 +319,66 @@ class Program:
                 "run-out": getattr(self.run_out, "vias", 0),
             },
         }
+
+
+class Peaks(NamedTuple):
+    """A motion's largest ``|velocity|``, ``|acceleration|``, ``|jerk|`` per joint and its
+    position range (``lo``, ``hi``), each (n_joints,), on the exact motion."""
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+def ruckig_peaks(trajectory: Any, n: int) -> Peaks:
+    """:class:`Peaks` of a ruckig motion (or :class:`Chain`), segment by segment."""
+    peaks = np.zeros((3, n))
+    lo, hi = np.full(n, np.inf), np.full(n, -np.inf)
+    for k in range(n):
+        for seg in ruckig_segments(trajectory, k):
+            v, a, p = segment_extrema(seg)
+            peaks[0, k] = max(peaks[0, k], v)
+            peaks[1, k] = max(peaks[1, k], a)
+            if seg.duration > 0:
+                peaks[2, k] = max(peaks[2, k], abs(seg.j))
+            lo[k], hi[k] = min(lo[k], p[0]), max(hi[k], p[1])
+    return Peaks(peaks[0], peaks[1], peaks[2], lo, hi)
+
+
+def polynomial_peaks(theta: np.ndarray, duration: float) -> Peaks:
+    """:class:`Peaks` of ``q(t) = p(t / duration) theta`` (monomial ``theta``, (n, d)), from
+    the roots of the polynomial's derivatives."""
+    lo, hi = poly_range(theta, 0)
+    v, a, j = (
+        np.maximum(np.abs(x), np.abs(y)) / duration**k
+        for k, (x, y) in ((k, poly_range(theta, k)) for k in (1, 2, 3))
+    )
+    return Peaks(v, a, j, lo, hi)
+
+
+def phase_limits(
+    names: list[str],
+    peaks: Peaks,
+    rates: tuple[np.ndarray, np.ndarray, np.ndarray],
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> PhaseLimits:
+    """The :class:`PhaseLimits` of a motion's peaks against the velocity, acceleration and
+    jerk limits (``rates``) and the position limits."""
+    rv, ra, rj = (peak / limit for peak, limit in zip(peaks[:3], rates, strict=True))
+    excess = np.maximum(lower - peaks.lo, peaks.hi - upper)
+    return PhaseLimits(
+        velocity=float(rv.max()),
+        acceleration=float(ra.max()),
+        jerk=float(rj.max()),
+        velocity_joint=names[int(np.argmax(rv))],
+        acceleration_joint=names[int(np.argmax(ra))],
+        jerk_joint=names[int(np.argmax(rj))],
+        position_excess=float(excess.max()),
+        position_joint=names[int(np.argmax(excess))],
+    )
 
 
 class Chain:
@@ -456,7 +438,7 @@ def ruckig_segments(trajectory: Any, dof: int) -> list[_Segment]:
     return segments
 
 
-def _segment_extrema(seg: _Segment) -> tuple[float, float, tuple[float, float]]:
+def segment_extrema(seg: _Segment) -> tuple[float, float, tuple[float, float]]:
     """Largest ``|v|``, largest ``|a|`` and the position range over one segment."""
     T, p, v, a, j = seg.duration, seg.p, seg.v, seg.a, seg.j
 
@@ -480,7 +462,83 @@ def _segment_extrema(seg: _Segment) -> tuple[float, float, tuple[float, float]]:
     return peak_v, peak_a, (min(ps), max(ps))
 
 
-def _ros_time(t: float) -> tuple[int, int]:
+def write_samples_csv(
+    file: str | Path,
+    joints: tuple[JointRef, ...],
+    prismatic: np.ndarray,
+    samples: Any,
+    labels: dict[str, Any],
+) -> None:
+    """Write ``t [s]``, the ``labels`` columns (name: one value per sample), then every joint's
+    q, qd, qdd of ``samples`` (``t``, ``q``, ``qd``, ``qdd``) to ``file``, atomically."""
+    names = [f"{j.arm}/{j.name}" for j in joints]
+    units = {"q": ("rad", "m"), "qd": ("rad/s", "m/s"), "qdd": ("rad/s^2", "m/s^2")}
+    header = ["t [s]", *labels] + [
+        f"{n}/{k} [{units[k][int(lin)]}]"
+        for k in ("q", "qd", "qdd")
+        for n, lin in zip(names, prismatic, strict=True)
+    ]
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(header)
+    values = np.column_stack([samples.q, samples.qd, samples.qdd])
+    columns = list(labels.values())
+    for k in range(len(samples.t)):
+        writer.writerow(
+            [repr(float(samples.t[k]))]
+            + [column[k] for column in columns]
+            + [repr(float(v)) for v in values[k]]
+        )
+    write_text_atomic(buf.getvalue(), file)
+
+
+def ros2_messages(joints: tuple[JointRef, ...], samples: Any) -> dict[str, dict[str, Any]]:
+    """One ``trajectory_msgs/msg/JointTrajectory`` per arm (``"workpiece"``, ``"tool"``) of
+    ``samples`` (``t``, ``q``, ``qd``, ``qdd``) as plain data, shaped like ``ros2 topic echo``
+    prints it."""
+    out: dict[str, dict[str, Any]] = {}
+    for arm in ("workpiece", "tool"):
+        cols = [k for k, j in enumerate(joints) if j.arm == arm]
+        points = []
+        for k in range(len(samples.t)):
+            sec, nanosec = ros_time(float(samples.t[k]))
+            points.append(
+                {
+                    "positions": [float(v) for v in samples.q[k, cols]],
+                    "velocities": [float(v) for v in samples.qd[k, cols]],
+                    "accelerations": [float(v) for v in samples.qdd[k, cols]],
+                    "effort": [],
+                    "time_from_start": {"sec": sec, "nanosec": nanosec},
+                }
+            )
+        out[arm] = {
+            "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+            "joint_names": [joints[k].name for k in cols],
+            "points": points,
+        }
+    return out
+
+
+def write_ros2_yaml(messages: dict[str, dict[str, Any]], folder: str | Path) -> list[Path]:
+    """Write ``<folder>/<arm>_trajectory.yaml`` per message of :func:`ros2_messages`."""
+    import yaml
+
+    folder = Path(folder)
+    files = []
+    for arm, message in messages.items():
+        file = folder / f"{arm}_trajectory.yaml"
+        text = yaml.dump(  # libyaml's emitter where PyYAML has it (ten times faster)
+            message,
+            Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper),
+            sort_keys=False,
+            default_flow_style=False,
+        )
+        write_text_atomic(text, file)
+        files.append(file)
+    return files
+
+
+def ros_time(t: float) -> tuple[int, int]:
     """``(sec, nanosec)`` of a ``builtin_interfaces/Duration``."""
     total = round(t * 1e9)
     return total // 1_000_000_000, total % 1_000_000_000

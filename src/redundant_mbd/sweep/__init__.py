@@ -24,7 +24,7 @@ from .outputs import (
     write_outputs,
     write_plot,
 )
-from .spec import DEFAULT, JOB_SCHEMA, Job, Sweep, load_sweep
+from .spec import DEFAULT, JOB_SCHEMA, Job, Sweep, load_sweep, path_sweep
 
 __all__ = [
     "DEFAULT",
@@ -43,6 +43,7 @@ __all__ = [
     "components",
     "job_file",
     "load_sweep",
+    "path_sweep",
     "read_record",
     "read_records",
     "run_job",

@@ -119,6 +119,16 @@ def load_sweep(file: str | Path) -> Sweep:
     )
 
 
+def path_sweep(
+    file: Path, scene_file: Path, base: dict[str, Any], method: str, paths: list[str]
+) -> Sweep:
+    """A sweep made in code: the scene table ``base`` (its files relative to ``scene_file``)
+    solved on each path file with ``method`` (a job's strokes); ``file`` names it in the
+    outputs. Same ids as a sweep file with ``[paths]`` and nothing else varied."""
+    jobs = _jobs(base, scene_file, method, [], [], [], paths)
+    return Sweep(file, scene_file, method, tuple(jobs), ("path",), "paths")
+
+
 def _read_sweep(file: Path) -> dict[str, Any]:
     """The sweep file's TOML, its top-level keys checked."""
     try:

@@ -249,3 +249,66 @@ def _plot_clearance(plt: Any, problem: MinTimeProblem, theta: np.ndarray, file: 
     fig.savefig(file, dpi=90)
     plt.close(fig)
     return file
+
+
+#: Colours of a job's phase kinds in its timeline.
+JOB_COLOURS = {"run-up": "0.55", "stroke": "C2", "transition": "C0", "run-out": "0.55"}
+
+
+def plot_job(program: Any, file: str | Path) -> Path:
+    """A job's timeline (:class:`~redundant_mbd.job.JobProgram`): its phases as bars (strokes
+    green, labelled with their index; transitions blue), and under it every joint's velocity
+    and acceleration as a share of its limit, with the tool-on intervals shaded; written to
+    ``file``."""
+    plt = _pyplot()
+    file = Path(file)
+    t = program.times(max(1000.0, 4000.0 / program.cycle_time))
+    _, qd, qdd = program.evaluate(t)
+    lim = program.limits
+    fig, axes = plt.subplots(
+        3, 1, figsize=(12.0, 6.5), sharex=True, gridspec_kw={"height_ratios": [1, 3, 3]}
+    )
+    bar = axes[0]
+    for phase in program.phases:
+        bar.barh(
+            0,
+            phase.duration,
+            left=phase.start,
+            color=JOB_COLOURS[phase.kind],
+            edgecolor="white",
+            height=0.8,
+        )
+        if phase.kind == "stroke":
+            bar.text(
+                phase.start + 0.5 * phase.duration,
+                0,
+                str(phase.stroke),
+                ha="center",
+                va="center",
+                fontsize=8,
+                color="white",
+            )
+    bar.set_yticks([])
+    bar.set_ylabel("phases")
+    for ax, values, limit, label in (
+        (axes[1], qd, lim.v, "|velocity| / limit"),
+        (axes[2], qdd, lim.a, "|acceleration| / limit"),
+    ):
+        for a, b in program.tool_intervals():
+            ax.axvspan(a, b, color="C2", alpha=0.15, lw=0)
+        ax.plot(t, np.abs(values) / limit, lw=0.7)
+        ax.axhline(1.0, color="C3", ls="--", lw=0.8)
+        ax.set_ylim(0, 1.08)
+        ax.set_ylabel(label)
+    axes[2].set_xlabel("t (s)")
+    share = 100 * program.tool_on_time / program.cycle_time
+    fig.suptitle(
+        f"job: cycle {program.cycle_time:.3f} s; strokes {program.kind_time('stroke'):.3f} s "
+        f"(green, tool on {share:.0f} %), transitions {program.kind_time('transition'):.3f} s "
+        f"(blue), run-up + run-out "
+        f"{program.kind_time('run-up') + program.kind_time('run-out'):.3f} s (grey)"
+    )
+    fig.tight_layout()
+    fig.savefig(file, dpi=90)
+    plt.close(fig)
+    return file
