@@ -258,6 +258,8 @@ def order_gap(jobs: int, seed: int = 0) -> list[dict]:
 
 
 def ray_same(tmp: Path, local: Path) -> dict | None:
+    """The shipped job planned again on a local Ray, from cold, in a fresh folder, against the
+    program the local engine planned (``local``)."""
     try:
         import ray  # noqa: F401
     except ImportError:
@@ -277,7 +279,7 @@ def main() -> None:
         rows, shipped = cycles(tmp)
         check = independent_check(shipped, tmp)
         gaps = order_gap(5 if args.quick else 30)
-        ray = None if args.quick else ray_same(tmp, tmp / "run")
+        ray = None if args.quick else ray_same(tmp, tmp / "shipped")
         from redundant_mbd.viz.plots import plot_job
 
         if not args.quick:

@@ -364,3 +364,85 @@ def test_the_same_job_on_a_local_ray_is_the_same_program(planned, tmp_path):
     assert (tmp_path / "ray" / "program.csv").read_bytes() == (
         folder / "out" / "program.csv"
     ).read_bytes()
+
+
+def test_each_stroke_traces_its_file_in_the_direction_sprayed(planned):
+    """At the path points' times, the tool is on the stroke's points within the tolerance:
+    forwards in the file's order, backwards in reverse (the reverse-time plan)."""
+    from redundant_mbd.path import CartesianPath
+    from redundant_mbd.scene import Scene
+
+    _, spec, plan = planned
+    scene = Scene.load(spec.scene_file)
+    chain, tolerance = scene.dual_arm.chain, scene.problem.tolerance
+    chosen = {plan.variants[n].stroke: plan.variants[n] for n in plan.tour.nodes}
+    for phase in plan.program.phases:
+        if not phase.tool_on:
+            continue
+        points = CartesianPath.from_csv(spec.strokes[phase.stroke].file).points
+        if chosen[phase.stroke].backwards:
+            points = points[::-1]
+        t = np.linspace(0.0, phase.duration, len(points))
+        traced = chain.relative_position(phase.evaluate(t)[0])[:, :2]
+        assert np.max(np.linalg.norm(traced - points, axis=1)) <= tolerance * (1 + 1e-9)
+
+
+def test_a_job_folder_replays_and_plots(planned, tmp_path, capsys):
+    import base64
+    import re
+
+    folder, spec, _ = planned
+    html = tmp_path / "job.html"
+    assert main(["replay", str(folder / "out"), "--html", str(html)]) == 0
+    assert "job, cycle" in capsys.readouterr().out
+    text = html.read_text()
+    payload = b"".join(base64.b64decode(b) for b in re.findall(r"base64,([A-Za-z0-9+/=]+)", text))
+    assert b"set_animation" in payload
+    assert len(set(re.findall(rb"part/strokes/(\d+)", payload))) == len(spec.strokes)
+    pytest.importorskip("matplotlib")
+    assert main(["plot", str(folder / "out"), "--out", str(tmp_path / "plots")]) == 0
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(tmp_path / "plots" / "job.png")
+    assert img.shape[0] > 300 and len(np.unique(img.reshape(-1, img.shape[-1]), axis=0)) > 50
+
+
+def test_a_refused_transition_is_searched_around_and_named_when_unavoidable(planned, monkeypatch):
+    """The lazy search: a motion refused when it is made leaves the tour, the order is searched
+    again; when every transition is refused, the error names the strokes and the bodies."""
+    import redundant_mbd.job.plan as job_plan
+
+    folder, spec, plan = planned
+    first = plan.tour.nodes[:2]  # the best tour's first transition
+    made = job_plan.checked
+
+    def refuse_first(start, end, limits, kind, collision, what):
+        a, b = (plan.variants[n] for n in first)
+        if np.array_equal(start.p, a.end.p) and np.array_equal(end.p, b.begin.p):
+            raise Refused(
+                f"the {what} brings tool/link2 within 1 mm of part", ("tool/link2", "part")
+            )
+        return made(start, end, limits, kind, collision, what)
+
+    monkeypatch.setattr(job_plan, "checked", refuse_first)
+    again = plan_job(spec, folder / "out")
+    assert again.searches >= 2 and len(again.refused) == 1
+    assert tuple(again.tour.nodes[:2]) != tuple(first)
+    pairs = set(itertools.pairwise(again.tour.nodes))
+    assert tuple(first) not in pairs
+    assert again.program.cycle_time >= plan.program.cycle_time - 1e-9
+
+    def refuse_all(start, end, limits, kind, collision, what):
+        if what.startswith("transition"):
+            raise Refused(
+                f"the {what} brings tool/link2 within 1 mm of part", ("tool/link2", "part")
+            )
+        return made(start, end, limits, kind, collision, what)
+
+    monkeypatch.setattr(job_plan, "checked", refuse_all)
+    with pytest.raises(
+        JobError,
+        match=r"no order of the strokes can be joined by checked motions: "
+        r"the transition from stroke \d \(s\d\.csv.*\) to stroke \d .* tool/link2",
+    ):
+        plan_job(spec, folder / "out")

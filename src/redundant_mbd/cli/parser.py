@@ -204,8 +204,10 @@ def _collisions_command(sub: Any) -> None:
 
 def _replay_command(sub: Any) -> None:
     """The ``replay`` command's options."""
-    replay = sub.add_parser("replay", help="replay a result in meshcat (browser) or as HTML")
-    replay.add_argument("result", type=Path)
+    replay = sub.add_parser(
+        "replay", help="replay a result or a job folder in meshcat (browser) or as HTML"
+    )
+    replay.add_argument("result", type=Path, help="result file, or a job folder (job.json)")
     _scene_option(replay)
     replay.add_argument(
         "--html",

@@ -1,9 +1,12 @@
-"""``redundant-mbd replay RESULT``: the result (or its program) in meshcat, live or as a page."""
+"""``redundant-mbd replay RESULT``: the result (or its program), or a job folder's whole program, in
+meshcat, live or as a page."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+from pathlib import Path
 from typing import Any
 
 from ..exceptions import RedundantMBDError
@@ -23,9 +26,21 @@ def run(args: argparse.Namespace) -> int:
     if args.html is not None and args.host is not None:
         raise RedundantMBDError("--host applies to a live replay, not to --html (no server stays)")
     host = LOOPBACK if args.host is None else args.host
-    doc, scene = load_result(args)
-    trajectory = Trajectory.from_result(doc)
-    motion = build_from_args(args, doc, scene) if args.program else trajectory
+    if args.result.is_dir():  # a job folder: its whole program
+        from ..job import load_program
+        from ..scene import Scene
+
+        if args.program or args.scene is not None:
+            raise RedundantMBDError(
+                f"{args.result}: a job folder is a program with its own scene: drop --program "
+                "and --scene"
+            )
+        motion: Any = load_program(args.result)
+        scene = Scene.load(Path(json.loads((args.result / "job.json").read_text())["scene"]))
+    else:
+        doc, scene = load_result(args)
+        trajectory = Trajectory.from_result(doc)
+        motion = build_from_args(args, doc, scene) if args.program else trajectory
     with MeshcatServer.start(host) as server:
         replay = build_replay(
             scene.problem,
@@ -65,6 +80,11 @@ def run(args: argparse.Namespace) -> int:
 
 def _replayed(motion: Any) -> str:
     """What a replay shows, for its one-line message."""
+    if hasattr(motion, "tool_intervals"):
+        return (
+            f"job, cycle {motion.cycle_time:.3f} s, {len(motion.tool_intervals())} strokes, tool "
+            f"on for {motion.tool_on_time:.3f} s"
+        )
     if hasattr(motion, "cycle_time"):
         return (
             f"program, cycle {motion.cycle_time:.3f} s, tool on for {motion.process_duration:.3f} s"

@@ -10,9 +10,6 @@ The modules, in the order a job goes through them: :mod:`.spec` (the job file), 
 :mod:`.verify` (the folder re-checked). docs/job.md has the file format and the example.
 """
 
-from pathlib import Path
-from typing import Any
-
 from .order import EXACT_LIMIT, Tour, best_tour
 from .output import JOB_SCHEMA, job_document, write_job
 from .plan import JobPlan, plan_job
@@ -38,17 +35,6 @@ __all__ = [
     "load_job",
     "load_program",
     "plan_job",
-    "run_job_file",
     "verify_job",
     "write_job",
 ]
-
-
-def run_job_file(
-    file: str | Path, out: str | Path, engine: Any = None, progress: Any = None
-) -> JobPlan:
-    """Plan the job file ``file`` (:func:`load_job`, :func:`plan_job`) and write its folder
-    ``out`` (:func:`write_job`): the :class:`JobPlan`."""
-    plan = plan_job(load_job(file), out, engine, progress)
-    write_job(plan, out)
-    return plan

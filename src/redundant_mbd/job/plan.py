@@ -71,11 +71,11 @@ def plan_job(spec: JobSpec, out: str | Path, engine: Any = None, progress: Any =
     from ..scene import Scene
 
     began = time.perf_counter()
-    plans, report = plan_strokes(spec, Path(out), engine, progress)
     scene = Scene.from_dict(copy.deepcopy(spec.scene), spec.scene_file)
     dual = scene.dual_arm
-    collision = scene.problem.collision
     limits = JointLimits(dual)
+    plans, report = plan_strokes(spec, limits, Path(out), engine, progress)
+    collision = scene.problem.collision
     lengths = [s.length for s in spec.strokes]
     where = [f"{spec.file}: stroke {s.index} ({s.name})" for s in spec.strokes]
     speed = speeds(plans, lengths, spec.tcp_speed, where)
@@ -247,8 +247,9 @@ class _Search:
 
 
 def _check_strokes(program: JobProgram, limits: JointLimits, collision: Any, spec: JobSpec) -> None:
-    """Each stroke phase within its limits (exact) and, with collision checking, its smallest
-    clearance measured on samples as fine as the transitions' (recorded on the phase)."""
+    """Each stroke phase within its limits (exact) and, with collision checking, at least the
+    clearance apart on samples as fine as the transitions' (recorded on the phase; the plan
+    itself was checked on ten times its path points)."""
     ratios = program.limit_ratios()
     for k, (phase, lim) in enumerate(zip(program.phases, ratios, strict=True)):
         if not lim.within:
@@ -259,6 +260,14 @@ def _check_strokes(program: JobProgram, limits: JointLimits, collision: Any, spe
             )
         if phase.tool_on and collision is not None:
             worst = closest(phase, collision, float(limits.v.max()))
+            if worst.distance < collision.clearance:  # between the plan's own check points
+                a, b = collision.pair_names(worst.pair)
+                raise JobError(
+                    f"{spec.file}: stroke {phase.stroke} ({spec.strokes[phase.stroke].name}) "
+                    f"brings {a} and {b} {1e3 * worst.distance:.3f} mm apart between its checked "
+                    f"points (clearance {1e3 * collision.clearance:g} mm): raise [problem] "
+                    "degree or the path's point count"
+                )
             program.phases[k] = Phase(
                 phase.kind, phase.stroke, phase.start, phase.motion, worst.distance, 0
             )

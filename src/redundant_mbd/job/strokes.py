@@ -85,16 +85,15 @@ class Variant:
 
 
 def plan_strokes(
-    spec: JobSpec, out: Path, engine: Any = None, progress: Any = None
+    spec: JobSpec, limits: JointLimits, out: Path, engine: Any = None, progress: Any = None
 ) -> tuple[list[list[StrokePlan]], Any]:
-    """Plan every stroke (cached under ``out/strokes``): the feasible plans of each, and the
-    sweep's report.
+    """Plan every stroke (cached under ``out/strokes``): the feasible plans of each (their
+    shortest durations under ``limits``, the scene's), and the sweep's report.
 
     Raises:
         JobError: A stroke with no feasible start (out of reach, or its plan failed: the
             record's reason).
     """
-    from ..scene import Scene
     from ..sweep import DEFAULT, path_sweep, run_sweep
     from ..sweep.outputs import read_records
 
@@ -103,8 +102,6 @@ def plan_strokes(
     )
     report = run_sweep(sweep, out / "strokes", engine, progress=progress)
     records = read_records(sweep, out / "strokes")
-    scene = Scene.from_dict(_copy(spec.scene), spec.scene_file)
-    limits = JointLimits(scene.dual_arm)
     plans: list[list[StrokePlan]] = []
     for stroke, job in zip(spec.strokes, sweep.jobs, strict=True):
         record = records.get(job.id)
@@ -137,12 +134,6 @@ def plan_strokes(
             )
         plans.append(found)
     return plans, report
-
-
-def _copy(table: dict[str, Any]) -> dict[str, Any]:
-    import copy
-
-    return copy.deepcopy(table)
 
 
 def reversed_theta(theta: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import colorsys
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -22,6 +22,9 @@ import pinocchio as pin
 from ..exceptions import InputError
 from ..problem import MinTimeProblem
 from ..program import Program
+
+if TYPE_CHECKING:  # a job's program, replayed like one (no import at run time)
+    from ..job import JobProgram
 from ..robot import Arm
 from ..trajectory import Trajectory
 from .camera import frame_camera
@@ -303,7 +306,7 @@ def _tube(points: np.ndarray, radius: float, sides: int = 10) -> tuple[np.ndarra
 
 def build_replay(
     problem: MinTimeProblem,
-    trajectory: Trajectory | Program,
+    trajectory: Trajectory | Program | JobProgram,
     viewer: Any | None = None,
     tube: bool = False,
     colours: str = "arms",
@@ -314,8 +317,10 @@ def build_replay(
 
     Args:
         problem: The scene's problem (arms and desired path).
-        trajectory: The result's trajectory, or a :class:`~redundant_mbd.program.Program`
-            (run-up, process, run-out; the traced path shows while the tool is on).
+        trajectory: The result's trajectory, a :class:`~redundant_mbd.program.Program`
+            (run-up, process, run-out; the traced path shows while the tool is on), or a job's
+            :class:`~redundant_mbd.job.JobProgram` (each stroke appears on the part as it is
+            sprayed).
         viewer: A ``meshcat.Visualizer`` to draw into; by default one connected to a new
             :class:`.MeshcatServer` on 127.0.0.1 (stop it with :meth:`ReplayScene.close`).
         tube: Also draw the tolerance tube around the desired path (transparent).
@@ -347,7 +352,7 @@ def build_replay(
 
 def _build(
     problem: MinTimeProblem,
-    trajectory: Trajectory | Program,
+    trajectory: Trajectory | Program | JobProgram,
     viewer: Any,
     tube: bool,
     colours: str,
@@ -375,8 +380,13 @@ def _build(
     ]
     pts = np.concatenate(corners)
     size = float(np.max(pts.max(axis=0) - pts.min(axis=0)))
-    desired = _draw_path(viewer, problem, plan, size, tube, axis_every)
+    if _is_job(trajectory):
+        desired = _draw_strokes(viewer, dual, trajectory, size)
+    else:
+        desired = _draw_path(viewer, problem, plan, size, tube, axis_every)
     animation = _animate(viewer, views, frames, tool_on, isinstance(trajectory, Program))
+    if _is_job(trajectory):
+        _animate_strokes(viewer, animation, trajectory, len(frames))
     drawn = []
     # With flat link colours (for counting each link's pixels) the translucent part and obstacles
     # would blend over the links: they are left out.
@@ -387,7 +397,7 @@ def _build(
             viewer[path].set_transform(placement)
     viewer[f"{ROOT}/part"].set_transform(frames[0]["part"])
     viewer[f"{ROOT}/tool_tcp"].set_transform(frames[0]["tool_tcp"])
-    if not tool_on[0]:
+    if not tool_on[0] and not _is_job(trajectory):
         viewer[f"{ROOT}/part/traced"].set_transform(_parked())
     viewer["/Grid"].set_property("visible", False)  # seen from above, the 10 m grid hides nothing
     if colours == "links":  # a white background: no link colour is also a background colour
@@ -409,12 +419,12 @@ def _build(
 
 
 def _frames(
-    dual: Any, views: dict[str, Any], trajectory: Trajectory | Program
+    dual: Any, views: dict[str, Any], trajectory: Trajectory | Program | JobProgram
 ) -> tuple[Trajectory, np.ndarray, np.ndarray, list[dict[str, Any]]]:
     """``(the plan, joint positions per frame, whether the tool is on, each frame's
     placements)``: frame k plays at k / FPS and shows the trajectory at that time (the last one
     at its end). A program (run-up, process, run-out) shows the traced path while the tool is
-    on; a plan alone all the time."""
+    on; a plan alone all the time; a job each stroke from when it is sprayed."""
     frame_count = max(2, int(np.ceil(trajectory.duration * FPS)) + 1)
     times = np.minimum(np.arange(frame_count) / FPS, trajectory.duration)
     tool_on = np.ones(len(times), dtype=bool)
@@ -423,9 +433,13 @@ def _frames(
         q_t = trajectory.evaluate(times)[0]
         start, end = trajectory.tool_on
         tool_on = (times >= start) & (times <= end)
-    else:
+    elif isinstance(trajectory, Trajectory):
         plan = trajectory
         q_t = trajectory.sample(times)[0]
+    else:  # a job: its strokes are drawn by _draw_strokes; "plan": the first one
+        plan = next(p.motion for p in trajectory.phases if p.tool_on)
+        q_t = trajectory.evaluate(times)[0]
+        tool_on = trajectory.is_tool_on(times)
     frames = []
     for q in q_t:
         q_tool, q_work = dual.split(q)
@@ -484,6 +498,51 @@ def _draw_path(
     part["tcp"].set_object(g.triad(0.1 * size))
     viewer[f"{ROOT}/tool_tcp"].set_object(g.triad(0.1 * size))
     return desired
+
+
+def _is_job(trajectory: Any) -> bool:
+    """A job's program (:class:`~redundant_mbd.job.JobProgram`: phases, strokes among them)."""
+    return hasattr(trajectory, "tool_intervals")
+
+
+def _draw_strokes(viewer: Any, dual: Any, program: Any, size: float) -> np.ndarray:
+    """Each stroke of a job as the tube it traces on the part (in the part's frame, from its
+    exact motion), under ``part/strokes/<phase>``; the points of every stroke."""
+    import meshcat.geometry as g
+
+    radius = PATH_RADIUS * size
+    drawn = []
+    for k, phase in enumerate(program.phases):
+        if not phase.tool_on:
+            continue
+        t = np.linspace(0.0, phase.duration, 200)
+        traced = dual.chain.relative_position(phase.evaluate(t)[0])
+        if traced.shape[1] == 2:
+            traced = np.column_stack([traced, np.zeros(len(traced))])
+        viewer[f"{ROOT}/part/strokes/{k}"].set_object(
+            g.TriangularMeshGeometry(*_tube(traced, 0.55 * radius)),
+            g.MeshLambertMaterial(color=0xDD3311),
+        )
+        drawn.append(traced)
+    viewer[f"{ROOT}/part/tcp"].set_object(g.triad(0.1 * size))
+    viewer[f"{ROOT}/tool_tcp"].set_object(g.triad(0.1 * size))
+    return np.concatenate(drawn)
+
+
+def _animate_strokes(viewer: Any, animation: Any, program: Any, frame_count: int) -> None:
+    """A job's strokes appear on the part when the tool starts each, and stay: the coating as
+    it is laid down (meshcat animates placements, not visibility: parked until then)."""
+    times = np.minimum(np.arange(frame_count) / FPS, program.duration)
+    for k, phase in enumerate(program.phases):
+        if not phase.tool_on:
+            continue
+        node = viewer[f"{ROOT}/part/strokes/{k}"]
+        node.set_transform(np.eye(4) if times[0] >= phase.start else _parked())
+        for i, t in enumerate(times):
+            with animation.at_frame(viewer, i) as f:
+                f[f"{ROOT}/part/strokes/{k}"].set_transform(
+                    np.eye(4) if t >= phase.start else _parked()
+                )
 
 
 def _animate(
