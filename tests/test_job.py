@@ -318,6 +318,7 @@ def test_the_cli_reruns_from_the_cache_and_replans_a_changed_stroke(planned, cap
         ),
         (lambda t: t.replace('["s*.csv"]', '["s0.csv", "empty.csv"]'), "empty.csv"),
         (lambda t: t.replace("jerk_limited = true", "jerk_limit = true"), "jerk_limit"),
+        (lambda t: t + "[initial_guess]\ntool_angle = [1.0]\n", "initial_guess.tool_angle"),
         (
             lambda t: t.replace("[strokes]", "[strokes]\nraster = 'r.json'"),
             "[strokes] takes one key",
@@ -446,3 +447,11 @@ def test_a_refused_transition_is_searched_around_and_named_when_unavoidable(plan
         r"the transition from stroke \d \(s\d\.csv.*\) to stroke \d .* tool/link2",
     ):
         plan_job(spec, folder / "out")
+
+
+def test_a_job_overrides_the_scenes_starts(tmp_path):
+    file = _job_folder(tmp_path, JOB + "[initial_guess]\ntool_angles = [1.04]\n")
+    spec = load_job(file)
+    assert spec.scene["initial_guess"]["tool_angles"] == [1.04]
+    assert spec.scene["problem"]["jerk_limited"] is True
+    assert [s.name for s in spec.strokes] == ["s0.csv", "s1.csv", "s2.csv"]

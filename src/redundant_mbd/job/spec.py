@@ -24,6 +24,7 @@ _TOP_KEYS = (
     "strokes",
     "problem",
     "solver",
+    "initial_guess",
     "order",
     "direction",
     "tcp_speed",
@@ -164,8 +165,8 @@ def _options(raw: dict[str, Any], file: Path) -> dict[str, Any]:
 
 
 def _scene(raw: dict[str, Any], file: Path) -> tuple[Path, dict[str, Any]]:
-    """The scene file and its TOML with the job's ``[problem]`` and ``[solver]`` keys set,
-    checked as a scene."""
+    """The scene file and its TOML with the job's ``[problem]``, ``[solver]`` and
+    ``[initial_guess]`` keys set, checked as a scene."""
     from ..scene import Scene
 
     name = raw.get("scene")
@@ -178,7 +179,7 @@ def _scene(raw: dict[str, Any], file: Path) -> tuple[Path, dict[str, Any]]:
         raise JobError(f"{file}: scene {name!r}: file not found ({scene_file})") from None
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise JobError(f"{file}: scene {name!r}: {exc}") from None
-    for table in ("problem", "solver"):
+    for table in ("problem", "solver", "initial_guess"):
         given = raw.get(table, {})
         if not isinstance(given, dict):
             raise JobError(f"{file}: [{table}] must be a table")
