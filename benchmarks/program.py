@@ -161,14 +161,60 @@ def run_scene(name: str, out: list[str]) -> None:
         )
 
 
+#: First word of the ratios paragraph (docs/program.md renders it).
+RATIOS = "ratios:"
+
+
+def ratios(lines: list[str]) -> list[str]:
+    """The comparisons docs/program.md states, from the ``<scene> means:`` lines: each scene's
+    mean cycle and t_f of the cycle objective against the paper's plans and against the t_f
+    objective with both options, the cycle of alpha 0.5 and 0.9 against 0.8, the solve time
+    against the t_f objective's, and the smallest speed scale of the paper's plans."""
+    means: dict[str, dict[str, list[str]]] = {}
+    for line in lines:
+        if " means: " in line and not line.split(" means: ")[1].startswith("variant"):
+            scene, rest = line.split(" means: ")
+            label = rest[:22].strip()
+            means.setdefault(scene, {})[label] = rest[22:].split()
+    out = [
+        "",
+        f"{RATIOS} {'scene':<20} {'cycle/paper':>11} {'cycle/reach+jerk':>16} "
+        f"{'t_f cycle/paper':>15} {'a=0.5/a=0.8':>11} {'a=0.9/a=0.8':>11} "
+        f"{'solve cycle/reach+jerk':>22} {'paper scale':>11}",
+    ]
+    for scene, rows in means.items():
+        tf = {k: float(v[0]) for k, v in rows.items()}
+        cycle = {k: float(v[1]) for k, v in rows.items()}
+        solve = {k: float(v[4]) for k, v in rows.items()}
+        out.append(
+            f"{RATIOS} {scene:<20} {cycle['cycle'] / cycle['paper']:11.3f} "
+            f"{cycle['cycle'] / cycle['reachable+jerk']:16.3f} "
+            f"{tf['cycle'] / tf['paper']:15.2f} {cycle['cycle a=0.5'] / cycle['cycle']:11.3f} "
+            f"{cycle['cycle a=0.9'] / cycle['cycle']:11.3f} "
+            f"{solve['cycle'] / solve['reachable+jerk']:22.1f} {rows['paper'][2]:>11}"
+        )
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", default="fanblade,two_ur5_helix_post,panda_ur5_helix")
+    parser.add_argument(
+        "--ratios-only",
+        action="store_true",
+        help="rewrite the ratios paragraph of the recorded program.txt from its means (no run)",
+    )
     args = parser.parse_args()
-    out = [f"machine: {machine()}"]
-    for name in args.scenes.split(","):
-        run_scene(name, out)
     target = ROOT / "benchmarks" / "results" / "program.txt"
+    if args.ratios_only:
+        out = [ln for ln in target.read_text().splitlines() if not ln.startswith(RATIOS)]
+        while out and not out[-1].strip():
+            out.pop()
+    else:
+        out = [f"machine: {machine()}"]
+        for name in args.scenes.split(","):
+            run_scene(name, out)
+    out += ratios(out)
     target.write_text("\n".join(out) + "\n")
     print(f"wrote {target}")
 
