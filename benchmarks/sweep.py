@@ -67,10 +67,60 @@ def ray_overhead(workers: int, tasks: int = 400) -> tuple[float, float]:
     return startup, per_task
 
 
+#: First word of the scale estimate's lines (docs/sweeps.md renders them).
+ESTIMATE = "estimate:"
+#: Jobs of the scale estimate, and the cluster sizes it is made for (nodes, cores each).
+ESTIMATE_JOBS = 10_000
+CLUSTERS = ((16, 16), (64, 16))
+
+
+def estimate(lines: list[str]) -> list[str]:
+    """What the measured engine rows mean for :data:`ESTIMATE_JOBS` jobs of the same kind: on
+    this machine (the measured overhead per job added), and the jobs' own time on Ray clusters
+    of :data:`CLUSTERS` (start-up and the last wave not included)."""
+    workers = int(next(ln for ln in lines if ln.startswith("sweep:")).split(", ")[-1].split()[0])
+    rows = {
+        ln.split()[0]: ln.split()
+        for ln in lines
+        if ln.split() and ln.split()[0] in ("local", "ray") and len(ln.split()) == 8
+    }
+    jobs, total = int(rows["local"][1]), float(rows["local"][6])
+    mean = total / jobs
+    n = ESTIMATE_JOBS
+    out = ["", f"{ESTIMATE} {n} jobs like these: mean job {mean:.2f} s on one core"]
+    for name, row in rows.items():
+        overhead = float(row[7])
+        wall = n * mean / workers + n * overhead
+        out.append(
+            f"{ESTIMATE} this machine, {name} engine, {workers} workers: {n} x {mean:.2f} s / "
+            f"{workers} + {n} x {overhead:.3f} s overhead = {wall:.0f} s ({wall / 3600:.1f} h)"
+        )
+    for nodes, cores in CLUSTERS:
+        share = n * mean / (nodes * cores)
+        out.append(
+            f"{ESTIMATE} a Ray cluster of {nodes} nodes x {cores} cores: {n} x {mean:.2f} s / "
+            f"{nodes * cores} = {share:.0f} s of jobs, plus start-up and the last wave"
+        )
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument(
+        "--estimate-only",
+        action="store_true",
+        help="rewrite the scale estimate of the recorded sweep.txt from its rows (no run)",
+    )
     args = parser.parse_args()
+    target = ROOT / "benchmarks" / "results" / "sweep.txt"
+    if args.estimate_only:
+        kept = [ln for ln in target.read_text().splitlines() if not ln.startswith(ESTIMATE)]
+        while kept and not kept[-1].strip():
+            kept.pop()
+        target.write_text("\n".join(kept + estimate(kept)) + "\n")
+        print(f"wrote {target}")
+        return
     sweep = load_sweep(SWEEP)
     out = [
         f"machine: {machine()}",
@@ -150,9 +200,9 @@ def main() -> None:
             f"{1e3 * per_task:.2f} ms per trivial task"
         )
     shutil.rmtree(work, ignore_errors=True)
-    text = "\n".join(out) + "\n"
+    text = "\n".join(out + estimate(out)) + "\n"
     print(text)
-    (ROOT / "benchmarks" / "results" / "sweep.txt").write_text(text)
+    target.write_text(text)
 
 
 if __name__ == "__main__":
