@@ -1,11 +1,27 @@
 """Files written whole: through a temporary file in the same folder and a rename, so that a
-reader (another process, a crash) never sees half of one."""
+reader (another process, a crash) never sees half of one; and TOML files read with a one-line
+error naming the file."""
 
 from __future__ import annotations
 
 import os
 import tempfile
+import tomllib
 from pathlib import Path
+from typing import Any
+
+
+def read_toml(file: Path, what: str, error: type[Exception]) -> dict[str, Any]:
+    """The TOML table of ``file`` (a ``what`` file, for the messages), or ``error`` with one
+    line: the file is missing, unreadable or not TOML."""
+    try:
+        return tomllib.loads(file.read_text())
+    except FileNotFoundError:
+        raise error(f"{file}: {what} file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"{file}: cannot read {what} file ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{file}: invalid TOML: {exc}") from None
 
 
 def write_text_atomic(text: str, file: str | Path) -> Path:

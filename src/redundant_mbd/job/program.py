@@ -6,17 +6,16 @@ facts of ``job.json``."""
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..exceptions import InputError
 from ..program.model import (
     PhaseLimits,
     phase_limits,
+    phase_times,
     polynomial_peaks,
     ros2_messages,
     ruckig_peaks,
@@ -27,8 +26,6 @@ from ..trajectory import Trajectory
 
 #: Phase kinds, as ``program.csv`` writes them.
 KINDS = ("run-up", "stroke", "transition", "run-out")
-#: A phase's last regular sample closer than this to its end (s) is replaced by the end itself.
-_MIN_SAMPLE_GAP = 1e-6
 
 
 @dataclass(frozen=True)
@@ -166,16 +163,7 @@ class JobProgram:
 
     def times(self, rate: float) -> np.ndarray:
         """Sample times at ``rate`` Hz within each phase, every phase boundary included."""
-        if not (isinstance(rate, int | float) and math.isfinite(rate) and rate > 0):
-            raise InputError(f"rate must be a number > 0 Hz, got {rate!r}")
-        edges = self.boundaries
-        parts = []
-        for start, end in itertools.pairwise(edges):
-            length = end - start
-            grid = np.arange(math.ceil(length * rate - 1e-9)) / rate
-            parts.append(start + grid[grid < length - _MIN_SAMPLE_GAP])
-        parts.append(np.array([edges[-1]]))
-        return np.concatenate(parts)
+        return phase_times(self.boundaries, rate)
 
     def sample(self, rate: float) -> JobSamples:
         t = self.times(rate)

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import InputError, RedundantMBDError
+from ..files import read_toml
 from ..path import CartesianPath
 from ..scene_keys import check_scene_value
 
@@ -111,14 +112,7 @@ def load_job(file: str | Path) -> JobSpec:
             the same points; one line naming the file, the key or the stroke.
     """
     file = Path(file)
-    try:
-        raw = tomllib.loads(file.read_text())
-    except FileNotFoundError:
-        raise JobError(f"{file}: job file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise JobError(f"{file}: cannot read job file ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise JobError(f"{file}: invalid TOML: {exc}") from None
+    raw = read_toml(file, "job", JobError)
     for key in raw:
         if key not in _TOP_KEYS:
             raise JobError(f"{file}: unknown key {key!r}; valid keys: {', '.join(_TOP_KEYS)}")

@@ -87,30 +87,10 @@ def move(start: State, end: State, limits: JointLimits, what: str) -> Part:
 
 
 def brake(state: State, limits: JointLimits) -> Part:
-    """Ruckig's time-optimal stop from ``state`` (velocity interface, target at rest)."""
-    from ruckig import ControlInterface, InputParameter, Ruckig, RuckigError, Synchronization
-    from ruckig import Trajectory as RuckigTrajectory
-
-    n = len(state.p)
-    inp = InputParameter(n)
-    inp.control_interface = ControlInterface.Velocity
-    inp.current_position, inp.current_velocity, inp.current_acceleration = (
-        [float(x) for x in arr] for arr in state
-    )
-    inp.target_velocity = [0.0] * n
-    inp.target_acceleration = [0.0] * n
-    inp.max_velocity = [float(x) for x in limits.v]
-    inp.max_acceleration = [float(x) for x in limits.a]
-    inp.max_jerk = [float(x) for x in limits.j]
-    inp.synchronization = Synchronization.Time
-    out = RuckigTrajectory(n)
-    try:
-        Ruckig(n).calculate(inp, out)
-    except (RuckigError, ValueError) as exc:  # ValueError: a result code the binding lacks
-        raise ProgramError(
-            f"the stop is impossible (ruckig: {' '.join(str(exc).split())})"
-        ) from None
-    return Part("brake", out, State(*(np.asarray(x, dtype=float) for x in state)), None)
+    """Ruckig's time-optimal stop from ``state`` (its velocity interface, target at rest)."""
+    start = State(*(np.asarray(x, dtype=float) for x in state))
+    zero = np.zeros(len(start.p))
+    return Part("brake", ruckig_motion(*start, None, zero, zero, limits, "stop"), start, None)
 
 
 def direct(start: State, end: State, limits: JointLimits, kind: str, what: str) -> Any:

@@ -360,14 +360,16 @@ def ruckig_motion(
     p0: np.ndarray,
     v0: np.ndarray,
     a0: np.ndarray,
-    p1: np.ndarray,
+    p1: np.ndarray | None,
     v1: np.ndarray,
     a1: np.ndarray,
     limits: JointLimits,
     phase: str,
 ) -> Any:
-    """Ruckig's time-optimal, time-synchronised motion from one state to the other."""
-    from ruckig import InputParameter, Ruckig, RuckigError, Synchronization
+    """Ruckig's time-optimal, time-synchronised motion from one state to the other; with
+    ``p1`` None, its velocity interface: to the velocity ``v1`` and acceleration ``a1``
+    wherever that leaves the joints (a stop, with both zero)."""
+    from ruckig import ControlInterface, InputParameter, Ruckig, RuckigError, Synchronization
     from ruckig import Trajectory as RuckigTrajectory
 
     n = len(p0)
@@ -375,9 +377,11 @@ def ruckig_motion(
     inp.current_position, inp.current_velocity, inp.current_acceleration = (
         [float(x) for x in arr] for arr in (p0, v0, a0)
     )
-    inp.target_position, inp.target_velocity, inp.target_acceleration = (
-        [float(x) for x in arr] for arr in (p1, v1, a1)
-    )
+    if p1 is None:
+        inp.control_interface = ControlInterface.Velocity
+    else:
+        inp.target_position = [float(x) for x in p1]
+    inp.target_velocity, inp.target_acceleration = ([float(x) for x in arr] for arr in (v1, a1))
     inp.max_velocity = [float(x) for x in limits.v]
     inp.max_acceleration = [float(x) for x in limits.a]
     inp.max_jerk = [float(x) for x in limits.j]

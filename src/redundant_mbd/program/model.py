@@ -211,17 +211,7 @@ class Program:
     def times(self, rate: float) -> np.ndarray:
         """Sample times at ``rate`` Hz within each phase, every phase boundary included (so a
         phase's last interval can be shorter than ``1 / rate``)."""
-        if not (isinstance(rate, int | float) and math.isfinite(rate) and rate > 0):
-            raise InputError(f"rate must be a number > 0 Hz, got {rate!r}")
-        edges = self.boundaries
-        parts = []
-        for start, end in itertools.pairwise(edges):
-            length = end - start
-            grid = np.arange(math.ceil(length * rate - 1e-9)) / rate
-            grid = grid[grid < length - _MIN_SAMPLE_GAP]
-            parts.append(start + grid)
-        parts.append(np.array([edges[-1]]))
-        return np.concatenate(parts)
+        return phase_times(np.asarray(self.boundaries), rate)
 
     def sample(self, rate: float) -> ProgramSamples:
         """The program at ``rate`` Hz (see :meth:`times`)."""
@@ -319,6 +309,22 @@ class Program:
                 "run-out": getattr(self.run_out, "vias", 0),
             },
         }
+
+
+def phase_times(edges: np.ndarray, rate: float) -> np.ndarray:
+    """Sample times at ``rate`` Hz within each phase between consecutive ``edges`` (s), every
+    edge included (a phase's last interval can be shorter than ``1 / rate``; one closer than
+    ``_MIN_SAMPLE_GAP`` to the phase's end is left out)."""
+    if not (isinstance(rate, int | float) and math.isfinite(rate) and rate > 0):
+        raise InputError(f"rate must be a number > 0 Hz, got {rate!r}")
+    parts = []
+    for start, end in itertools.pairwise(edges):
+        length = end - start
+        grid = np.arange(math.ceil(length * rate - 1e-9)) / rate
+        grid = grid[grid < length - _MIN_SAMPLE_GAP]
+        parts.append(start + grid)
+    parts.append(np.array([edges[-1]]))
+    return np.concatenate(parts)
 
 
 class Peaks(NamedTuple):

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import InputError, RedundantMBDError, SweepError
+from ..files import read_toml
 from ..scene_keys import check_scene_value
 
 #: Schema of a job record (``DIR/jobs/<id>.json``).
@@ -131,14 +132,7 @@ def path_sweep(
 
 def _read_sweep(file: Path) -> dict[str, Any]:
     """The sweep file's TOML, its top-level keys checked."""
-    try:
-        raw = tomllib.loads(file.read_text())
-    except FileNotFoundError:
-        raise SweepError(f"{file}: sweep file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SweepError(f"{file}: cannot read sweep file ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{file}: invalid TOML: {exc}") from None
+    raw = read_toml(file, "sweep", SweepError)
     for key in raw:
         if key not in _TOP_KEYS:
             raise SweepError(f"{file}: unknown key {key!r}; valid keys: {sorted(_TOP_KEYS)}")
