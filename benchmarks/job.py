@@ -47,6 +47,14 @@ CASES = (
     ),
 )
 CHECK_RATE = 1600.0
+#: The shipped job's stroke-plan keys, and the rows that plan the strokes otherwise (comments
+#: of the job file are kept: only the values change).
+SHIPPED_PLANS = "rest_velocity_fraction = 0.35"
+STROKE_PLANS = (
+    ("a 0.5", "rest_velocity_fraction = 0.5"),
+    ("a 0.25", "rest_velocity_fraction = 0.25"),
+    ("objective = cycle", 'rest_velocity_fraction = 0.8\nobjective = "cycle"'),
+)
 
 
 def _cli(*args: str) -> tuple[float, str]:
@@ -97,15 +105,14 @@ def cycles(tmp: Path) -> tuple[list[dict], object]:
         rows.append(_row(name, options, plan))
         shipped = plan
     write_job(shipped, tmp / "shipped")
-    # The stroke plans' objective, measured: the same job with each stroke planned for its own
-    # cycle (objective = "cycle": low speeds at its ends) instead of t_f with ends reachable.
-    cycle_job = tmp / "cycle.toml"
+    # The stroke plans' options, measured: the same job with the [problem] keys of each row.
     text = JOB.read_text().replace('"../', f'"{ROOT}/')
-    text = text.replace("reachable_from_rest = true\njerk_limited = true", 'objective = "cycle"')
-    assert 'objective = "cycle"' in text
-    cycle_job.write_text(text)
-    plan = plan_job(load_job(cycle_job), tmp / "run")
-    rows.append(_row("same, strokes planned with objective = cycle", CASES[-1][1], plan))
+    assert SHIPPED_PLANS in text, "jobs/panel.toml's [problem] keys changed: update SHIPPED_PLANS"
+    for k, (name, keys) in enumerate(STROKE_PLANS):
+        job = tmp / f"plans_{k}.toml"
+        job.write_text(text.replace(SHIPPED_PLANS, keys))
+        plan = plan_job(load_job(job), tmp / "run")
+        rows.append(_row(f"same, strokes planned with {name}", CASES[-1][1], plan))
     return rows, shipped
 
 
@@ -294,7 +301,7 @@ def main() -> None:
     )
     lines += [
         "",
-        f"{'case':38s} {'cycle':>7s} {'ratio':>6s} {'run-up':>7s} {'strokes':>8s} "
+        f"{'case':45s} {'cycle':>7s} {'ratio':>6s} {'run-up':>7s} {'strokes':>8s} "
         f"{'transit.':>8s} {'run-out':>7s} {'tool on':>7s}  order (< backwards)",
     ]
     for r in rows:
@@ -302,7 +309,7 @@ def main() -> None:
             f"{s}{'<' if b else ''}" for s, b in zip(r["order"], r["backwards"], strict=True)
         )
         lines.append(
-            f"{r['case']:38s} {r['cycle']:7.3f} {r['cycle'] / base:6.3f} {r['run_up']:7.3f} "
+            f"{r['case']:45s} {r['cycle']:7.3f} {r['cycle'] / base:6.3f} {r['run_up']:7.3f} "
             f"{r['strokes']:8.3f} {r['transitions']:8.3f} {r['run_out']:7.3f} "
             f"{100 * r['tool_on_share']:6.1f}%  {order}"
         )
