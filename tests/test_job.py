@@ -455,3 +455,20 @@ def test_a_job_overrides_the_scenes_starts(tmp_path):
     assert spec.scene["initial_guess"]["tool_angles"] == [1.04]
     assert spec.scene["problem"]["jerk_limited"] is True
     assert [s.name for s in spec.strokes] == ["s0.csv", "s1.csv", "s2.csv"]
+
+
+def test_the_shipped_job_names_the_rasters_strokes():
+    from redundant_mbd.exceptions import URDFError
+    from redundant_mbd.robot import example_robot_data_dir
+
+    try:
+        example_robot_data_dir()
+    except URDFError:
+        pytest.skip("needs example-robot-data: pip install '.[robots]'")
+    spec = load_job(ROOT / "jobs" / "panel.toml")
+    raster = json.loads((ROOT / "paths" / "panel" / "raster.json").read_text())
+    assert [s.name for s in spec.strokes] == [s["file"] for s in raster["strokes"]]
+    # Evenly spaced in arc length: a chord is shorter than its arc by about (h kappa)^2 / 24
+    # (h = 2 mm; 1e-4 takes a curvature radius under 4 cm), so the TCP speed is constant to 1e-4.
+    assert all(s.spacing_spread < 1e-4 for s in spec.strokes)
+    assert (spec.order, spec.direction, spec.transitions) == ("free", "free", "flying")
