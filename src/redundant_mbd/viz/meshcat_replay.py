@@ -22,14 +22,14 @@ import pinocchio as pin
 from ..exceptions import InputError
 from ..problem import MinTimeProblem
 from ..program import Program
-
-if TYPE_CHECKING:  # a job's program, replayed like one (no import at run time)
-    from ..job import JobProgram
 from ..robot import Arm
 from ..trajectory import Trajectory
 from .camera import frame_camera
 from .meshes import meshcat_geometry, visual_model
 from .server import MeshcatServer
+
+if TYPE_CHECKING:  # a job's program, replayed like one (no import at run time)
+    from ..job import JobProgram
 
 #: Frames per second of the replay animation.
 FPS = 30
