@@ -228,7 +228,7 @@ def independent_check(plan: object, tmp: Path) -> dict:
 def order_gap(jobs: int, seed: int = 0) -> list[dict]:
     """Random jobs: G strokes, segments in a 1 m square, two variants each (directions), a
     transition costs its distance at 1 m/s plus 0.2 s; heuristic against Held-Karp."""
-    from redundant_mbd.job.order import _held_karp, _local_search
+    from redundant_mbd.job.order import exact_tour, heuristic_tour
 
     rng = np.random.default_rng(seed)
     rows = []
@@ -246,9 +246,9 @@ def order_gap(jobs: int, seed: int = 0) -> list[dict]:
             dur = np.linalg.norm(ends - starts, axis=1)
             up = 0.2 + np.linalg.norm(starts, axis=1)
             out = 0.2 + np.linalg.norm(ends, axis=1)
-            exact = _held_karp(group, up, dur, out, cost)
+            exact = exact_tour(group, up, dur, out, cost)
             t0 = time.perf_counter()
-            heuristic = _local_search(group, up, dur, out, cost)
+            heuristic = heuristic_tour(group, up, dur, out, cost)
             times.append(time.perf_counter() - t0)
             gaps.append(heuristic.cycle / exact.cycle - 1)
         rows.append(

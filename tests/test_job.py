@@ -20,7 +20,7 @@ from conftest import ROOT, fanblade_copy
 from redundant_mbd.basis import MonomialBasis, poly_range
 from redundant_mbd.cli import main
 from redundant_mbd.job import JobError, load_job, plan_job, verify_job, write_job
-from redundant_mbd.job.order import _held_karp, _local_search, best_tour, chain
+from redundant_mbd.job.order import best_tour, chain, exact_tour, heuristic_tour
 from redundant_mbd.job.strokes import StrokePlan, align_turns, reversed_theta
 from redundant_mbd.job.transitions import Refused, checked
 from redundant_mbd.program.build import JointLimits
@@ -88,8 +88,8 @@ def test_exact_order_is_the_best_of_every_order_and_variant(rng, strokes, per):
 def test_local_search_gives_a_valid_tour_no_better_than_the_exact_one(rng):
     for _ in range(5):
         group, up, dur, out, cost = _random_instance(rng, 7, 2)
-        exact = _held_karp(group, up, dur, out, cost)
-        found = _local_search(group, up, dur, out, cost)
+        exact = exact_tour(group, up, dur, out, cost)
+        found = heuristic_tour(group, up, dur, out, cost)
         assert not found.exact
         assert sorted(group[list(found.nodes)]) == list(range(7))
         assert found.cycle == pytest.approx(_tour_cost(found.nodes, up, dur, out, cost))

@@ -51,8 +51,8 @@ def best_tour(
         nodes, cycle = chain(list(range(strokes)), group, up, dur, out, cost)
         return Tour(nodes, cycle, True)
     if strokes <= EXACT_LIMIT:
-        return _held_karp(group, up, dur, out, cost)
-    return _local_search(group, up, dur, out, cost)
+        return exact_tour(group, up, dur, out, cost)
+    return heuristic_tour(group, up, dur, out, cost)
 
 
 def chain(
@@ -82,9 +82,11 @@ def chain(
     return tuple(reversed(nodes)), cycle
 
 
-def _held_karp(
+def exact_tour(
     group: np.ndarray, up: np.ndarray, dur: np.ndarray, out: np.ndarray, cost: np.ndarray
 ) -> Tour:
+    """The best tour over every order (Held-Karp; :func:`best_tour`'s free order up to
+    :data:`EXACT_LIMIT` strokes)."""
     strokes = int(group.max()) + 1
     n = len(group)
     bit = 1 << group
@@ -125,9 +127,11 @@ def _any_order(group: np.ndarray) -> list[int]:
     return [int(np.flatnonzero(group == g)[0]) for g in range(int(group.max()) + 1)]
 
 
-def _local_search(
+def heuristic_tour(
     group: np.ndarray, up: np.ndarray, dur: np.ndarray, out: np.ndarray, cost: np.ndarray
 ) -> Tour:
+    """A good tour (nearest neighbour, then local search; :func:`best_tour`'s free order
+    beyond :data:`EXACT_LIMIT` strokes)."""
     strokes = int(group.max()) + 1
     # Stroke-to-stroke distance: the cheapest transition between any of their nodes.
     between = np.full((strokes, strokes), math.inf)

@@ -13,6 +13,7 @@ from typing import Any
 from ..files import write_text_atomic
 from ..program.model import Chain
 from .plan import JobPlan
+from .program import KINDS
 
 #: Schema of ``job.json``.
 JOB_SCHEMA = "redundant_mbd.job/1"
@@ -71,7 +72,7 @@ def job_document(plan: JobPlan) -> dict[str, Any]:
         if not phase.tool_on:
             entry["motion"] = _motion_record(phase.motion)
         phases.append(entry)
-    by_kind = {k: program.kind_time(k) for k in ("run-up", "stroke", "transition", "run-out")}
+    by_kind = {k: program.kind_time(k) for k in KINDS}
     clear = [p.clearance for p in program.phases if p.clearance is not None]
     return {
         "schema": JOB_SCHEMA,
