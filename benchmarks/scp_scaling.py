@@ -10,8 +10,13 @@ Printed per row: time of the start, SCP iterations, conic solves, their mean tim
 of the start they take, the time spent evaluating trial trajectories (true errors, Jacobians,
 clearances), t_f and feasibility (float64 re-verification, dense check, clearance).
 
+Then a ``growth:`` paragraph computed from the rows: per scene, the time per SCP iteration at the
+fewest and the most points and its growth, the start's growth, and what dominates at the most
+points (the conic solves' and the trial evaluations' shares of the start).
+
 Run: ``python benchmarks/scp_scaling.py [--points 100,300,1000] [--scenes ...]`` (the spatial
-scenes need the ``robots`` extra). Output: ``benchmarks/results/scp_scaling.txt``.
+scenes need the ``robots`` extra); ``--growth-only`` recomputes the growth paragraph of the
+recorded file (no run). Output: ``benchmarks/results/scp_scaling.txt``.
 """
 
 from __future__ import annotations
@@ -96,11 +101,55 @@ class _Timers:
         scp_model.Model.point = self._point
 
 
+#: First word of the growth paragraph (docs/benchmarks.md renders it).
+GROWTH = "growth:"
+
+
+def growth(lines: list[str]) -> list[str]:
+    """Per scene, from the table's rows: time per SCP iteration at its fewest and most points and
+    their ratio (against the ratio of the points), the ratio of the start's times and of its
+    iterations, and the shares of the conic solves and the trial evaluations at the most
+    points (what dominates there)."""
+    rows: dict[str, list[list[str]]] = {}
+    for line in lines:
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 11 and cells[2].isdigit():
+            rows.setdefault(cells[0], []).append(cells)
+    out = [
+        "",
+        f"{GROWTH} {'scene':<29} {'points':>10} {'ms/iteration':>15} {'ratio':>6} "
+        f"{'start ratio':>11} {'iterations':>10} {'at most points: conic':>21} {'trials':>6}",
+    ]
+    for scene, found in rows.items():
+        few, most = min(found, key=lambda r: int(r[2])), max(found, key=lambda r: int(r[2]))
+        per = [1e3 * float(r[3]) / int(r[4]) for r in (few, most)]
+        out.append(
+            f"{GROWTH} {scene:<29} {few[2] + '-' + most[2]:>10} "
+            f"{f'{per[0]:.1f}-{per[1]:.1f}':>15} {per[1] / per[0]:6.2f} "
+            f"{float(most[3]) / float(few[3]):11.2f} {few[4] + '-' + most[4]:>10} "
+            f"{most[7]:>21} {100 * float(most[8]) / float(most[3]):5.0f} %"
+        )
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--points", default="100,300,1000")
     parser.add_argument("--scenes", default=",".join(SCENES))
+    parser.add_argument(
+        "--growth-only",
+        action="store_true",
+        help="rewrite the growth paragraph of the recorded scp_scaling.txt from its rows (no run)",
+    )
     args = parser.parse_args()
+    target = ROOT / "benchmarks" / "results" / "scp_scaling.txt"
+    if args.growth_only:
+        kept = [ln for ln in target.read_text().splitlines() if not ln.startswith(GROWTH)]
+        while kept and not kept[-1].strip():
+            kept.pop()
+        target.write_text("\n".join(kept + growth(kept)) + "\n")
+        print(f"wrote {target}")
+        return
     sizes = [int(v) for v in args.points.split(",")]
     out = [f"machine: {machine()}", ""]
     header = (
@@ -143,7 +192,7 @@ def main() -> None:
                     f"{result.duration:.4f} | {'yes' if ok else 'NO'} |"
                 )
                 print(out[-1], flush=True)
-    (ROOT / "benchmarks" / "results" / "scp_scaling.txt").write_text("\n".join(out) + "\n")
+    target.write_text("\n".join(out + growth(out)) + "\n")
 
 
 if __name__ == "__main__":

@@ -82,3 +82,22 @@ def test_no_results_file_number_is_copied_by_hand_into_a_code_block():
             for file, known in results.items():
                 copied = [line for line in lines if line in known]
                 assert len(copied) < 3, f"{page.name}: a code block copies {file.name}; render it"
+
+
+#: The pages of current results: outside their rendered blocks they state no measured time.
+RESULTS_PAGES = ("README.md", "docs/benchmarks.md")
+_TIME = re.compile(r"(?<![\w.])\d+(?:\.\d+)?(?:[–-]\d+(?:\.\d+)?)?\s?(?:s|ms)\b")
+
+
+@pytest.mark.parametrize("page", RESULTS_PAGES)
+def test_the_results_pages_type_no_time_by_hand(page):
+    """A time typed into README.md or docs/benchmarks.md drifts from the next run; it belongs in a
+    rendered block (current results) or in docs/history.md (what was measured once)."""
+    text = render_docs.BLOCK.sub("", (ROOT / page).read_text())
+    typed = [m.group(0) for m in _TIME.finditer(text)]
+    assert not typed, f"{page}: times outside rendered blocks: {typed[:5]}"
+
+
+def test_a_typed_time_is_found():
+    text = "ran 12.9 s per start, 3 ms per solve, 17-25 s to compile; 5 mm, 10 starts"
+    assert [m.group(0) for m in _TIME.finditer(text)] == ["12.9 s", "3 ms", "17-25 s"]

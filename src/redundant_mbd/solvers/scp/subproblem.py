@@ -37,7 +37,7 @@ logger = logging.getLogger(__name__)
 #: A subproblem whose rate rows (velocity, acceleration, jerk) are at least this many gives every
 #: joint its own copy of ``t``: measured on recorded subproblems, a ``t`` column shared by 400-600
 #: rows costs clarabel twice the time of the copies, by 800 or more three times, while below 200
-#: the copies cost 5 % more (docs/benchmarks.md#where-a-spatial-starts-time-goes).
+#: the copies cost 5 % more (docs/history.md#where-a-spatial-starts-time-goes).
 SPLIT_T_ROWS = 400
 
 #: objective "cycle": the largest relative change of the plan's duration in one subproblem (the
@@ -200,7 +200,7 @@ class Subproblem:
         if split:
             # One copy of t per joint, t_j = t (a zero cone), for the joint's rate rows: a
             # column of t shared by this many rows makes clarabel's factorisation dearer than
-            # the equalities (docs/benchmarks.md#where-a-spatial-starts-time-goes).
+            # the equalities (docs/history.md#where-a-spatial-starts-time-goes).
             self.t_columns = first_copy + np.arange(m.n)
             idx = rows.add(np.zeros(m.n))
             rows.put(
