@@ -138,3 +138,17 @@ def write_scene_variant(source: Path, out: Path, change) -> Path:
         f"# Written by benchmarks/ from {source.name}: do not edit.\n" + toml_text(table)
     )
     return out
+
+
+#: The objective of the benchmarks of the paper's problem (a scene's own default is the cycle,
+#: docs/program.md): their results files stay comparable with the paper and with each other.
+PAPER_OBJECTIVE = "t_f"
+
+
+def paper_scene(file: Path):  # -> redundant_mbd.Scene
+    """The scene at ``file`` with the paper's objective, ``t_f``."""
+    import dataclasses
+
+    from redundant_mbd import Scene
+
+    return dataclasses.replace(Scene.load(file), objective=PAPER_OBJECTIVE)

@@ -26,13 +26,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import ROOT, machine
+from _common import ROOT, machine, paper_scene
 from redundant_mbd import Scene, solve_mbd_batch
 from redundant_mbd.solvers import solve_scp
 
 
 def run_scene(name: str, out: list[str]) -> None:
-    scene = Scene.load(ROOT / "robots" / f"{name}.toml")
+    scene = paper_scene(ROOT / "robots" / f"{name}.toml")
     problem = scene.problem
     free_problem = problem.without_collision()
     collision = problem.collision

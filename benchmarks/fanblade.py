@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _common import ROOT, SCENE, machine
+from _common import ROOT, SCENE, machine, paper_scene
 from redundant_mbd import MBDSettings, Scene, solve, solve_mbd_batch
 from redundant_mbd.baselines import (
     POLISH,
@@ -84,7 +84,7 @@ def _thin(values: np.ndarray, n: int = 200) -> list[float]:
 
 def run(quick: bool, only: list[str] | None = None) -> dict:
     """Run every method of the plan (or the ``only`` ones) on the starts; the raw report."""
-    scene = Scene.load(SCENE)
+    scene = paper_scene(SCENE)
     problem = scene.problem
     angles = scene.tool_angles[:3] if quick else scene.tool_angles
     theta0 = np.stack([scene.initial_guess(phi).theta0 for phi in angles])

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import ROOT, machine, write_scene_variant
+from _common import PAPER_OBJECTIVE, ROOT, machine, write_scene_variant
 from redundant_mbd import Scene
 from redundant_mbd.solvers.registry import DEFAULT_METHOD
 from redundant_mbd.solvers.registry import solve as solve_method
@@ -65,6 +65,16 @@ def _starts(rpys: list[list[float]], alternatives: bool):
     return change
 
 
+def _paper(change):
+    """``change`` and the paper's objective (the variants are of the paper's problem)."""
+
+    def both(table: dict) -> None:
+        change(table)
+        table["problem"]["objective"] = PAPER_OBJECTIVE
+
+    return both
+
+
 def variants(only: str | None) -> list[tuple[str, Path, tuple[str, ...]]]:
     """``(name, scene file, methods)`` of every variant (written now)."""
     robots = ROOT / "robots"
@@ -74,7 +84,7 @@ def variants(only: str | None) -> list[tuple[str, Path, tuple[str, ...]]]:
             file = write_scene_variant(
                 robots / "fanblade.toml",
                 VARIANTS / f"fanblade_tol{mm}mm.toml",
-                _tolerance(mm / 5.0),
+                _paper(_tolerance(mm / 5.0)),
             )
             methods = ["scp", "mbd-scp"]
             if importlib.util.find_spec("casadi") is not None:
@@ -83,7 +93,7 @@ def variants(only: str | None) -> list[tuple[str, Path, tuple[str, ...]]]:
     if only in (None, "spatial"):
         for name in ("two_ur5_helix", "panda_ur5_helix"):
             file = write_scene_variant(
-                robots / f"{name}.toml", VARIANTS / f"{name}_tol0.5mm.toml", _tolerance(0.5)
+                robots / f"{name}.toml", VARIANTS / f"{name}_tol0.5mm.toml", _paper(_tolerance(0.5))
             )
             out.append((file.stem, file, ("scp", "mbd-scp")))
         for name, rpys, tag in (
@@ -95,7 +105,7 @@ def variants(only: str | None) -> list[tuple[str, Path, tuple[str, ...]]]:
                 file = write_scene_variant(
                     robots / f"{name}.toml",
                     VARIANTS / f"{name}_{tag}{suffix}.toml",
-                    _starts(rpys, alternatives),
+                    _paper(_starts(rpys, alternatives)),
                 )
                 out.append((file.stem, file, ("scp",) if alternatives else ("scp", "mbd-scp")))
     return out

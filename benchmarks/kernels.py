@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from _common import SCENE, machine, median_time, seven_dof_urdf
+from _common import SCENE, machine, median_time, paper_scene, seven_dof_urdf
 from redundant_mbd import (
     Arm,
     BernsteinBasis,
@@ -23,12 +23,11 @@ from redundant_mbd import (
     DualArm,
     MinTimeProblem,
     MonomialBasis,
-    Scene,
 )
 
 
 def fanblade_case(samples: int) -> tuple[str, MinTimeProblem, np.ndarray]:
-    scene = Scene.load(SCENE)
+    scene = paper_scene(SCENE)
     guess = scene.initial_guess(scene.tool_angles[0])
     change = BernsteinBasis(9).change_to(scene.problem.basis)
     rng = np.random.default_rng(0)

@@ -20,8 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _common import ROOT, machine
-from redundant_mbd import Scene
+from _common import ROOT, machine, paper_scene
 from redundant_mbd.raster import RasterSettings, raster
 from redundant_mbd.solvers.scp import solve_scp
 
@@ -71,7 +70,7 @@ def time_raster(repeat: int) -> list[str]:
 
 
 def solve_strokes() -> list[str]:
-    scene = Scene.load(SCENE)
+    scene = paper_scene(SCENE)
     doc = json.loads((STROKES / "raster.json").read_text())
     lines = [
         "",

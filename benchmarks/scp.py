@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import ROOT, machine
-from redundant_mbd import Scene, solve_mbd_batch
+from _common import ROOT, machine, paper_scene
+from redundant_mbd import solve_mbd_batch
 from redundant_mbd.solvers import SCPSettings, solve_scp
 
 #: The perturbation of theta0 (rad) of the reproducibility check: what another CPU, BLAS build
@@ -54,7 +54,7 @@ def _scp(problem, theta0, settings):
 
 
 def run_scene(name: str, out: list[str]) -> None:
-    scene = Scene.load(ROOT / "robots" / f"{name}.toml")
+    scene = paper_scene(ROOT / "robots" / f"{name}.toml")
     problem = scene.problem
     theta0 = np.stack([scene.initial_guess(s).theta0 for s in scene.starts])
     init = [problem.verify(t) for t in theta0]

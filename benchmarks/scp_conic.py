@@ -24,8 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import ROOT, machine
-from redundant_mbd import Scene
+from _common import ROOT, machine, paper_scene
 from redundant_mbd.solvers.scp import SCPSettings, conic, solve_scp
 from redundant_mbd.solvers.scp import subproblem as scp_subproblem
 from redundant_mbd.solvers.scp.dense import solve_dense
@@ -36,7 +35,7 @@ BANDS = ((0, 10), (10, 20), (20, 30), (30, 50), (50, 10**9))
 def record(scene_name: str) -> list[tuple[conic.Matrices, conic.Matrices]]:
     """``(dense form, clarabel form)`` of every subproblem one default start builds (the dense
     method's form with one ``t``, clarabel's with its copies where it has many rate rows)."""
-    scene = Scene.load(ROOT / "robots" / f"{scene_name}.toml")
+    scene = paper_scene(ROOT / "robots" / f"{scene_name}.toml")
     recorded: list[tuple[conic.Matrices, conic.Matrices]] = []
     build = scp_subproblem.Subproblem._build
 

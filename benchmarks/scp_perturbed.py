@@ -28,8 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scp import _scp  # benchmarks/scp.py: one solve, its wall time and time to 1 %
 
-from _common import ROOT, machine
-from redundant_mbd import Scene
+from _common import ROOT, machine, paper_scene
 from redundant_mbd.solvers import SCPSettings
 
 PLAIN = {"neighbours": 0, "generation_band": 0.0}  # constraint generation of violated rows only
@@ -53,7 +52,7 @@ def main() -> None:
     chosen = args.settings.split(",")
     if unknown := set(chosen) - set(SETTINGS):
         parser.error(f"unknown settings {sorted(unknown)}; valid: {list(SETTINGS)}")
-    scene = Scene.load(ROOT / "robots" / f"{args.scene}.toml")
+    scene = paper_scene(ROOT / "robots" / f"{args.scene}.toml")
     problem = scene.problem
     theta0 = [scene.initial_guess(s).theta0 for s in scene.starts]
     out = [

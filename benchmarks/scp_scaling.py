@@ -33,8 +33,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import ROOT, machine, write_scene_variant
-from redundant_mbd import Scene
+from _common import ROOT, machine, paper_scene, write_scene_variant
 from redundant_mbd.solvers.scp import conic, solve_scp
 from redundant_mbd.solvers.scp import model as scp_model
 
@@ -162,7 +161,7 @@ def main() -> None:
         for label in args.scenes.split(","):
             name, with_collision = SCENES[label]
             source = ROOT / "robots" / f"{name}.toml"
-            base = Scene.load(source)
+            base = paper_scene(source)
             for n in sizes:
                 path = resampled_path(base.path_file, n, Path(folder) / f"{name}_{n}.csv")
 
@@ -173,7 +172,7 @@ def main() -> None:
 
                 variant = write_scene_variant(source, Path(folder) / f"{name}_{n}.toml", change)
                 # The variant's path is absolute here (a temporary file).
-                scene = Scene.load(variant)
+                scene = paper_scene(variant)
                 if not with_collision:
                     scene = replace(scene, collision=None)
                 problem = scene.problem

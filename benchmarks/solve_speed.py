@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from _common import ROOT, SCENE, machine, median_time
+from _common import ROOT, SCENE, machine, median_time, paper_scene
 from redundant_mbd import (
     BernsteinBasis,
     MBDSettings,
@@ -36,8 +36,10 @@ from redundant_mbd.fast import projection_points
 COLD = """
 import json, sys, time
 t0 = time.perf_counter()
+import dataclasses
 from redundant_mbd import Scene, MBDSettings, solve_mbd
-scene = Scene.load(sys.argv[1]); guess = scene.initial_guess(scene.tool_angles[0])
+scene = dataclasses.replace(Scene.load(sys.argv[1]), objective="t_f")  # the paper's problem
+guess = scene.initial_guess(scene.tool_angles[0])
 t1 = time.perf_counter()
 r = solve_mbd(scene.problem, guess.theta0, MBDSettings(precision=sys.argv[2]), rng=0)
 t2 = time.perf_counter()
@@ -236,7 +238,7 @@ def main() -> None:
     args = parser.parse_args()
     sections = set(args.only.split(","))
     print(f"machine: {machine()}")
-    scene = Scene.load(SCENE)
+    scene = paper_scene(SCENE)
     if "single" in sections:
         single(scene)
     if "cold" in sections:

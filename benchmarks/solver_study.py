@@ -11,8 +11,8 @@ import time
 
 import numpy as np
 
-from _common import SCENE, machine
-from redundant_mbd import MBDSettings, Scene, solve_mbd_batch
+from _common import SCENE, machine, paper_scene
+from redundant_mbd import MBDSettings, solve_mbd_batch
 
 ROWS = [
     ("defaults", {}),
@@ -35,7 +35,7 @@ ROWS = [
 
 def main() -> None:
     print(f"machine: {machine()}")
-    scene = Scene.load(SCENE)
+    scene = paper_scene(SCENE)
     theta0 = np.stack([scene.initial_guess(phi).theta0 for phi in scene.tool_angles])
     solve_mbd_batch(scene.problem, theta0, MBDSettings(steps=2), rng=0)  # compile / load kernels
     print(
