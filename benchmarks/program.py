@@ -2,14 +2,12 @@
 ``t_f`` and for the cycle.
 
 Per scene and start, the default solver (``scp``) on:
-- ``paper``: the scene's problem as shipped (objective ``t_f``, no jerk limit, ends at full
-  speed); its program runs at the largest speed scale the limits allow (``program --speed-scale
-  auto``);
+- ``paper``: the paper's problem (objective ``t_f``, no jerk limit, ends at full speed); its
+  program runs at the largest speed scale the limits allow (``program --speed-scale auto``);
 - ``reachable+jerk``: ``reachable_from_rest`` and ``jerk_limited`` with the default
-  ``rest_velocity_fraction`` (0.5), objective ``t_f`` (``robots/fanblade_program.toml`` before
-  the cycle objective);
-- ``cycle``: ``objective = "cycle"`` (run-up + t_f + run-out minimised; its share 0.8) and
-  others (``a=...``).
+  ``rest_velocity_fraction`` (0.5), objective ``t_f``;
+- ``cycle``: the scene as shipped, whose default objective is the cycle (run-up + t_f +
+  run-out minimised; its share 0.8), and other shares (``a=...``).
 Every program is built by ``fastest_program`` (the largest speed scale <= 1 at which it keeps
 every limit: a ``scale`` of 1 is the plan's own speed), which checks every phase exactly and, with
 a ``[collision]`` table, the run-up and run-out against the clearance (``clear``: their smallest
@@ -38,7 +36,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import ROOT, machine, median_time
 from redundant_mbd import Scene
-from redundant_mbd.constants import POSITION_LIMIT_SLACK
+from redundant_mbd.constants import DEFAULT_SCENE_OBJECTIVE, POSITION_LIMIT_SLACK
 from redundant_mbd.program import build_program, fastest_program
 from redundant_mbd.solvers.registry import solve
 
@@ -53,10 +51,14 @@ JERK_SLACK = 1e-6
 
 def variants(name: str) -> list[tuple[str, dict]]:
     out: list[tuple[str, dict]] = [
-        ("paper", {}),
-        ("reachable+jerk", {"reachable_from_rest": True, "jerk_limited": True}),
-        ("cycle", {"objective": "cycle"}),
+        ("paper", {"objective": "t_f"}),
+        (
+            "reachable+jerk",
+            {"objective": "t_f", "reachable_from_rest": True, "jerk_limited": True},
+        ),
+        ("cycle", {}),  # the scene as shipped: the default objective
     ]
+    assert DEFAULT_SCENE_OBJECTIVE == "cycle", "the cycle row is the default's"
     out += [
         (f"cycle a={f:g}", {"objective": "cycle", "rest_velocity_fraction": f}) for f in FRACTIONS
     ]

@@ -21,7 +21,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=None, help="reverse diffusion steps")
     args = parser.parse_args()
 
-    scene = Scene.load(SCENE)
+    # MBD solves the paper's problem (objective t_f); a scene's own default is the cycle.
+    scene = dataclasses.replace(Scene.load(SCENE), objective="t_f")
     problem = scene.problem  # two planar 3R arms from URDF, the path, V(theta) and E(theta)
     settings = scene.solver
     if args.steps is not None:

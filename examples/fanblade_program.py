@@ -1,6 +1,7 @@
-"""From a plan to a program a cell runs: the fan-blade plan of the paper's problem (minimum t_f)
-and the plan made for the cycle (``objective = "cycle"``: run-up + t_f + run-out minimised), each
-turned into run-up + process + run-out, with their speed scales and cycle times.
+"""From a plan to a program a cell runs: the fan-blade plan of the paper's problem (``objective =
+"t_f"``) and the plan of the scene as shipped, made for the cycle (the default objective: run-up +
+t_f + run-out minimised), each turned into run-up + process + run-out, with their speed scales and
+cycle times.
 
 Run: ``python examples/fanblade_program.py [--start K] [--out DIR]`` (DIR gets the CSV, the ROS 2
 YAML per arm and the summary of the second plan's program).
@@ -9,6 +10,7 @@ YAML per arm and the summary of the second plan's program).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
@@ -29,11 +31,11 @@ def main() -> None:
         f"{'plan':<22} {'t_f (s)':>8} {'speed scale':>11} {'run-up':>7} {'process':>8} "
         f"{'run-out':>8} {'cycle (s)':>9}"
     )
-    for label, file in (
-        ("paper's problem", "fanblade.toml"),
-        ("for the cycle", "fanblade_program.toml"),
+    shipped = Scene.load(ROBOTS / "fanblade.toml")
+    for label, scene in (
+        ("paper's problem", dataclasses.replace(shipped, objective="t_f")),
+        ("for the cycle", shipped),
     ):
-        scene = Scene.load(ROBOTS / file)
         guess = scene.initial_guess(scene.tool_angles[args.start])
         plan = solve_scp(scene.problem, guess.theta0)  # re-verified in float64
         # Full speed where the limits allow it, else the largest speed scale that keeps them.

@@ -1,7 +1,7 @@
 """A small layout study through the Python API: where should the workpiece arm stand?
 
 Loads ``sweeps/fanblade_layout.toml``, keeps the jobs of one tool angle (6 layouts), runs them on
-the local engine and prints the layouts by their best feasible t_f. ``--out DIR`` keeps the study
+the local engine and prints the layouts by their best feasible cycle (the scene's objective: run-up + t_f + run-out). ``--out DIR`` keeps the study
 (rerun to resume); the default is a temporary folder.
 """
 
@@ -12,7 +12,7 @@ import dataclasses
 import tempfile
 from pathlib import Path
 
-from redundant_mbd.sweep import LocalEngine, load_sweep, run_sweep, table_rows
+from redundant_mbd.sweep import LocalEngine, load_sweep, run_sweep, score, table_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,11 +31,15 @@ def main() -> None:
         f"{report.ran} jobs ran, {report.skipped} done before, {report.failed} failed, "
         f"{report.wall_s:.1f} s; outputs in {out}"
     )
-    rows = sorted((r for r in table_rows(sweep, out) if r.get("feasible")), key=lambda r: r["t_f"])
-    print(f"{'t_f (s)':>8} {'error (mm)':>10}  base_xyz          holding pose (workpiece TCP)")
+    rows = sorted((r for r in table_rows(sweep, out) if r.get("feasible")), key=score)
+    print(
+        f"{'cycle (s)':>9} {'t_f (s)':>8} {'error (mm)':>10}  base_xyz          holding pose "
+        "(workpiece TCP)"
+    )
     for r in rows:
         print(
-            f"{r['t_f']:8.4f} {r['max_error_mm']:10.2f}  {r['workpiece_arm.base_xyz']:<17} "
+            f"{score(r):9.4f} {r['t_f']:8.4f} {r['max_error_mm']:10.2f}  "
+            f"{r['workpiece_arm.base_xyz']:<17} "
             f"{r['initial_guess.workpiece_tcp_xyz']}"
         )
 

@@ -4,7 +4,8 @@ Uses the robots of ``example-robot-data`` (``pip install ".[robots]"``), the num
 guess (the tool axis put on the surface normals) and a 3D position task with a 1 mm tolerance plus
 an orientation task: the nozzle axis within 0.05 rad of the surface normal at every point. The
 scene's ``[collision]`` table keeps the arms, the part (and, in ``two_ur5_helix_post.toml``, a
-post) 1 cm apart; the default solver (``scp``) keeps that clearance.
+post) 1 cm apart; the default solver (``scp``) keeps that clearance and, with the scene's
+default objective, minimises the cycle (run-up from the arms' homes + t_f + run-out).
 Run: ``python examples/two_ur5_helix.py [SCENE.toml]``.
 """
 
@@ -37,16 +38,17 @@ def run(scene_file: Path) -> None:
         print(f"clearance {1e3 * collision.clearance:g} mm between {len(collision.pairs)} pairs")
     print(
         f"{'tool rpy':>18} {'t_f(theta0)':>11} {'t_f':>7} {'E (mm)':>7} {'angle (deg)':>11} "
-        f"{'clear (mm)':>10} {'feasible':>8}"
+        f"{'clear (mm)':>10} {'cycle (s)':>9} {'feasible':>8}"
     )
     for rpy, result in zip(scene.starts, results, strict=True):
         label = ", ".join(f"{v:.2f}" for v in rpy)
         ver = result.verification
         clear = "-" if ver.min_clearance is None else f"{1e3 * ver.min_clearance:.1f}"
+        cycle = "-" if ver.cycle is None else f"{ver.cycle:.3f}"  # with objective = "cycle"
         print(
             f"{label:>18} {result.initial_duration:11.3f} {result.duration:7.3f} "
             f"{1e3 * result.max_error:7.3f} {np.degrees(ver.max_angle_error):11.2f} "
-            f"{clear:>10} {result.feasible!s:>8}"
+            f"{clear:>10} {cycle:>9} {result.feasible!s:>8}"
         )
 
 

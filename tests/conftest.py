@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import ipaddress
 import os
 import re
@@ -65,9 +66,16 @@ SPATIAL_URDF = """<?xml version="1.0"?>
 """
 
 
+#: The paper's objective. The fan-blade fixtures solve the paper's problem (minimum t_f: what the
+#: closed forms, MBD and the comparison methods are checked on); the scenes' default objective,
+#: the cycle, has its own tests (test_cycle.py, test_cli.py::test_the_shipped_scene_plans_for_the_cycle).
+PAPER = "t_f"
+
+
 @pytest.fixture(scope="session")
 def scene() -> Scene:
-    return Scene.load(FANBLADE)
+    """The shipped fan-blade scene with the paper's objective."""
+    return dataclasses.replace(Scene.load(FANBLADE), objective=PAPER)
 
 
 @pytest.fixture(scope="session")
@@ -129,10 +137,15 @@ def make_orientation_problem(spatial_urdf, axis="z", tol=0.1):
 
 
 def fanblade_copy(
-    folder: Path, name: str = "scene.toml", replace: dict[str, str] | None = None, append: str = ""
+    folder: Path,
+    name: str = "scene.toml",
+    replace: dict[str, str] | None = None,
+    append: str = "",
+    objective: str | None = PAPER,
 ) -> Path:
-    """The fan-blade scene written to ``folder`` with absolute URDF and path files, each
-    ``replace`` key (which must occur) replaced by its value and ``append`` added at the end."""
+    """The fan-blade scene written to ``folder`` with absolute URDF and path files, its
+    ``[problem] objective`` set (the paper's; None: left to the default), each ``replace`` key
+    (which must occur) replaced by its value and ``append`` added at the end."""
     text = (
         FANBLADE.read_text()
         .replace('"planar_3r.urdf"', f'"{PLANAR_URDF}"')
@@ -144,6 +157,8 @@ def fanblade_copy(
     for old, new in (replace or {}).items():
         assert old in text, old
         text = text.replace(old, new)
+    if objective is not None and "objective = " not in text + append:
+        text = text.replace("[problem]\n", f'[problem]\nobjective = "{objective}"\n', 1)
     file = folder / name
     file.write_text(text + append)
     return file

@@ -26,7 +26,7 @@ from redundant_mbd import (
 from redundant_mbd.cli import main
 
 ROOT = FANBLADE.parents[1]
-TINY = ["--method", "mbd", "--steps", "3", "--samples", "8"]
+TINY = ["--method", "mbd", "--steps", "3", "--samples", "8", "--objective", "t_f"]
 
 
 def _scene(

@@ -118,7 +118,9 @@ def test_cli_selects_the_bilevel_method(tmp_path, capsys):
     from redundant_mbd.cli import main
 
     out = tmp_path / "bl.json"
-    code = main(["solve", str(FANBLADE), "--method", "bilevel", "--output", str(out)])
+    code = main(
+        ["solve", str(FANBLADE), "--method", "bilevel", "--objective", "t_f", "--output", str(out)]
+    )
     import json
 
     doc = json.loads(out.read_text())

@@ -14,7 +14,7 @@ import pytest
 from conftest import ALL_ANGLES, FANBLADE, PLANAR_URDF, THETA_ATOL, THETA_RTOL, fanblade_copy
 from redundant_mbd.cli import main
 
-TINY = ["--method", "mbd", "--steps", "4", "--samples", "16"]  # MBD at a tiny budget
+TINY = ["--method", "mbd", "--steps", "4", "--samples", "16", "--objective", "t_f"]  # MBD, tiny
 
 
 def _table(printed: str) -> dict[str, dict[str, str]]:
@@ -189,6 +189,50 @@ def test_solve_table_reports_no_reduction_without_a_feasible_theta0(tmp_path, ca
     assert [row["initial ok"] for row in _table(printed).values()] == ["NO", "NO"]
     assert "mean t_f reduction: none to report: no start's theta0 met the tolerances" in printed
     assert "% over" not in printed
+
+
+def test_the_shipped_scene_plans_for_the_cycle(tmp_path, capsys):
+    """The default objective: the shipped fan-blade's plan minimises run-up + t_f + run-out, runs
+    at its own speed in a program (no speed scale), and its t_f and error agree with the
+    independent recomputation (t_f at least the fastest its velocity and acceleration limits
+    allow: a cycle plan's duration is its own)."""
+    out = tmp_path / "r.json"
+    assert main(["solve", str(FANBLADE), "--start", "0", "--output", str(out), "--quiet"]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["objective"] == "cycle" and doc["method"] == "scp" and doc["feasible"]
+    fastest, error = _independent_check(doc)
+    assert doc["t_f"] >= fastest * (1 - 1e-9)
+    assert doc["max_error"] == pytest.approx(error, rel=1e-6, abs=1e-9)
+    assert doc["cycle_estimate"] > doc["t_f"]
+    capsys.readouterr()
+    assert main(["verify", str(out)]) == 0
+    assert "objective cycle" in capsys.readouterr().out
+    assert main(["program", str(out), "--out", str(tmp_path / "program")]) == 0
+    summary = json.loads((tmp_path / "program" / "program.json").read_text())
+    assert summary["speed_scale"] == 1.0
+    # The program synchronises the joints: at least the slowest joint's own run-up and run-out.
+    assert summary["cycle_time"] >= doc["cycle_estimate"] * (1 - 1e-9)
+
+
+def test_a_method_of_the_papers_problem_names_the_objective_to_set(tmp_path, capsys):
+    code = main(["solve", str(FANBLADE), "--method", "mbd", "--output-dir", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "minimises t_f only" in err and "--objective t_f" in err
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_a_result_is_verified_for_the_objective_it_was_solved_for(tmp_path, capsys):
+    """A t_f plan checked against a scene whose objective (the default) is the cycle: verify
+    re-checks the paper's problem the result records, not the cycle's reachable ends."""
+    out = tmp_path / "r.json"
+    assert main(["solve", str(FANBLADE), "--start", "2", "--output", str(out), *TINY]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["objective"] == "t_f" and doc["cycle_estimate"] is None
+    capsys.readouterr()
+    assert main(["verify", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert f"recorded {doc['t_f']:.6f}" in printed and "objective cycle" not in printed
 
 
 def test_tampered_result_fails_verification(tmp_path, capsys):

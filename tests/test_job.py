@@ -16,11 +16,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import ROOT, fanblade_copy
+from conftest import FANBLADE, ROOT, fanblade_copy
+from redundant_mbd import Scene
 from redundant_mbd.basis import MonomialBasis, poly_range
 from redundant_mbd.cli import main
 from redundant_mbd.job import JobError, load_job, plan_job, verify_job, write_job
 from redundant_mbd.job.order import best_tour, chain, exact_tour, heuristic_tour
+from redundant_mbd.job.spec import JOB_STROKE_OBJECTIVE
 from redundant_mbd.job.strokes import StrokePlan, align_turns, reversed_theta
 from redundant_mbd.job.transitions import Refused, checked
 from redundant_mbd.program.build import JointLimits
@@ -196,9 +198,10 @@ def _pieces(folder: Path) -> list[Path]:
     return files
 
 
-def _job_folder(folder: Path, body: str = JOB) -> Path:
+def _job_folder(folder: Path, body: str = JOB, objective: str | None = "t_f") -> Path:
     fanblade_copy(
         folder,
+        objective=objective,
         replace={
             "tool_angles = [5.12, 0.00, 1.04, 0.56, 4.76, 1.22, 4.98, 6.01]": "tool_angles = [5.12, 0.00]"
         },
@@ -455,6 +458,21 @@ def test_a_job_overrides_the_scenes_starts(tmp_path):
     assert spec.scene["initial_guess"]["tool_angles"] == [1.04]
     assert spec.scene["problem"]["jerk_limited"] is True
     assert [s.name for s in spec.strokes] == ["s0.csv", "s1.csv", "s2.csv"]
+
+
+def test_a_jobs_strokes_minimise_t_f_unless_the_job_or_its_scene_says_otherwise(tmp_path):
+    """A scene's default objective, the cycle, weighs a run-up from home that a job's strokes do
+    not make: the strokes minimise t_f unless the job (or the scene) sets the objective."""
+    for name in "abc":
+        (tmp_path / name).mkdir()
+    default = load_job(_job_folder(tmp_path / "a", objective=None))
+    assert Scene.load(FANBLADE).objective == "cycle"  # what the scene alone would solve
+    assert default.scene["problem"]["objective"] == JOB_STROKE_OBJECTIVE == "t_f"
+    cycle_job = JOB.replace("[problem]\n", '[problem]\nobjective = "cycle"\n')
+    given = load_job(_job_folder(tmp_path / "b", cycle_job, objective=None))
+    assert given.scene["problem"]["objective"] == "cycle"
+    scene_says = load_job(_job_folder(tmp_path / "c", objective="cycle"))
+    assert scene_says.scene["problem"]["objective"] == "cycle"
 
 
 def test_the_shipped_job_names_the_rasters_strokes():

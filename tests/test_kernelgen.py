@@ -295,7 +295,8 @@ def test_a_damaged_kernel_cache_is_recompiled_with_one_warning_line(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}  # next to the kernels
     env["REDUNDANT_MBD_KERNEL_DIR"] = str(tmp_path / "kernels")
     command = [sys.executable, "-m", "redundant_mbd.cli", "solve", str(FANBLADE), "--method"]
-    command += ["mbd", "--steps", "3", "--samples", "16", "--output-dir", str(tmp_path)]
+    command += ["mbd", "--steps", "3", "--samples", "16", "--objective", "t_f"]
+    command += ["--output-dir", str(tmp_path)]
 
     def solve() -> tuple[str, float]:
         run = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)

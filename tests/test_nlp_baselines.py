@@ -194,7 +194,8 @@ def test_cli_methods_write_verifiable_results(method, extra, tmp_path):
     from redundant_mbd.cli import main
 
     out = tmp_path / f"{method}.json"
-    code = main(["solve", str(FANBLADE), "--method", method, *extra, "--output", str(out)])
+    args = ["--method", method, *extra, "--objective", "t_f", "--output", str(out)]
+    code = main(["solve", str(FANBLADE), *args])
     doc = json.loads(out.read_text())
     assert code == (0 if doc["feasible"] else 1)
     assert doc["method"] == method
@@ -214,7 +215,20 @@ def test_cli_baseline_overrides_reject_other_methods(tmp_path, capsys):
 
     out = tmp_path / "x.json"
     assert (
-        main(["solve", str(FANBLADE), "--method", "mbd", "--iterations", "5", "--output", str(out)])
+        main(
+            [
+                "solve",
+                str(FANBLADE),
+                "--method",
+                "mbd",
+                "--iterations",
+                "5",
+                "--objective",
+                "t_f",
+                "--output",
+                str(out),
+            ]
+        )
         == 2
     )
     err = capsys.readouterr().err.strip().splitlines()

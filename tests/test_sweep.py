@@ -98,6 +98,42 @@ def test_grid_is_the_cartesian_product_in_file_order(tiny):
     assert job.scene["solver"]["scp"] == {"iterations": 3}
 
 
+def test_a_jobs_id_holds_the_objective_it_is_solved_for(tmp_path, monkeypatch):
+    """A record solved under another default objective is not this job's: the id changes with
+    the default where the scene leaves the objective to it, and with the sweep's [problem]."""
+    from redundant_mbd.sweep import spec as sweep_spec
+
+    ids = [j.id for j in load_sweep(_write(tmp_path, TINY)).jobs]
+    monkeypatch.setattr(sweep_spec, "DEFAULT_SCENE_OBJECTIVE", "t_f")
+    assert [j.id for j in load_sweep(_write(tmp_path, TINY)).jobs] != ids
+    monkeypatch.undo()
+    paper = TINY.replace("[solver.scp]", '[problem]\nobjective = "t_f"\n[solver.scp]')
+    jobs = load_sweep(_write(tmp_path, paper)).jobs
+    assert [j.id for j in jobs] != ids and jobs[0].scene["problem"]["objective"] == "t_f"
+
+
+def test_the_summary_ranks_by_what_the_solves_minimised():
+    """Cycle rows rank by their cycle, not by t_f (a longer t_f with shorter ends wins)."""
+    from redundant_mbd.sweep.outputs import score, summary
+
+    rows = [
+        {"job": "a", "start": 0, "status": "ok", "objective": "cycle", "t_f": 0.20,
+         "cycle_s": 0.45, "feasible": True, "max_error_mm": 1.0, "reason": None},
+        {"job": "b", "start": 0, "status": "ok", "objective": "cycle", "t_f": 0.25,
+         "cycle_s": 0.41, "feasible": True, "max_error_mm": 1.0, "reason": None},
+    ]  # fmt: skip
+    assert [score(r) for r in rows] == [0.45, 0.41]
+    sweep = type("S", (), {"file": Path("s.toml"), "scene_file": Path("x.toml"), "method": "scp",
+                           "jobs": (), "kind": "grid", "keys": []})()  # fmt: skip
+    text = summary(sweep, rows)  # type: ignore[arg-type]
+    assert "smallest feasible cycle" in text and "Spread of cycle" in text
+    best = [line for line in text.splitlines() if line.startswith("| 0.")]
+    assert best[0].startswith("| 0.4100 | 0.2500") and best[1].startswith("| 0.4500 | 0.2000")
+    paper = [dict(r, objective="t_f", cycle_s=None) for r in rows]
+    assert [score(r) for r in paper] == [0.20, 0.25]
+    assert "smallest feasible t_f" in summary(sweep, paper)  # type: ignore[arg-type]
+
+
 RANDOM = f"""
 scene = "{FANBLADE.as_posix()}"
 [random]
@@ -175,6 +211,8 @@ BAD = [
     ('[solver]\nsteps = "many"\n[grid]\n"problem.tolerance" = [0.004]', "solver.steps"),
     ('[grid]\n"problem.tolerance" = [0.004, 0.004]', "repeat another one"),
     ('x = "', "invalid TOML"),
+    ('method = "mbd"\n[grid]\n"problem.tolerance" = [0.004]', "minimises t_f only"),
+    ('[problem]\ntolerance = "small"\n[grid]\n"solver.steps" = [3]', "problem.tolerance"),
 ]
 
 
@@ -453,7 +491,7 @@ def test_cli_sweep_then_resume(tmp_path, capsys):
     assert main(["sweep", str(file), "--out", str(out), "--workers", "2"]) == 0
     first = capsys.readouterr().out
     assert "4 jobs (local), 4 ran, 0 done before, 0 failed, 4 with a feasible start" in first
-    assert "best t_f" in first and "results.csv" in first
+    assert "best cycle: cycle" in first and "results.csv" in first
     assert main(["sweep", str(file), "--out", str(out)]) == 0
     assert "0 ran, 4 done before" in capsys.readouterr().out
 
@@ -507,6 +545,8 @@ def test_mbd_jobs_run_in_workers(tmp_path):
     text = f"""
 scene = "{FANBLADE.as_posix()}"
 method = "mbd"
+[problem]
+objective = "t_f"
 [solver]
 steps = 4
 samples = 16

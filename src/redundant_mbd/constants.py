@@ -42,3 +42,11 @@ CYCLE_REST_VELOCITY_FRACTION = 0.8
 #: A recipe's TCP speed (``tcp_speed``) needs a path whose segments differ by at most this share
 #: of their mean (the shipped paths: 3e-6).
 EVEN_SPACING_TOLERANCE = 0.01
+
+#: A scene's ``[problem] objective`` when it gives none: the program's cycle (run-up + t_f +
+#: run-out), chosen by measurement (docs/program.md); ``"t_f"`` is the paper's problem and
+#: ``MinTimeProblem``'s own default.
+DEFAULT_SCENE_OBJECTIVE = "cycle"
+
+#: What the solvers can minimise (``MinTimeProblem``'s ``objective``).
+OBJECTIVES = ("t_f", "cycle")

@@ -15,14 +15,12 @@ from .constants import (
     CYCLE_REST_VELOCITY_FRACTION,
     DEFAULT_REST_VELOCITY_FRACTION,
     EVEN_SPACING_TOLERANCE,
+    OBJECTIVES,
 )
 from .cycle import EndTimes, Limits
 from .cycle import end_times as joint_end_times
 from .dual_arm import DualArm
 from .exceptions import InputError
-
-#: What the solvers can minimise (``MinTimeProblem``'s ``objective``).
-OBJECTIVES = ("t_f", "cycle")
 
 
 class Options(NamedTuple):

@@ -17,12 +17,11 @@ import numpy as np
 
 from .basis import make_basis
 from .collision import CollisionModel, CollisionSettings
-from .constants import DEFAULT_TOLERANCE
+from .constants import DEFAULT_SCENE_OBJECTIVE, DEFAULT_TOLERANCE, OBJECTIVES
 from .dual_arm import DualArm
 from .exceptions import InputError, SceneError
 from .initial_guess import InitialGuess, initial_guess, initial_guess_numerical
 from .path import CartesianPath
-from .plan_ends import OBJECTIVES
 from .problem import MinTimeProblem
 from .robot import Arm, resolve_urdf
 from .scene_keys import (
@@ -112,7 +111,9 @@ class Scene:
             the objective decides (on with ``"cycle"``).
         jerk_limited: The plan keeps the jerk limits at the path points; None: as the objective
             decides.
-        objective: ``"t_f"`` (the paper's) or ``"cycle"`` (run-up + t_f + run-out).
+        objective: ``"cycle"`` (run-up + t_f + run-out, the default:
+            :data:`~redundant_mbd.constants.DEFAULT_SCENE_OBJECTIVE`) or ``"t_f"`` (the
+            paper's problem).
         tcp_speed: A recipe's tool speed along the path, m/s, or None.
         rest_velocity_fraction: Velocity share allowed at the ends with ``reachable_from_rest``
             (None: the objective's default).
@@ -144,7 +145,7 @@ class Scene:
     reachable_from_rest: bool | None = None
     jerk_limited: bool | None = None
     rest_velocity_fraction: float | None = None
-    objective: str = "t_f"
+    objective: str = DEFAULT_SCENE_OBJECTIVE
     tcp_speed: float | None = None
     tool_angles: tuple[float, ...] = ()
     tool_rpys: tuple[tuple[float, float, float], ...] = ()
@@ -281,7 +282,9 @@ def _problem_values(problem: dict[str, Any], file: Path) -> dict[str, Any]:
         )
     if "jerk_limited" in problem:
         jerk_limited = typed_value(problem["jerk_limited"], "bool", file, "problem.jerk_limited")
-    objective = typed_value(problem.get("objective", "t_f"), "str", file, "problem.objective")
+    objective = typed_value(
+        problem.get("objective", DEFAULT_SCENE_OBJECTIVE), "str", file, "problem.objective"
+    )
     if objective not in OBJECTIVES:
         raise SceneError(
             f"{file}: problem.objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}"
@@ -289,8 +292,10 @@ def _problem_values(problem: dict[str, Any], file: Path) -> dict[str, Any]:
     for key, value in (("jerk_limited", jerk_limited), ("reachable_from_rest", rest)):
         if objective == "cycle" and value is False:
             raise SceneError(
-                f"{file}: problem.{key} = false: objective = 'cycle' plans run at their own "
-                "speed, so it must be true (or left out)"
+                f"{file}: problem.{key} = false: objective = 'cycle'"
+                + ("" if "objective" in problem else " (the default)")
+                + " plans run at their own speed, so it must be true (or left out); "
+                "objective = 't_f' is the paper's problem"
             )
     fraction = None
     if "rest_velocity_fraction" in problem:

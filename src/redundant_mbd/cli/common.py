@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
@@ -19,11 +20,16 @@ def clearance_of(ver: Any) -> float:
 
 
 def load_result(args: argparse.Namespace) -> tuple[dict[str, Any], Any]:
-    """The result file and its scene (checked to match)."""
+    """The result file and its scene (checked to match), with the objective the result was
+    solved for."""
     from ..results import check_against_problem, read_result
     from ..scene import Scene
 
     doc = read_result(args.result)
     scene = Scene.load(args.scene if args.scene is not None else Path(doc["scene"]))
+    # The result was solved for its recorded objective, whatever the scene (or the default) says now.
+    recorded = doc.get("objective", "t_f")
+    if recorded != scene.objective:
+        scene = dataclasses.replace(scene, objective=recorded)
     check_against_problem(doc, scene.problem, args.result)
     return doc, scene

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .. import __version__
+from ..constants import OBJECTIVES
 from ..solvers.methods import DEFAULT_METHOD, METHOD_TABLE, METHODS, in_words
 from .common import EXIT_INPUT
 
@@ -120,6 +121,13 @@ def _solve_command(sub: Any) -> None:
             f"the '{extra}' extra"
             for extra in sorted({m.extra for m in METHOD_TABLE.values() if m.extra})
         ),
+    )
+    solve.add_argument(
+        "--objective",
+        choices=list(OBJECTIVES),
+        default=None,
+        help="what the plan minimises, over the scene's [problem] objective: cycle (run-up + "
+        "t_f + run-out, the default) or t_f (the paper's problem; every method minimises it)",
     )
     solve.add_argument(
         "--quiet",

@@ -131,6 +131,8 @@ class _StartsProgress:
 
 def run(args: argparse.Namespace) -> int:
     scene = Scene.load(args.scene)
+    if args.objective is not None:
+        scene = replace(scene, objective=args.objective)
     settings = _settings(args, scene)
     seed = scene.seed if args.seed is None else args.seed
     all_starts = scene.starts

@@ -56,7 +56,8 @@ def engine_from_args(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..sweep import best_per_job, load_sweep, run_sweep, table_rows
+    from ..sweep import best_per_job, load_sweep, run_sweep, score, table_rows
+    from ..sweep.outputs import score_name
 
     engine = engine_from_args(args)
     sweep = load_sweep(args.sweep)
@@ -74,11 +75,15 @@ def run(args: argparse.Namespace) -> int:
         f"sweep {sweep.file.name}: {report.total} jobs ({args.engine}), {report.ran} ran, "
         f"{report.skipped} done before, {report.failed} failed, {feasible} with a feasible start"
     )
-    ranked = sorted((r for r in rows if r.get("feasible")), key=lambda r: r["t_f"])
+    ranked = sorted((r for r in rows if r.get("feasible")), key=score)
     if ranked:
         top = ranked[0]
         where = ", ".join(f"{k} = {top[k]}" for k in sweep.keys)
-        print(f"best t_f {top['t_f']:.4f} s (job {top['job']}, start {top['start']}): {where}")
+        cycle = "" if top.get("cycle_s") is None else f"cycle {top['cycle_s']:.4f} s, "
+        print(
+            f"best {score_name(rows)}: {cycle}t_f {top['t_f']:.4f} s (job {top['job']}, start "
+            f"{top['start']}): {where}"
+        )
     print("wrote " + ", ".join(str(f) for f in report.files))
     rate = f", {60.0 * report.ran / report.wall_s:.1f} jobs/min" if report.ran else ""
     print(f"wall {report.wall_s:.1f} s{rate}")

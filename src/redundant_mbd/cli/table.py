@@ -115,7 +115,7 @@ def solve_table(rows: list[tuple[str, Solution, Path, str]], problem: Any, wall:
     for k, (_, _, out, _) in enumerate(rows):
         lines.append(line([c.cell(c.values[k]) for c in columns], str(out)))
     if len(rows) == 1:
-        return "\n".join([*lines, _CYCLE_NOTE])
+        return "\n".join([*lines, _objective_note(problem), _CYCLE_NOTE])
     lines.append("-" * len(header))
     lines += [line([c.summary(which) for c in columns]) for which in ("Avg", "Std")]
     tolerances = f"tolerance {1e3 * problem.tolerance:g} mm" + (
@@ -143,14 +143,26 @@ def solve_table(rows: list[tuple[str, Solution, Path, str]], problem: Any, wall:
         f"all starts solved in {wall:.2f} s of wall time (runtime column: each start's own "
         "solve time, or its share of a batched one)"
     )
-    lines.append(_CYCLE_NOTE)
+    lines += [_objective_note(problem), _CYCLE_NOTE]
     return "\n".join(lines)
+
+
+def _objective_note(problem: Any) -> str:
+    """What the plans minimised, and how to ask for the other objective."""
+    if problem.objective == "cycle":
+        return (
+            "objective: cycle (run-up + t_f + run-out from the homes; the plans run at their own "
+            "speed); --objective t_f solves the paper's problem"
+        )
+    return (
+        "objective: t_f (the paper's problem); the default, cycle, minimises run-up + t_f + run-out"
+    )
 
 
 #: What the cycle columns of the solve table mean.
 _CYCLE_NOTE = (
     "cycle: run-up from rest + process + run-out to rest of `redundant-mbd program` (homes: the "
     "scene's, else the path's ends), at the largest speed scale <= 1 that keeps every limit "
-    '(1: the plan runs at its own speed; below 1: solve with [problem] objective = "cycle" for a '
-    "plan that does); tool speed: along the path while the tool is on"
+    "(1: the plan runs at its own speed; below 1: solve it for the cycle, the default objective, "
+    "for a plan that does); tool speed: along the path while the tool is on"
 )

@@ -39,6 +39,8 @@ TRANSITIONS = ("flying", "stop")
 SPEEDS = ("max", "uniform")
 #: Program sample rate, Hz, without ``rate``.
 DEFAULT_RATE = 250.0
+#: The strokes' ``[problem] objective`` where neither the job nor its scene gives one.
+JOB_STROKE_OBJECTIVE = "t_f"
 
 
 class JobError(InputError):
@@ -187,6 +189,12 @@ def _scene(raw: dict[str, Any], file: Path) -> tuple[Path, dict[str, Any]]:
             for part in parents:
                 target = target.setdefault(part, {})
             target[leaf] = copy.deepcopy(value)
+    # A stroke's cycle objective would weigh a run-up from home that a job does not make (it
+    # joins the strokes): its strokes minimise t_f unless the job or its scene says otherwise
+    # (benchmarks/job.py measures both).
+    problem = scene.setdefault("problem", {})
+    if isinstance(problem, dict):
+        problem.setdefault("objective", JOB_STROKE_OBJECTIVE)
     try:
         Scene.from_dict(copy.deepcopy(scene), scene_file)
     except RedundantMBDError as exc:

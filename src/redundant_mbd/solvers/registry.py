@@ -61,7 +61,8 @@ def solve(
         cycle = ", ".join(name for name in METHODS if method_spec(name).optimises_cycle)
         raise InputError(
             f"method {method!r} minimises t_f only; objective = {problem.objective!r} is "
-            f"minimised by {cycle}: choose one of them, or [problem] objective = 't_f'"
+            f"minimised by {cycle}: choose one of them, or objective 't_f' (the paper's problem: "
+            "[problem] objective = 't_f', or solve --objective t_f)"
         )
     theta0 = np.asarray(theta0, dtype=float)
     if theta0.ndim != 3:

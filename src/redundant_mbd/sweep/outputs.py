@@ -22,7 +22,9 @@ RESULT_COLUMNS = (
     "status",
     "reason",
     "method",
+    "objective",
     "t_f",
+    "cycle_s",
     "max_error_mm",
     "max_angle_error_deg",
     "dense_max_error_mm",
@@ -75,7 +77,9 @@ def table_rows(
                 {
                     "start": entry["start"],
                     **base,
+                    "objective": doc.get("objective", "t_f"),
                     "t_f": doc["t_f"],
+                    "cycle_s": doc.get("cycle_estimate"),
                     "max_error_mm": mm(doc["max_error"]),
                     "max_angle_error_deg": None if angle is None else math.degrees(angle),
                     "dense_max_error_mm": mm(doc.get("dense_max_error")),
@@ -137,19 +141,36 @@ def _csv_cell(value: Any) -> Any:
     return value
 
 
+def score(row: dict[str, Any]) -> float:
+    """What a row's solve minimised: its cycle (run-up + t_f + run-out) with objective "cycle",
+    else its t_f, s."""
+    cycle = row.get("cycle_s")
+    return float(cycle) if row.get("objective") == "cycle" and cycle is not None else row["t_f"]
+
+
+def score_name(rows: list[dict[str, Any]]) -> str:
+    """``"cycle"`` when every solve of ``rows`` minimised the cycle, else ``"t_f"`` where every
+    one minimised t_f, else ``"objective"`` (a sweep over the objective)."""
+    kinds = {str(r.get("objective")) for r in rows if r.get("status") == "ok"}
+    return kinds.pop() if len(kinds) == 1 else "objective"
+
+
 def best_per_job(rows: list[dict[str, Any]]) -> dict[str, float]:
-    """The smallest feasible t_f of each job (NaN where no start is feasible or it failed)."""
+    """The smallest feasible objective value (:func:`score`) of each job (NaN where no start is
+    feasible or it failed)."""
     out: dict[str, float] = {}
     for row in rows:
-        value = row["t_f"] if row.get("feasible") else math.nan
+        value = score(row) if row.get("feasible") else math.nan
         old = out.get(row["job"], math.nan)
         out[row["job"]] = value if math.isnan(old) or value < old else old
     return out
 
 
 def summary(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
-    """The Markdown summary: counts, the best layouts, the spread of t_f, failures by reason."""
+    """The Markdown summary: counts, the best layouts, the spread of the objective's values (the
+    cycle, or t_f), failures by reason."""
     jobs = {r["job"] for r in rows}
+    name = score_name(rows)
     failed = [r for r in rows if r["status"] != "ok"]
     best = best_per_job(rows)
     feasible = sorted(v for v in best.values() if not math.isnan(v))
@@ -160,25 +181,30 @@ def summary(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
         f"({sweep.kind}); {len(jobs)} with a record, {len({r['job'] for r in failed})} failed, "
         f"{len(feasible)} with a feasible start.",
         "",
-        "## Best layouts (smallest feasible t_f)",
+        f"## Best layouts (smallest feasible {name})",
         "",
     ]
     ranked = sorted(
-        (r for r in rows if r.get("feasible")), key=lambda r: (r["t_f"], r["job"], r["start"])
+        (r for r in rows if r.get("feasible")), key=lambda r: (score(r), r["job"], r["start"])
     )
     if ranked:
-        lines.append("| t_f (s) | error (mm) | " + " | ".join(sweep.keys) + " | start | job |")
-        lines.append("| --- | --- | " + " | ".join("---" for _ in sweep.keys) + " | --- | --- |")
+        lines.append(
+            "| cycle (s) | t_f (s) | error (mm) | " + " | ".join(sweep.keys) + " | start | job |"
+        )
+        lines.append(
+            "| --- | --- | --- | " + " | ".join("---" for _ in sweep.keys) + " | --- | --- |"
+        )
         for r in ranked[:10]:
             cells = [_short(r.get(k)) for k in sweep.keys]
+            cycle = "-" if r.get("cycle_s") is None else f"{r['cycle_s']:.4f}"
             lines.append(
-                f"| {r['t_f']:.4f} | {r['max_error_mm']:.2f} | "
+                f"| {cycle} | {r['t_f']:.4f} | {r['max_error_mm']:.2f} | "
                 + " | ".join(cells)
                 + f" | {r['start']} | `{r['job']}` |"
             )
     else:
         lines.append("No feasible answer.")
-    lines += ["", "## Spread of t_f (best feasible start per job)", ""]
+    lines += ["", f"## Spread of {name} (best feasible start per job)", ""]
     if feasible:
         q = np.quantile(feasible, [0.0, 0.1, 0.5, 0.9, 1.0])
         lines.append("| min | 10 % | median | 90 % | max | jobs |")
@@ -239,7 +265,8 @@ def components(sweep: Sweep) -> list[tuple[str, list[float]]]:
 
 
 def write_plot(sweep: Sweep, rows: list[dict[str, Any]], file: Path) -> Path | None:
-    """t_f over the two most varied components: a heatmap (smallest t_f over the other axes)
+    """The objective's value (:func:`score`: the cycle, or t_f) over the two most varied
+    components: a heatmap (the smallest over the other axes)
     for a grid, a scatter for random samples; jobs without a feasible start marked x. None
     without matplotlib or without a varied component."""
     try:
@@ -253,6 +280,7 @@ def write_plot(sweep: Sweep, rows: list[dict[str, Any]], file: Path) -> Path | N
     if not axes:
         return None
     best = best_per_job(rows)
+    label = f"best feasible {score_name(rows)} (s)"
     value = np.array([best.get(j.id, math.nan) for j in sweep.jobs])
     done = np.array([j.id in best for j in sweep.jobs])
     fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=110)
@@ -284,13 +312,13 @@ def write_plot(sweep: Sweep, rows: list[dict[str, Any]], file: Path) -> Path | N
             )
         ax.set_xticks(range(len(xs)), [f"{v:.3g}" for v in xs])
         ax.set_yticks(range(len(ys)), [f"{v:.3g}" for v in ys])
-        fig.colorbar(image, ax=ax, label="best feasible t_f (s)")
+        fig.colorbar(image, ax=ax, label=label)
     else:
         ok = ~np.isnan(value)
         points = ax.scatter(x[ok], y[ok], c=value[ok], cmap="viridis_r", s=28)
         ax.scatter(x[done & ~ok], y[done & ~ok], marker="x", color="red", label="no feasible start")
         if ok.any():
-            fig.colorbar(points, ax=ax, label="best feasible t_f (s)")
+            fig.colorbar(points, ax=ax, label=label)
         if (done & ~ok).any():
             ax.legend(loc="best", fontsize=8)
     ax.set_xlabel(nx)

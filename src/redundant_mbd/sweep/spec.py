@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..constants import DEFAULT_SCENE_OBJECTIVE
 from ..exceptions import InputError, RedundantMBDError, SweepError
 from ..files import read_toml
 from ..scene_keys import check_scene_value
@@ -27,7 +28,7 @@ JOB_SCHEMA = "redundant_mbd.sweep-job/1"
 #: The sweep file's method that stands for the library's default method.
 DEFAULT = "default"
 
-_TOP_KEYS = ("scene", "method", "solver", "grid", "random", "paths")
+_TOP_KEYS = ("scene", "method", "problem", "solver", "grid", "random", "paths")
 
 
 @dataclass(frozen=True)
@@ -140,8 +141,8 @@ def _read_sweep(file: Path) -> dict[str, Any]:
 
 
 def _base_scene(raw: dict[str, Any], file: Path) -> tuple[Path, dict[str, Any], str]:
-    """``(scene file, its TOML with the sweep's [solver] table applied, method)``; the base
-    scene validated, as every job starts from it."""
+    """``(scene file, its TOML with the sweep's [problem] and [solver] tables applied,
+    method)``; the base scene validated, as every job starts from it."""
     from ..scene import Scene
     from ..solvers.methods import METHODS
 
@@ -159,18 +160,36 @@ def _base_scene(raw: dict[str, Any], file: Path) -> tuple[Path, dict[str, Any], 
         raise SweepError(
             f"{file}: method {method!r} is unknown; choose {DEFAULT} or one of {', '.join(METHODS)}"
         )
-    solver = raw.get("solver", {})
-    if not isinstance(solver, dict):
-        raise SweepError(f"{file}: [solver] must be a table")
-    base.setdefault("solver", {})
-    for key, value in _flatten(solver, "solver"):
-        _check(key, value, file)
-        _set(base, key, value)
+    for table in ("problem", "solver"):
+        given = raw.get(table, {})
+        if not isinstance(given, dict):
+            raise SweepError(f"{file}: [{table}] must be a table")
+        base.setdefault(table, {})
+        for key, value in _flatten(given, table):
+            _check(key, value, file)
+            _set(base, key, value)
     try:
-        Scene.from_dict(copy.deepcopy(base), scene_file)
+        scene = Scene.from_dict(copy.deepcopy(base), scene_file)
     except RedundantMBDError as exc:
         raise SweepError(f"{file}: scene {raw['scene']!r}: {exc}") from None
+    _check_objective(raw, method, scene.objective, file)
     return scene_file, base, method
+
+
+def _check_objective(raw: dict[str, Any], method: str, objective: str, file: Path) -> None:
+    """A method that minimises only t_f on a base scene solved for the cycle (and no grid or
+    random axis over the objective) is one line, before any job runs."""
+    from ..solvers.methods import method_spec
+
+    varied = [*(raw.get("grid") or {}), *(raw.get("random") or {})]
+    if method == DEFAULT or objective != "cycle" or "problem.objective" in varied:
+        return
+    if not method_spec(method).optimises_cycle:
+        raise SweepError(
+            f"{file}: method {method!r} minimises t_f only and the scene's objective is "
+            "'cycle' (a scene's default): add [problem] objective = \"t_f\" (the paper's "
+            "problem) or choose scp or mbd-scp"
+        )
 
 
 def _grid_axes(grid: Any, file: Path) -> list[tuple[str, list[Any]]]:
@@ -343,7 +362,8 @@ def _job_id(
     hashes: dict[Path, str],
 ) -> str:
     """Hash of the resolved scene with the contents of the files it names (URDFs, the path,
-    the collision meshes; not where they are), the overrides and the method."""
+    the collision meshes; not where they are), the objective it is solved for (the scene's or
+    the default), the overrides and the method."""
     # Files enter by their contents, not by where they are (the same id on every machine).
     located = copy.deepcopy(scene)
 
@@ -364,9 +384,14 @@ def _job_id(
         for entry in entries if isinstance(entries, list) else []:
             if isinstance(entry, dict) and isinstance(entry.get("file"), str):
                 entry["file"] = digest(entry["file"]) or entry["file"]
+    problem = located.get("problem", {})
     doc = {
         "schema": JOB_SCHEMA,
         "scene": located,
+        # Defaults enter too: a record solved under another default is not this job's.
+        "objective": problem.get("objective", DEFAULT_SCENE_OBJECTIVE)
+        if isinstance(problem, dict)
+        else None,
         "overrides": {k: v for k, v in overrides.items() if k not in dict(_file_keys(scene))},
         "method": method,
     }
