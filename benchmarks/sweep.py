@@ -3,7 +3,9 @@ local engine and on a local Ray, the two tables compared, throughput, Ray's over
 a worker killed in the middle of a job, and a resume of the finished sweep.
 
 Run: ``python benchmarks/sweep.py [--workers 2]`` (Ray rows need the ``cluster`` extra).
-Output: ``benchmarks/results/sweep.txt``; docs/sweeps.md quotes it.
+Output: ``benchmarks/results/sweep.txt`` and the local run's ``summary.md`` as
+``benchmarks/results/sweep_summary.md`` (docs/sweeps.md renders both) and its plot as
+``docs/images/sweep_fanblade_layout.png``.
 """
 
 from __future__ import annotations
@@ -31,6 +33,9 @@ from redundant_mbd.sweep import (
 )
 
 SWEEP = ROOT / "sweeps" / "fanblade_layout.toml"
+#: The local run's summary and plot (docs/sweeps.md renders the one and shows the other).
+SUMMARY = ROOT / "benchmarks" / "results" / "sweep_summary.md"
+PLOT = ROOT / "docs" / "images" / "sweep_fanblade_layout.png"
 
 
 def _table(out: Path) -> list[dict[str, str]]:
@@ -154,6 +159,10 @@ def main() -> None:
         )
         print(out[-1], flush=True)
         tables[name] = _table(folder)
+        if name == "local":  # the study's own outputs, for docs/sweeps.md
+            shutil.copyfile(folder / "summary.md", SUMMARY)
+            if (folder / "sweep.png").is_file():
+                shutil.copyfile(folder / "sweep.png", PLOT)
     if len(tables) == 2:
         same = tables["local"] == tables["ray"]
         out.append(f"tables equal (every column but runtime, as written): {same}")
