@@ -109,21 +109,42 @@ def test_error_cones_match_the_chain_and_finite_differences(problem, guesses, rn
     np.testing.assert_allclose(cone[:, 1:], expected, rtol=0, atol=1e-6)
 
 
-def test_angle_rows_match_finite_differences(spatial_urdf, rng):
+def test_angle_cones_match_finite_differences(spatial_urdf, rng):
+    """Each angle cone holds ``(level, (u + J_u dq) / sin(tol))``, ``u = (I - n n^T) a`` the
+    tool axis's part across the normal: ``u`` from the chain's axis, ``J_u dq`` against a central
+    difference along the step, and ``||u||`` the sine of the problem's own angle."""
     problem, theta_true = make_orientation_problem(spatial_urdf, tol=0.2)
     theta = theta_true + rng.normal(scale=0.01, size=theta_true.shape)
     model, point, sub = _subproblem(problem, theta, margin=0.0)
     mats = sub._build()
-    dc = rng.normal(scale=1e-4, size=(model.n, model.d))
-    slack = _rows_at(sub, mats, dc, point.duration)
-    n_kinds = 6 * model.n * problem.n_points
-    angle_slack = slack[n_kinds : n_kinds + problem.n_points]
-    # n . a after the step, to first order, from central differences of the problem's angles.
-    cos = [np.cos(problem.angle_errors((point.c + s * dc) @ model.to_theta.T)) for s in (-1.0, 1.0)]
-    first_order = np.cos(problem.angle_errors(theta)) + 0.5 * (cos[1] - cos[0])
+    size, count = mats.cones
+    n_points = problem.n_points
+    assert size == 4 and count == 2 * n_points  # the error cones, then the angle cones
+    unit = np.sin(problem.angle_tolerance)
+
+    def across(c):
+        q = np.ascontiguousarray(problem.joint_positions(c @ model.to_theta.T))
+        a = problem.chain.relative_axis_cm(q, problem.tool_axis)
+        normals = problem.normals.T
+        return a - normals * (normals * a).sum(axis=0)
+
+    at_zero = _rows_at(sub, mats, np.zeros((model.n, model.d)), point.duration)
+    cones = at_zero[mats.n_linear :].reshape(count, size)[n_points:]
+    np.testing.assert_allclose(cones[:, 0], 1.0)  # sin(tol) / sin(tol) at margin 0
+    np.testing.assert_allclose(cones[:, 1:], across(point.c).T / unit, rtol=0, atol=1e-12)
+    # |u| = sin(angle) of a unit axis: the same float64 quantities, a few ulps apart.
+    lengths = np.linalg.norm(cones[:, 1:], axis=1)
     np.testing.assert_allclose(
-        angle_slack, first_order - np.cos(problem.angle_tolerance), rtol=0, atol=1e-9
+        lengths, np.sin(problem.angle_errors(theta)) / unit, rtol=0, atol=1e-9
     )
+    dc = rng.normal(scale=1e-4, size=(model.n, model.d))
+    stepped = _rows_at(sub, mats, dc, point.duration)[mats.n_linear :].reshape(count, size)
+    # Central differences at h |dc| ~ 1e-7 rad: truncation ~1e-14 (third derivative times the
+    # step cubed over h), rounding ~1e-17 / 2h ~ 1e-14; the model itself is linear in dc.
+    h = 1e-3
+    directional = (across(point.c + h * dc) - across(point.c - h * dc)) / (2 * h)
+    expected = (across(point.c) + directional).T / unit
+    np.testing.assert_allclose(stepped[n_points:, 1:], expected, rtol=0, atol=1e-9)
 
 
 def test_relative_axis_jacobian_matches_finite_differences(spatial_urdf, rng):

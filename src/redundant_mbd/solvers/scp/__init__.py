@@ -10,8 +10,10 @@ or m) of the joint trajectories, as a step ``dc`` from the current iterate, and 
 - position limits ``lower_j <= B0_i c_j <= upper_j`` at the path points: linear and exact;
 - the Cartesian error at each point, ``||k(q_i) - chi_i + J_i dq_i|| <= (1 - margin) eps +
   eps s_i``, linearised with the relative Jacobian: one second-order cone per point;
-- with an orientation task, ``n_i . a(q_i) + n_i . (da/dq) dq_i >= cos((1 - margin) tol) - ...``
-  with the exact ``da/dq_j = w_j x a`` of the chain (:meth:`DualChain.relative_axis_jacobian_cm`).
+- with an orientation task, the tool axis's part across the normal, ``u_i = (I - n_i n_i^T) a``
+  (its length the sine of their angle), in a cone: ``||u_i + (I - n_i n_i^T) (da/dq) dq_i|| <=
+  sin((1 - margin) tol) + ...`` with the exact ``da/dq_j = w_j x a`` of the chain
+  (:meth:`DualChain.relative_axis_jacobian_cm`).
 - with collision checking, ``d + n . (J_2(p_2) - J_1(p_1)) dq_i >= clearance + margin * unit``
   for every checked pair near the clearance at the linearised samples, from coal's witness points
   ``p_1, p_2`` and normal ``n`` (TrajOpt's linearised signed distance); a step is judged on the
@@ -19,7 +21,7 @@ or m) of the joint trajectories, as a step ``dc`` from the current iterate, and 
   minima; with ``collision_first`` the problem is solved without collisions first.
 
 A box of half-width ``Delta`` on ``dc`` is the trust region (:class:`~.run.Run`). From a feasible
-iterate the subproblem is hard (cones and angle rows at the stage's level ``1 - margin``, objective
+iterate the subproblem is hard (error and angle cones at the stage's level ``1 - margin``, objective
 ``t``) and a step is taken when its true trajectory, on every path point, still meets the real
 tolerances and is faster; the box then grows by ``expand``, else it shrinks by ``shrink``. The
 objective also holds a small proximal term ``(proximal_weight t_k / 2) ||dc||^2``: of the many

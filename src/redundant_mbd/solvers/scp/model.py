@@ -38,7 +38,10 @@ class Point:
     cos: np.ndarray | None  # (N,) n_i . a_i
     feasible: bool  # both real tolerances (no margin) and the position limits
     jacobian: np.ndarray | None = None  # (task_dim, n, N), on demand
-    axis_jacobian: np.ndarray | None = None  # (N, n): n_i^T da_i/dq
+    #: The tool axis's part across the normal, ``(I - n_i n_i^T) a_i``, (3, N): its length is
+    #: the sine of the angle between them (the orientation task's cone, :mod:`.rows.angle`).
+    across: np.ndarray | None = None
+    axis_jacobian: np.ndarray | None = None  # (N, 3, n): (I - n_i n_i^T) da_i/dq, on demand
     clear: np.ndarray | None = None  # (N,) smallest checked-pair distance per point, m
     # Linearised distances near the clearance: basis rows (P, d), distance (P,), gradient (P, n).
     contacts: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -60,6 +63,11 @@ class Point:
             raise AssertionError("this point has no orientation task")
         return self.cos
 
+    def across_normal(self) -> np.ndarray:
+        if self.across is None:
+            raise AssertionError("this point has no orientation task")
+        return self.across
+
     def axis_jac(self) -> np.ndarray:
         if self.axis_jacobian is None:
             raise AssertionError("this point has no orientation task or was evaluated without")
@@ -74,7 +82,8 @@ class Excess:
 
     Attributes:
         error: Of the Cartesian error, per tolerance ``eps``.
-        angle: Of the tool-axis cosine, per ``cos_scale`` (about one angle tolerance).
+        angle: Of the sine of the tool axis's angle to the normal, per ``sin_scale`` (the sine
+            of the angle tolerance: about one angle tolerance).
         clearance: Of the clearance, per clearance unit.
     """
 
@@ -122,14 +131,15 @@ class Model:
         self.to_monomial = bern.change_to(MonomialBasis(problem.basis.degree))
         self.n, self.d = problem.n_joints, d
         self.eps = problem.tolerance
-        self.cos_scale = 1.0
+        #: The sine of the angle tolerance: the unit of the angle cones (d sin = cos(a) da, so
+        #: a sine excess of ``sin_scale`` is about one angle tolerance).
+        self.sin_scale = 1.0
         #: The angle tolerance, rad (0 without an orientation task).
         self.angle_tolerance = problem.angle_tolerance or 0.0
         if problem.angle_tolerance is not None:
             tol = problem.angle_tolerance
             self.cos_real = math.cos(tol - FEASIBILITY_MARGIN)
-            #: A cosine excess in units of the angle tolerance (d cos = sin(a) da near a = tol).
-            self.cos_scale = tol * math.sin(tol)
+            self.sin_scale = math.sin(tol)
         self.vu, self.vl = problem.velocity_upper, problem.velocity_lower
         self.au, self.al = problem.acceleration_upper, problem.acceleration_lower
         self.jerk = problem.jerk_limits if problem.jerk_limited else None
@@ -175,12 +185,20 @@ class Model:
         units of the tolerances."""
         error = max(float((point.error / self.eps).max()) - (1.0 - margin), 0.0)
         angle = clearance = 0.0
-        if point.cos is not None:
-            level = math.cos((1.0 - margin) * self.angle_tolerance)
-            angle = max(level - float(point.cos.min()), 0.0) / self.cos_scale
+        if point.across is not None:
+            angle = max(float(self.sines(point.across).max()) - self.sin_level(margin), 0.0)
         if point.clear is not None:
             clearance = max(self.clear_level(margin) - float(point.clear.min()), 0.0)
         return Excess(error, angle, clearance)
+
+    def sines(self, across: np.ndarray) -> np.ndarray:
+        """The sine of each point's angle between the tool axis and the normal, per
+        ``sin_scale``, from the axis's part across the normal (3, N)."""
+        return np.sqrt((across**2).sum(axis=0)) / self.sin_scale
+
+    def sin_level(self, margin: float) -> float:
+        """The angle cones' radius with ``margin``: ``sin((1 - margin) tol)`` per ``sin_scale``."""
+        return math.sin((1.0 - margin) * self.angle_tolerance) / self.sin_scale
 
     def clear_level(self, margin: float) -> float:
         """The clearance the model asks for with ``margin``, in units of :attr:`clear_unit`."""
@@ -297,14 +315,17 @@ class Model:
         residual = rel[: p.task_dim] - p.desired.T
         error = np.sqrt((residual**2).sum(axis=0))
         ok = float(error.max()) <= self.eps - FEASIBILITY_MARGIN
-        cos = axis_jac = None
+        cos = across = axis_jac = None
         if p.normals is not None:
+            normals = p.normals.T  # (3, N)
             if jacobians:
                 axis, daxis = p.chain.relative_axis_jacobian_cm(q_cm, p.tool_axis)
-                axis_jac = np.einsum("in,icn->nc", p.normals.T, daxis)
+                along = np.einsum("in,icn->cn", normals, daxis)  # n . da/dq, (n, N)
+                axis_jac = (daxis - normals[:, None, :] * along[None]).transpose(2, 0, 1)
             else:
                 axis = p.chain.relative_axis_cm(q_cm, p.tool_axis)
             cos = np.einsum("in,ni->n", axis, p.normals)
+            across = axis - normals * cos[None, :]
             ok = ok and float(cos.min()) >= self.cos_real
         below = (p.lower[:, None] - q).max()
         above = (q - p.upper[:, None]).max()
@@ -340,6 +361,7 @@ class Model:
             cos=cos,
             feasible=bool(ok),
             jacobian=jac,
+            across=across,
             axis_jacobian=axis_jac,
             clear=clear,
             contacts=contacts,

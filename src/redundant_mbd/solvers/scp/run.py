@@ -336,24 +336,26 @@ class Run:
 
 
 def _linearisation_error(model: Model, sub: Subproblem, dc: np.ndarray, trial: Point) -> float:
-    """Largest difference between the model's and the true errors (and angle cosines) of a
-    step, in units of the tolerances."""
-    error, cos = sub.linearised(dc)
+    """Largest difference between the model's and the true errors (and the sines of the tool
+    axis's angles) of a step, in units of the tolerances."""
+    error, sines = sub.linearised(dc)
     lin = float(np.abs(trial.error - error).max()) / model.eps
-    if cos is not None and trial.cos is not None:
-        lin = max(lin, float(np.abs(trial.cos - cos).max()) / model.cos_scale)
+    if sines is not None and trial.across is not None:
+        lin = max(lin, float(np.abs(model.sines(trial.across) - sines).max()))
     return lin
 
 
 def _shifted(current: Point, sub: Subproblem, dc: np.ndarray, trial: Point) -> Point:
-    """``current`` with its residuals (and cosines) shifted so that the model, at the step
+    """``current`` with its residuals (and the axis's parts across the normals) shifted so that the model, at the step
     ``dc``, predicts the trial's true values: ``r + J dq -> r_trial + J (dq' - dq)``."""
     dq = dc @ sub.model.b0.T
     residual = trial.residual - np.einsum("tjn,jn->tn", current.jac(), dq)
-    cos = None
-    if trial.cos is not None and current.axis_jacobian is not None:
-        cos = trial.cos - np.einsum("nj,jn->n", current.axis_jacobian, dq)
-    return replace(current, residual=residual, error=np.sqrt((residual**2).sum(axis=0)), cos=cos)
+    across = None
+    if trial.across is not None and current.axis_jacobian is not None:
+        across = trial.across - np.einsum("nij,jn->in", current.axis_jacobian, dq)
+    return replace(
+        current, residual=residual, error=np.sqrt((residual**2).sum(axis=0)), across=across
+    )
 
 
 def _max_angle(point: Point) -> float:

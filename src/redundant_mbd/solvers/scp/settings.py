@@ -44,13 +44,13 @@ class SCPSettings:
         min_improvement: A round ends when the model improves the merit by less than this
             fraction, in (0, 1).
         margins: The model's margins, one stage each, decreasing, in [0, 1): in a stage with
-            margin ``m`` the error cones are at ``(1 - m)`` of the tolerance and the angle rows
+            margin ``m`` the error cones are at ``(1 - m)`` of the tolerance and the angle cones
             at ``(1 - m)`` of the angle tolerance, while a step is taken when its true
             trajectory meets the real tolerances: the margin is the room for the linearisation
             error. A large margin allows large steps, a small one brings the answer to the
             tolerance; a stage ends when it converges, and the next starts from its answer.
         screen: A row starts in the subproblem when it is within this fraction of its limit
-            (velocity, acceleration, position: of the limit's scale; cones and angle rows: of
+            (velocity, acceleration, position: of the limit's scale; cones and angle cones: of
             the tolerance), in [0, 1); the others join when the model's solution violates them.
         neighbours: A linear row (velocity, acceleration, jerk, position) in a subproblem from
             the start brings the rows of the same kind and joint at this many neighbouring

@@ -20,7 +20,7 @@ from .rows import (
     EndTimeRows,
     LinearKind,
     acceleration_kinds,
-    angle_rows,
+    angle_cones,
     clearance_rows,
     end_time_model,
     end_time_rows,
@@ -77,7 +77,7 @@ def linear_kinds(m: Model, c: np.ndarray, t_k: float) -> list[LinearKind]:
 
 class Elastic(NamedTuple):
     """The objective of an elastic subproblem: ``time * t + violation * (s_e + s_a + s_c)``, the
-    slacks the largest excess of each tolerance over its level (error cones, angle rows,
+    slacks the largest excess of each tolerance over its level (error cones, angle cones,
     contacts; units of the tolerances)."""
 
     time: float
@@ -87,7 +87,7 @@ class Elastic(NamedTuple):
 class Subproblem:
     """One convexified subproblem at an iterate: its rows, built on demand, and its solves.
 
-    ``elastic`` None: the error cones, angle rows and contacts are hard (at the stage's levels)
+    ``elastic`` None: the error cones, angle cones and contacts are hard (at the stage's levels)
     and the objective is ``t``. Otherwise each of the three families has one slack, the largest
     excess of its rows over their level (an l-infinity measure, as the tolerance itself), and
     the objective is ``elastic.time * t + elastic.violation * (s_e + s_a + s_c)``. The rows
@@ -133,15 +133,13 @@ class Subproblem:
         self.contact_rows = np.zeros(0, dtype=bool)
         if at.contacts is not None:
             self.contact_rows = at.contacts[1] - self.clear_level <= CONTACT_SCREEN
-        self.cos_level = np.ones(m.problem.n_points)  # no orientation task: never used
+        self.sin_level = np.ones(m.problem.n_points)  # no orientation task: never used
         gap = self.level - at.error / m.eps  # >= 0 inside the cone's level
         self.cones = (gap <= band) & local_min(gap) & keep
         self.angles = None
         if m.problem.normals is not None:
-            self.cos_level = np.full(
-                m.problem.n_points, math.cos((1.0 - margin) * m.angle_tolerance)
-            )
-            gap_a = (at.cosines() - self.cos_level) / m.cos_scale
+            self.sin_level = np.full(m.problem.n_points, m.sin_level(margin))
+            gap_a = self.sin_level - m.sines(at.across_normal())
             self.angles = (gap_a <= band) & local_min(gap_a) & keep
         if working is not None:
             for mask, old in zip(self.rows, working.rows, strict=True):
@@ -168,7 +166,7 @@ class Subproblem:
                 mask[np.unravel_index(int(np.argmin(slack)), slack.shape)] = True
         self.cones[int(np.argmax(at.error))] = True
         if self.angles is not None:
-            self.angles[int(np.argmin(at.cosines()))] = True
+            self.angles[int(np.argmax(m.sines(at.across_normal())))] = True
 
     # --- assembly -----------------------------------------------------------------------------
 
@@ -195,7 +193,8 @@ class Subproblem:
         )
         # The copies are for clarabel (the dense method takes no equalities): under "dense",
         # for the subproblems that go to clarabel (conic.dense_solve).
-        to_clarabel = m.settings.solver == "clarabel" or len(cone_idx) < conic.DENSE_MIN_CONES
+        n_cones = len(cone_idx) + len(angle_idx)
+        to_clarabel = m.settings.solver == "clarabel" or n_cones < conic.DENSE_MIN_CONES
         split = rate_rows >= SPLIT_T_ROWS and to_clarabel
         if split:
             # One copy of t per joint, t_j = t (a zero cone), for the joint's rate rows: a
@@ -217,15 +216,6 @@ class Subproblem:
         n_zero = rows.n
         for kind, mask in zip(self.kinds, self.rows, strict=True):
             linear_rows(rows, kind, mask, self.t_columns)
-        if len(angle_idx):
-            angle_rows(
-                rows,
-                self.at.cosines()[angle_idx],
-                self.cos_level[angle_idx],
-                self.at.axis_jac()[angle_idx],
-                m.b0[angle_idx],
-                (self.slack_cols[1], m.cos_scale) if elastic else None,
-            )
         if contacts is not None and n_contacts:
             basis, dist, grad = contacts
             col = self.slack_cols[2] if elastic else None
@@ -257,6 +247,17 @@ class Subproblem:
             m.eps,
             self.slack_cols[0] if elastic else None,
         )
+        if len(angle_idx):  # cones of the same size (3D tasks only have normals)
+            angle_size = angle_cones(
+                rows,
+                self.at.across_normal()[:, angle_idx].T,
+                self.at.axis_jac()[angle_idx],
+                self.sin_level[angle_idx],
+                m.b0[angle_idx],
+                m.sin_scale,
+                self.slack_cols[1] if elastic else None,
+            )
+            assert angle_size == size, "angle cones and error cones of different sizes"
         hessian = np.zeros(nx)  # the proximal term (w t_k / 2) ||dc||^2
         hessian[:nt] = m.settings.proximal_weight * self.t_k
         return Matrices(
@@ -265,7 +266,7 @@ class Subproblem:
             cost,
             hessian,
             n_linear,
-            (size, len(cone_idx)),
+            (size, n_cones),
             n_zero,
         )
 
@@ -302,13 +303,15 @@ class Subproblem:
         rows.put(idx, [col_t, col_t], [1.0, -1.0])
 
     def linearised(self, dc: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """The model's error (N,) in metres and tool-axis cosines (N,) after the step ``dc``."""
+        """The model's error (N,) in metres and the sines of the tool axis's angles to the
+        normals (N,, per ``sin_scale``) after the step ``dc``."""
         dq = dc @ self.model.b0.T  # (n, N)
         lin = self.at.residual + np.einsum("tjn,jn->tn", self.at.jac(), dq)
-        cos = None
+        sines = None
         if self.at.axis_jacobian is not None:
-            cos = self.at.cos + np.einsum("nj,jn->n", self.at.axis_jacobian, dq)
-        return np.sqrt((lin**2).sum(axis=0)), cos
+            across = self.at.across_normal() + np.einsum("nij,jn->in", self.at.axis_jacobian, dq)
+            sines = self.model.sines(across)
+        return np.sqrt((lin**2).sum(axis=0)), sines
 
     def _kind_values(self, dc: np.ndarray, t: float) -> list[np.ndarray]:
         """Each row kind's value ``sign * basis dc + a_t t`` (n, N) at ``(dc, t)``; the kinds
@@ -337,13 +340,12 @@ class Subproblem:
                 mask |= bad
                 if band > 0:  # the nearly active rows of the kind join too
                     mask |= (value >= b - band * scale[:, None]) & where
-        error, cos = self.linearised(dc)
+        error, sines = self.linearised(dc)
         bad = (error / m.eps > self.level + slack[0] + tol) & ~self.cones & m.candidates
         added += int(bad.sum())
         self.cones |= bad
-        if self.angles is not None and cos is not None:
-            low = self.cos_level - slack[1] * m.cos_scale - tol
-            bad = (cos < low) & ~self.angles & m.candidates
+        if self.angles is not None and sines is not None:
+            bad = (sines > self.sin_level + slack[1] + tol) & ~self.angles & m.candidates
             added += int(bad.sum())
             self.angles |= bad
         if self.at.contacts is not None:
@@ -386,7 +388,7 @@ class Subproblem:
 
     def value_at_zero(self) -> float:
         """The model's objective at the zero step, from the rows it holds: the smallest ``t``
-        its rate rows allow there and, elastic, the smallest slacks its cones, angle rows and
+        its rate rows allow there and, elastic, the smallest slacks its cones, angle cones and
         contacts allow (without the trust box's or the proximal term's influence)."""
         m, at = self.model, self.at
         t = 0.5 * self.t_k  # the subproblem's own lower bound on t
@@ -405,8 +407,8 @@ class Subproblem:
         error = float((at.error[self.cones] / m.eps - self.level[self.cones]).max(initial=0.0))
         angle = clearance = 0.0
         if self.angles is not None:
-            gap = (self.cos_level - at.cosines())[self.angles]
-            angle = float(gap.max(initial=0.0)) / m.cos_scale
+            gap = (m.sines(at.across_normal()) - self.sin_level)[self.angles]
+            angle = float(gap.max(initial=0.0))
         if at.contacts is not None:
             gap_c = self.clear_level - at.contacts[1][self.contact_rows]
             clearance = float(gap_c.max(initial=0.0))
@@ -431,8 +433,8 @@ class Subproblem:
             mask |= (ex > 0) & joins
         gap = trial.error / m.eps - self.level
         work.cones |= (gap > 0) & local_min(-gap)
-        if work.angles is not None and trial.cos is not None:
-            gap_a = self.cos_level - trial.cos
+        if work.angles is not None and trial.across is not None:
+            gap_a = m.sines(trial.across) - self.sin_level
             work.angles |= (gap_a > 0) & local_min(-gap_a)
         if trial.clear is not None:
             gap_c = self.clear_level - trial.clear
@@ -441,15 +443,15 @@ class Subproblem:
             m.add_collision_samples(trial.too_close)
 
     def _active(self, dc: np.ndarray, t: float, slack: np.ndarray) -> WorkingSet:
-        """The rows, cones and angle rows that the model's solution holds (nearly) active."""
+        """The rows, cones and angle cones that the model's solution holds (nearly) active."""
         m, tol = self.model, 1e-6
         rows = []
         values = self._kind_values(dc, t)
         for value, kind, mask in zip(values, self.kinds, self.rows, strict=True):
             rows.append(mask & (value >= kind.rhs - tol * kind.scale[:, None]))
-        error, cos = self.linearised(dc)
+        error, sines = self.linearised(dc)
         cones = self.cones & (error / m.eps >= self.level + slack[0] - tol)
         angles = None
-        if cos is not None and self.angles is not None:
-            angles = self.angles & (cos <= self.cos_level - (slack[1] - tol) * m.cos_scale)
+        if sines is not None and self.angles is not None:
+            angles = self.angles & (sines >= self.sin_level + slack[1] - tol)
         return WorkingSet(rows, cones, angles)

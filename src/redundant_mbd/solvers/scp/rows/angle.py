@@ -1,29 +1,44 @@
-"""The tool axis on the path's normals, ``n_i . a(q_i) + n_i . (da/dq) dq_i >= cos_level (- w s)``
-with the exact ``da/dq_j = w_j x a`` of the chain, in an elastic subproblem with the slack ``s`` of
-every angle row (units of the angle tolerance, ``w`` the cosine per unit)
-(:meth:`~redundant_mbd.kinematics.DualChain.relative_axis_jacobian_cm`)."""
+"""The tool axis on the path's normals as a cone: the axis's part across the normal,
+``u_i = (I - n_i n_i^T) a(q_i)``, has the length ``sin`` of their angle, so the task ``angle <=
+level`` (below 90 degrees) is ``||u_i + (I - n_i n_i^T) (da/dq) dq_i|| / sin(tol) <= level_i (+ s)``
+once linearised, with the exact ``da/dq_j = w_j x a`` of the chain
+(:meth:`~redundant_mbd.kinematics.DualChain.relative_axis_jacobian_cm`); in an elastic
+subproblem every angle cone has the same slack ``s`` (units of ``sin(tol)``, about one angle
+tolerance).
+
+The cosine ``n . a`` would be the same constraint as one linear row, but its first-order model
+misses the motion of the axis across the gradient and is second order where the task binds: a
+rotation ``d`` of the axis changes the cosine by ``d^2 / 2``, which is ``d^2 / (2 tol^2)`` angle
+tolerances, against ``d^2 / (2 tol)`` for the cone's vector (measured on the spatial examples:
+docs/history.md#the-tool-axis-as-a-cone)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from ..conic import Rows
-from .linear import gradient_rows
+from .error import error_cones
 
 
-def angle_rows(
+def angle_cones(
     rows: Rows,
-    cosines: np.ndarray,
+    across: np.ndarray,
+    jacobian: np.ndarray,
     level: np.ndarray,
-    gradient: np.ndarray,
     basis: np.ndarray,
-    slack: tuple[int, float] | None,
-) -> None:
-    """Adds ``-g_i . dq_i (- scale s) <= n.a_i - level_i`` for ``P`` points: ``cosines`` and
-    ``level`` (P,), ``gradient = n_i^T da_i/dq`` (P, n), ``basis`` (P, d); ``slack``: None
-    (hard) or the slack's column and its scale (a cosine excess per unit of the angle
-    tolerance)."""
-    if not len(cosines):
-        return
-    weights = None if slack is None else (slack[0], np.full(len(cosines), slack[1]))
-    gradient_rows(rows, cosines - level, gradient, basis, weights)
+    unit: float,
+    slack_col: int | None,
+) -> int:
+    """Adds the cones ``(level (+ s), u_i / unit + J_i dq_i / unit)`` of ``P`` points after the
+    rows already there (the error cones' kind: they are cones of the same size); their dimension.
+
+    Args:
+        rows: The rows collected so far.
+        across: The axis's part across the normal, (P, 3).
+        jacobian: Its derivative ``(I - n n^T) da/dq``, (P, 3, n).
+        level: The cones' radii, per ``unit``, (P,).
+        basis: The Bernstein rows of the points, (P, d).
+        unit: ``sin`` of the angle tolerance.
+        slack_col: The column of the slack of an elastic subproblem, or None.
+    """
+    return error_cones(rows, jacobian, across / unit, level, basis, unit, slack_col)
