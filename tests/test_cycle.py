@@ -104,6 +104,37 @@ def test_without_a_home_only_the_end_speed_costs_time():
     assert np.all(slopes[0] == 0.0)  # no slope in position without a home
 
 
+def _stop_distance(v: float) -> float:
+    """How far a joint at ``v >= A^2 / (2 J)``, no acceleration, travels before it turns back when
+    it brakes as hard as the limits allow: the jerk ramps the deceleration to ``A`` (``A / J``)
+    and it holds until the joint stops, still decelerating (the quickest way back; closed form
+    of the two pieces)."""
+    ramp = A / J
+    d1 = v * ramp - J * ramp**3 / 6.0
+    v1 = v - A * A / (2.0 * J)
+    return d1 + v1 * v1 / (2.0 * A)
+
+
+def test_a_run_up_or_run_out_past_a_position_limit_has_no_time():
+    """Without a home, a run-out brakes past the plan's end and comes back, a run-up backs off
+    before it comes in: a position limit within the braking distance (closed form) of the end
+    leaves the joint no motion at its own speed (inf), one just beyond it does not."""
+    v, q = 1.5, 0.3
+    d = _stop_distance(v)
+    nan = np.array([np.nan])
+
+    def times(lower, upper, end):
+        limits = ONE._replace(lower=np.array([lower]), upper=np.array([upper]))
+        return end_times(_states(q, v, 0.0, end=end), nan, limits).times[end, 0]
+
+    free = end_times(_states(q, v, 0.0, end=1), nan, ONE).times[1, 0]
+    assert times(-10.0, q + d + 1e-6, end=1) == pytest.approx(free, rel=1e-12)
+    assert times(-10.0, q + d - 1e-6, end=1) == np.inf
+    # The run-up into the same state backs off below q by as much.
+    assert np.isfinite(times(q - d - 1e-6, 10.0, end=0))
+    assert times(q - d + 1e-6, 10.0, end=0) == np.inf
+
+
 def test_secants_become_the_derivative_where_the_time_is_smooth():
     """Away from the kinks, forward and backward secants agree with a central difference of a
     much smaller step as the step shrinks (first order)."""

@@ -30,6 +30,7 @@ LAYERS = [
         "decompose",
         "shapes",
         "spline",
+        "jerk_segments",
         "cycle",
         "verification",
         "raster",

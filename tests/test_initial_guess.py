@@ -176,3 +176,19 @@ def test_shortfalls_say_what_feasible_says(scene, problem, guesses, spatial_urdf
 def problem_joint_max(problem, theta, j):
     """The largest position of joint ``j`` at the path points."""
     return float(problem.joint_positions(theta)[j].max())
+
+
+def test_central_turns_leave_each_revolute_joint_the_most_room():
+    """A revolute joint a turn from the middle of a +-2 pi range comes back by 2 pi (every body
+    where it was: cos and sin of the angle unchanged), one that a turn would take past a limit
+    stays, and a prismatic joint never turns."""
+    from redundant_mbd.initial_guess import central_turns
+
+    lower, upper = np.array([-2 * np.pi, -2.5, -1.0]), np.array([2 * np.pi, 2.5, 1.0])
+    q = np.array([[6.20, 2.2, 0.5], [6.25, 2.3, 0.6], [6.10, 2.4, 0.7]])
+    out = central_turns(q, lower, upper, np.array([False, False, True]))
+    np.testing.assert_allclose(out[:, 0], q[:, 0] - 2 * np.pi, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.cos(out[:, 0]), np.cos(q[:, 0]), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(out[:, 1:], q[:, 1:])  # no room a turn away; prismatic
+    room = np.minimum(out[:, 0].min() - lower[0], upper[0] - out[:, 0].max())
+    assert room > 2.0  # was 0.03 rad from the upper limit

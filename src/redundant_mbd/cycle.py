@@ -12,6 +12,12 @@ one degree of freedom (about 4 us each), and their one-sided secants (:func:`end
 A joint without a home starts and ends at the plan's own configuration (as a program without one
 does): its distance to cover is then zero whatever the plan, and only its velocity and
 acceleration at the end cost time (the run-up backs off and comes in at speed).
+
+Ruckig keeps no position limits, and a run-up that backs off, or a run-out that brakes past the
+plan's end, can leave them. A joint whose own time-optimal motion does has no time (inf): the
+plan has no program at its own speed, and the cycle objective does not take a step there. That
+is necessary, not sufficient, for the program's synchronised motion, which the program checks
+exactly (:mod:`redundant_mbd.program`).
 """
 
 from __future__ import annotations
@@ -21,13 +27,18 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .jerk_segments import position_range
+
 
 class Limits(NamedTuple):
-    """Per-joint limits, shape (n_joints,) each."""
+    """Per-joint limits, shape (n_joints,) each; without ``lower`` and ``upper`` no position
+    limit is checked."""
 
     velocity: np.ndarray
     acceleration: np.ndarray
     jerk: np.ndarray
+    lower: np.ndarray | None = None
+    upper: np.ndarray | None = None
 
 
 class EndTimes(NamedTuple):
@@ -69,9 +80,19 @@ class _OneJoint:
         self.inp.current_acceleration = [0.0]
 
     def time_from_rest(
-        self, distance: float, v: float, a: float, vmax: float, amax: float, jmax: float
+        self,
+        distance: float,
+        v: float,
+        a: float,
+        vmax: float,
+        amax: float,
+        jmax: float,
+        room: tuple[float, float] = (-math.inf, math.inf),
     ) -> float:
-        """The shortest time from rest to the state ``(distance, v, a)`` (inf if none)."""
+        """The shortest time from rest to the state ``(distance, v, a)``: inf if there is none,
+        or if that motion leaves ``room`` (positions relative to the rest position, the joint's
+        position limits: ruckig keeps none, and a joint that must come in fast backs off
+        first)."""
         from ruckig import RuckigError
 
         inp = self.inp
@@ -82,6 +103,10 @@ class _OneJoint:
             self.ruckig.calculate(inp, self.out)
         except RuckigError:
             return math.inf
+        if math.isfinite(room[0]) or math.isfinite(room[1]):
+            low, high = position_range(self.out, 0)
+            if low < room[0] or high > room[1]:
+                return math.inf
         return float(self.out.duration)
 
 
@@ -162,6 +187,13 @@ class _JointEnd:
         self.home = float(homes[j])
         #: A joint without a home rests at the plan's own configuration: no distance to cover.
         self.follows = math.isnan(self.home)
+        #: The position limits relative to the rest position (the run-out passes the same
+        #: positions as the run-up it plays backwards).
+        self.limits = (
+            None
+            if limits.lower is None or limits.upper is None
+            else (float(limits.lower[j]), float(limits.upper[j]))
+        )
         #: The run-out is the run-up to the state with its velocity reversed.
         self.sign = 1.0 if end == 0 else -1.0
 
@@ -169,4 +201,8 @@ class _JointEnd:
         """The time with the state moved by ``delta`` (position, velocity, acceleration)."""
         distance = 0.0 if self.follows else self.q + delta[0] - self.home
         v, a = self.sign * (self.v + delta[1]), self.a + delta[2]
-        return self.joint.time_from_rest(distance, v, a, *self.lim)
+        room = (-math.inf, math.inf)
+        if self.limits is not None:  # relative to the rest position, where the motion starts
+            rest = self.q + delta[0] if self.follows else self.home
+            room = (self.limits[0] - rest, self.limits[1] - rest)
+        return self.joint.time_from_rest(distance, v, a, *self.lim, room)

@@ -87,8 +87,15 @@ def homes(dual_arm: DualArm) -> np.ndarray:
 
 
 def rate_limits(problem: Any) -> Limits:
-    """The problem's joints' velocity, acceleration and jerk limits (symmetric)."""
-    return Limits(problem.velocity_upper, problem.acceleration_upper, problem.jerk_limits)
+    """The problem's joints' velocity, acceleration and jerk limits (symmetric) and position
+    limits: a run-up or run-out that would leave them has no time (:mod:`.cycle`)."""
+    return Limits(
+        problem.velocity_upper,
+        problem.acceleration_upper,
+        problem.jerk_limits,
+        problem.lower,
+        problem.upper,
+    )
 
 
 def _duration(problem: Any, theta: np.ndarray, duration: float | None) -> float:

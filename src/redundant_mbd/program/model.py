@@ -19,6 +19,7 @@ from ..constants import POSITION_LIMIT_SLACK, RATE_LIMIT_SLACK
 from ..dual_arm import JointRef
 from ..exceptions import InputError, RedundantMBDError
 from ..files import write_text_atomic
+from ..jerk_segments import Segment, profile_segments, segment_extrema
 from ..trajectory import Trajectory
 
 #: Names of the three phases, in order.
@@ -92,18 +93,6 @@ class ProgramSamples:
     q: np.ndarray
     qd: np.ndarray
     qdd: np.ndarray
-
-
-@dataclass(frozen=True)
-class _Segment:
-    """A constant-jerk piece of one joint's ruckig motion: start time and state, jerk, length."""
-
-    t0: float
-    duration: float
-    p: float
-    v: float
-    a: float
-    j: float
 
 
 @dataclass
@@ -413,7 +402,7 @@ class Chain:
         )
 
 
-def ruckig_segments(trajectory: Any, dof: int) -> list[_Segment]:
+def ruckig_segments(trajectory: Any, dof: int) -> list[Segment]:
     """The constant-jerk segments of one joint of a single-section ruckig trajectory (or of each
     part of a :class:`Chain`, one after the other), in time order: its brake (or acceleration)
     pre-phase, then its seven-segment profile."""
@@ -423,49 +412,7 @@ def ruckig_segments(trajectory: Any, dof: int) -> list[_Segment]:
             for offset, part in zip(trajectory.offsets[:-1], trajectory.parts, strict=True)
             for seg in ruckig_segments(part, dof)
         ]
-    profile = trajectory.profiles[0][dof]
-    segments = []
-    t = 0.0
-    brake = profile.brake
-    for k in range(len(brake.t)):
-        if brake.t[k] > 0:
-            segments.append(_Segment(t, brake.t[k], brake.p[k], brake.v[k], brake.a[k], brake.j[k]))
-            t += brake.t[k]
-    for k in range(len(profile.t)):
-        segments.append(
-            _Segment(t, profile.t[k], profile.p[k], profile.v[k], profile.a[k], profile.j[k])
-        )
-        t += profile.t[k]
-    accel = profile.accel
-    for k in range(len(accel.t)):
-        if accel.t[k] > 0:
-            segments.append(_Segment(t, accel.t[k], accel.p[k], accel.v[k], accel.a[k], accel.j[k]))
-            t += accel.t[k]
-    return segments
-
-
-def segment_extrema(seg: _Segment) -> tuple[float, float, tuple[float, float]]:
-    """Largest ``|v|``, largest ``|a|`` and the position range over one segment."""
-    T, p, v, a, j = seg.duration, seg.p, seg.v, seg.a, seg.j
-
-    def vel(t: float) -> float:
-        return v + a * t + 0.5 * j * t * t
-
-    def pos(t: float) -> float:
-        return p + v * t + 0.5 * a * t * t + j * t**3 / 6.0
-
-    times = [0.0, T]
-    if j != 0 and 0 < -a / j < T:
-        times.append(-a / j)
-    peak_v = max(abs(vel(t)) for t in times)
-    peak_a = max(abs(a), abs(a + j * T))
-    # Position extrema where v(t) = 0.
-    cand = [0.0, T]
-    if j != 0 or a != 0:
-        roots = np.roots(np.trim_zeros(np.array([0.5 * j, a, v]), "f"))
-        cand += [float(r.real) for r in roots if abs(r.imag) < 1e-9 and 0 < r.real < T]
-    ps = [pos(t) for t in cand]
-    return peak_v, peak_a, (min(ps), max(ps))
+    return profile_segments(trajectory, dof)
 
 
 def write_samples_csv(
