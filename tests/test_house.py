@@ -31,6 +31,7 @@ LAYERS = [
         "shapes",
         "spline",
         "jerk_segments",
+        "turns",
         "cycle",
         "verification",
         "raster",

@@ -182,7 +182,7 @@ def test_central_turns_leave_each_revolute_joint_the_most_room():
     """A revolute joint a turn from the middle of a +-2 pi range comes back by 2 pi (every body
     where it was: cos and sin of the angle unchanged), one that a turn would take past a limit
     stays, and a prismatic joint never turns."""
-    from redundant_mbd.initial_guess import central_turns
+    from redundant_mbd.turns import central_turns
 
     lower, upper = np.array([-2 * np.pi, -2.5, -1.0]), np.array([2 * np.pi, 2.5, 1.0])
     q = np.array([[6.20, 2.2, 0.5], [6.25, 2.3, 0.6], [6.10, 2.4, 0.7]])
