@@ -103,11 +103,15 @@ class _OneJoint:
             self.ruckig.calculate(inp, self.out)
         except RuckigError:
             return math.inf
-        if math.isfinite(room[0]) or math.isfinite(room[1]):
+        duration = float(self.out.duration)
+        # |position| <= vmax t: the exact range (segment by segment) only where that bound
+        # reaches a limit, which it seldom does (a run-up lasts tenths of a second).
+        reach = vmax * duration
+        if room[0] > -reach or room[1] < reach:
             low, high = position_range(self.out, 0)
             if low < room[0] or high > room[1]:
                 return math.inf
-        return float(self.out.duration)
+        return duration
 
 
 _JOINT: _OneJoint | None = None
