@@ -83,10 +83,10 @@ class _Timers:
 
             return backend
 
-        def point(model, c, jacobians=False):
+        def point(model, c, jacobians=False, **keywords):
             began = time.perf_counter()
             try:
-                return self._point(model, c, jacobians)
+                return self._point(model, c, jacobians, **keywords)
             finally:
                 self.point += time.perf_counter() - began
 
