@@ -129,6 +129,7 @@ def test_the_summary_ranks_by_what_the_solves_minimised():
     assert "smallest feasible cycle" in text and "Spread of cycle" in text
     best = [line for line in text.splitlines() if line.startswith("| 0.")]
     assert best[0].startswith("| 0.4100 | 0.2500") and best[1].startswith("| 0.4500 | 0.2000")
+    assert score(dict(rows[0], cycle_s=None)) == math.inf  # a cycle plan without one: last
     paper = [dict(r, objective="t_f", cycle_s=None) for r in rows]
     assert [score(r) for r in paper] == [0.20, 0.25]
     assert "smallest feasible t_f" in summary(sweep, paper)  # type: ignore[arg-type]

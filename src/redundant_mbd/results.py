@@ -8,6 +8,7 @@ belongs to. docs/result-file.md lists the keys.
 from __future__ import annotations
 
 import json
+import math
 import platform
 from importlib import metadata
 from pathlib import Path
@@ -86,7 +87,8 @@ def result_to_dict(
         "objective": problem.objective,
         "tcp_speed": problem.tcp_speed,
         "min_t_f": result.verification.min_duration,
-        "cycle_estimate": result.verification.cycle,
+        # null where it is not finite (no motion to or from rest at the plan's own speed).
+        "cycle_estimate": _finite_or_none(result.verification.cycle),
         "initial": {"t_f": result.initial_duration, "max_error": result.initial_max_error},
         "source": result.source,
         "runtime_s": result.runtime_s,
@@ -100,6 +102,10 @@ def result_to_dict(
         },
         "versions": versions(),
     }
+
+
+def _finite_or_none(value: float | None) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
 
 
 def _clearance_keys(result: Solution) -> dict[str, Any]:

@@ -142,10 +142,12 @@ def _csv_cell(value: Any) -> Any:
 
 
 def score(row: dict[str, Any]) -> float:
-    """What a row's solve minimised: its cycle (run-up + t_f + run-out) with objective "cycle",
-    else its t_f, s."""
+    """What a row's solve minimised: its cycle (run-up + t_f + run-out) with objective "cycle"
+    (inf where it has none: last), else its t_f, s."""
+    if row.get("objective") != "cycle":
+        return float(row["t_f"])
     cycle = row.get("cycle_s")
-    return float(cycle) if row.get("objective") == "cycle" and cycle is not None else row["t_f"]
+    return math.inf if cycle is None else float(cycle)
 
 
 def score_name(rows: list[dict[str, Any]]) -> str:
