@@ -48,12 +48,14 @@ CASES = (
 )
 CHECK_RATE = 1600.0
 #: The shipped job's stroke-plan keys, and the rows that plan the strokes otherwise (comments
-#: of the job file are kept: only the values change).
+#: of the job file are kept: only the values change; a leash row adds a [solver.scp] table).
 SHIPPED_PLANS = "rest_velocity_fraction = 0.35"
 STROKE_PLANS = (
     ("a 0.5", "rest_velocity_fraction = 0.5"),
     ("a 0.25", "rest_velocity_fraction = 0.25"),
     ("objective = cycle", 'rest_velocity_fraction = 0.8\nobjective = "cycle"'),
+    ("leash 0.15", f"{SHIPPED_PLANS}\n\n[solver.scp]\nleash = 0.15"),
+    ("leash 1.0", f"{SHIPPED_PLANS}\n\n[solver.scp]\nleash = 1.0"),
 )
 
 

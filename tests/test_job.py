@@ -9,6 +9,7 @@ import csv
 import itertools
 import json
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -22,7 +23,7 @@ from redundant_mbd.basis import MonomialBasis, poly_range
 from redundant_mbd.cli import main
 from redundant_mbd.job import JobError, load_job, plan_job, verify_job, write_job
 from redundant_mbd.job.order import best_tour, chain, exact_tour, heuristic_tour
-from redundant_mbd.job.spec import JOB_STROKE_OBJECTIVE
+from redundant_mbd.job.spec import JOB_STROKE_LEASH, JOB_STROKE_OBJECTIVE
 from redundant_mbd.job.strokes import StrokePlan, align_turns, reversed_theta
 from redundant_mbd.job.transitions import Refused, checked
 from redundant_mbd.program.build import JointLimits
@@ -475,7 +476,19 @@ def test_a_jobs_strokes_minimise_t_f_unless_the_job_or_its_scene_says_otherwise(
     assert scene_says.scene["problem"]["objective"] == "cycle"
 
 
-def test_the_shipped_job_names_the_rasters_strokes():
+def test_a_jobs_strokes_are_held_near_their_starts_unless_the_job_says_otherwise(tmp_path):
+    """The strokes' plans keep :data:`JOB_STROKE_LEASH` of their starts (what the leash does:
+    tests/test_scp.py) unless the job or its scene sets ``[solver.scp] leash``."""
+    for name in "ab":
+        (tmp_path / name).mkdir()
+    default = load_job(_job_folder(tmp_path / "a"))
+    assert default.scene["solver"]["scp"]["leash"] == JOB_STROKE_LEASH
+    given = load_job(_job_folder(tmp_path / "b", JOB + "[solver.scp]\nleash = 2.0\n"))
+    assert given.scene["solver"]["scp"]["leash"] == 2.0
+    assert Scene.from_dict(given.scene, given.scene_file).scp.leash == 2.0
+
+
+def test_the_shipped_job_names_the_rasters_strokes(tmp_path):
     from redundant_mbd.exceptions import URDFError
     from redundant_mbd.robot import example_robot_data_dir
 
@@ -490,3 +503,18 @@ def test_the_shipped_job_names_the_rasters_strokes():
     # (h = 2 mm; 1e-4 takes a curvature radius under 4 cm), so the TCP speed is constant to 1e-4.
     assert all(s.spacing_spread < 1e-4 for s in spec.strokes)
     assert (spec.order, spec.direction, spec.transitions) == ("free", "free", "flying")
+    # Its commented keys are the defaults, and where a user uncomments them they stay the same
+    # options (top-level keys above the tables, the leash in [solver.scp]).
+    text = (ROOT / "jobs" / "panel.toml").read_text()
+    uncommented = re.sub(r"^# (\w+ = |\[solver)", r"\1", text, flags=re.M)
+    assert uncommented != text
+    same = tmp_path / "panel.toml"
+    same.write_text(uncommented.replace('"../', f'"{ROOT}/'))
+    given = load_job(same)
+    assert given.scene == spec.scene
+    assert (given.order, given.direction, given.tcp_speed, given.transitions) == (
+        spec.order,
+        spec.direction,
+        spec.tcp_speed,
+        spec.transitions,
+    )

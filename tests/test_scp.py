@@ -442,6 +442,25 @@ def test_feasible_theta0_is_never_returned_worse(problem, guesses):
         )  # feasible iterates only improve
 
 
+def test_a_leash_holds_every_joint_near_its_start(problem, guesses):
+    """With ``leash`` every joint of the answer stays within it of its range over theta0, on a
+    dense grid independent of the solver's own root-based check (sampling 20 001 points
+    underestimates a range by at most max|q''| h^2 / 8, about 1e-8 rad here), and the answer is
+    feasible and faster than theta0. The answer reaches the leash (the premise: the leash is
+    what holds it; without one, this start's answer travels radians)."""
+    leash = 0.1
+    guess = guesses[0]
+    result = solve_scp(problem, guess.theta0, SCPSettings(leash=leash))
+    assert_reverified(result, problem)
+    assert result.feasible and result.duration < guess.duration
+    s = np.linspace(0.0, 1.0, 20001)
+    q0 = problem.basis.evaluate(s) @ guess.theta0.T
+    q = problem.basis.evaluate(s) @ result.theta.T
+    travel = np.maximum(q0.min(axis=0) - q.min(axis=0), q.max(axis=0) - q0.max(axis=0))
+    assert travel.max() <= leash + 1e-6
+    assert travel.max() >= 0.5 * leash
+
+
 def test_a_long_step_out_of_the_tolerance_is_restored(problem, guesses):
     """A step from a feasible iterate whose trajectory leaves the tolerance (a box six times the
     default one: the linearisation error) is linearised again at that trajectory and brought
@@ -545,6 +564,8 @@ def test_a_failing_conic_solve_keeps_the_iterate(problem, guesses, monkeypatch):
         ("neighbours", 1.0, "must be an integer >= 0"),
         ("generation_band", 1.0, "must be in [0, 1)"),
         ("generation_band", -0.01, "must be in [0, 1)"),
+        ("leash", 0.0, "must be a number > 0"),
+        ("leash", float("inf"), "must be a number > 0"),
     ],
 )
 def test_bad_settings_name_the_key(key, value, message):

@@ -105,6 +105,7 @@ SCP_TYPES = {
     "solver": "str",
     "solver_options": "table",
     "collision_first": "bool",
+    "leash": "float",
 }
 #: ``[solver.scp]`` keys of earlier versions: what replaced them (a one-line error, not "unknown").
 SCP_REMOVED = {

@@ -41,6 +41,10 @@ SPEEDS = ("max", "uniform")
 DEFAULT_RATE = 250.0
 #: The strokes' ``[problem] objective`` where neither the job nor its scene gives one.
 JOB_STROKE_OBJECTIVE = "t_f"
+#: The strokes' ``[solver.scp] leash`` (rad, or m) where neither the job nor its scene gives one:
+#: each stroke's plan stays this near its start, so that the strokes, started alike, stay near
+#: each other and the motions between them short (benchmarks/job.py compares others).
+JOB_STROKE_LEASH = 0.3
 
 
 class JobError(InputError):
@@ -195,6 +199,12 @@ def _scene(raw: dict[str, Any], file: Path) -> tuple[Path, dict[str, Any]]:
     problem = scene.setdefault("problem", {})
     if isinstance(problem, dict):
         problem.setdefault("objective", JOB_STROKE_OBJECTIVE)
+    # A stroke's plan free to travel radians from its start makes motions between strokes that
+    # are long or pass through the part (docs/job.md#strokes-near-each-other).
+    solver = scene.setdefault("solver", {})
+    scp = solver.setdefault("scp", {}) if isinstance(solver, dict) else None
+    if isinstance(scp, dict):
+        scp.setdefault("leash", JOB_STROKE_LEASH)
     try:
         Scene.from_dict(copy.deepcopy(scene), scene_file)
     except RedundantMBDError as exc:

@@ -140,6 +140,9 @@ class Model:
             tol = problem.angle_tolerance
             self.cos_real = math.cos(tol - FEASIBILITY_MARGIN)
             self.sin_scale = math.sin(tol)
+        #: The position limits the subproblems and the step test hold, (n,): the problem's, or
+        #: narrower around the start with ``SCPSettings.leash`` (:meth:`hold_near`).
+        self.lower, self.upper = problem.lower.copy(), problem.upper.copy()
         self.vu, self.vl = problem.velocity_upper, problem.velocity_lower
         self.au, self.al = problem.acceleration_upper, problem.acceleration_lower
         self.jerk = problem.jerk_limits if problem.jerk_limited else None
@@ -263,27 +266,37 @@ class Model:
         rel = self.problem.chain.relative_position_cm(q)[: self.problem.task_dim]
         return float(np.sqrt(((rel - self.dense_desired[:, idx]) ** 2).sum(axis=0)).max())
 
+    def hold_near(self, c0: np.ndarray, leash: float) -> None:
+        """Hold every joint within ``leash`` (rad, or m) of its range over the polynomial with
+        control points ``c0`` (exact: the extrema from the roots of its derivative), inside the
+        problem's limits: position limits of the subproblems and the step test, so that every
+        iterate keeps them."""
+        lo, hi = poly_range(c0 @ self.to_monomial.T, 0)
+        p = self.problem
+        self.lower = np.minimum(np.maximum(p.lower, lo - leash), p.upper)
+        self.upper = np.maximum(np.minimum(p.upper, hi + leash), p.lower)
+
     def within_limits(self, c: np.ndarray, q: np.ndarray) -> bool:
         """Whether every joint keeps its position limits (less ``FEASIBILITY_MARGIN``) on the
         whole polynomial, not only at the path points ``q`` (n, N): exact (the extrema from the
         roots of the derivative) for the joints whose path points come close enough to a limit
         for the polynomial to pass it between them. Between two points ``h`` apart a function
         rises above both by at most ``M h**2 / 8``, ``M`` the largest ``|q''|`` there, which the
-        control points of ``q''`` bound (convex hull of the Bernstein form)."""
-        p = self.problem
+        control points of ``q''`` bound (convex hull of the Bernstein form). The limits are
+        :attr:`lower` and :attr:`upper`."""
         degree = self.d - 1
         rise = np.zeros(self.n)  # a straight line never passes its end points
         if degree >= 2:
             curvature = degree * (degree - 1) * np.abs(np.diff(c, 2, axis=1)).max(axis=1)
             rise = curvature * self.spacing**2 / 8.0
         reach = rise + FEASIBILITY_MARGIN
-        near = (q.max(axis=1) > p.upper - reach) | (q.min(axis=1) < p.lower + reach)
+        near = (q.max(axis=1) > self.upper - reach) | (q.min(axis=1) < self.lower + reach)
         if not near.any():
             return True
         lo, hi = poly_range(c[near] @ self.to_monomial.T, 0)
         return bool(
-            np.all(lo >= p.lower[near] + FEASIBILITY_MARGIN)
-            and np.all(hi <= p.upper[near] - FEASIBILITY_MARGIN)
+            np.all(lo >= self.lower[near] + FEASIBILITY_MARGIN)
+            and np.all(hi <= self.upper[near] - FEASIBILITY_MARGIN)
         )
 
     def point(self, c: np.ndarray, jacobians: bool = False, duration: float | None = None) -> Point:
@@ -327,8 +340,8 @@ class Model:
             cos = np.einsum("in,ni->n", axis, p.normals)
             across = axis - normals * cos[None, :]
             ok = ok and float(cos.min()) >= self.cos_real
-        below = (p.lower[:, None] - q).max()
-        above = (q - p.upper[:, None]).max()
+        below = (self.lower[:, None] - q).max()
+        above = (q - self.upper[:, None]).max()
         ok = ok and max(below, above) <= -FEASIBILITY_MARGIN and math.isfinite(duration)
         ok = ok and (self.fixed is None or shortest <= self.fixed)
         # Between the path points too, where a program checks them (redundant_mbd.program).

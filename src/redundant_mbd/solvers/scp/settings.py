@@ -95,6 +95,11 @@ class SCPSettings:
             :data:`~.conic.CLARABEL_DEFAULTS`), for ``"clarabel"`` and the dense method's hand-overs.
         collision_first: With collision checking, solve without it first and repair that
             answer only if it collides (:func:`solve_scp`).
+        leash: Every joint stays within this distance (rad, or m; > 0) of its range over the
+            start's trajectory ``theta0``, in every phase: a plan near its start, for the
+            strokes of a job, whose motions between strokes are short only if the strokes'
+            plans stay near their common starts (docs/job.md). None (the default): only the
+            joints' limits.
     """
 
     iterations: int = 200
@@ -120,6 +125,7 @@ class SCPSettings:
     solver: str = "dense"
     solver_options: Mapping[str, Any] = field(default_factory=dict)
     collision_first: bool = True
+    leash: float | None = None
 
     def __post_init__(self) -> None:
         def need(ok: bool, key: str, rule: str) -> None:
@@ -165,6 +171,11 @@ class SCPSettings:
             number("feasibility_time_weight") and self.feasibility_time_weight >= 0,
             "feasibility_time_weight",
             "must be a number >= 0",
+        )
+        need(
+            self.leash is None or (number("leash") and self.leash > 0),
+            "leash",
+            "must be a number > 0",
         )
         need(
             self.stride is None or (integer("stride") and self.stride > 0),

@@ -69,7 +69,7 @@ def solve_scp(
 
     def phase(target: MinTimeProblem, start_theta: np.ndarray, name: str) -> list:
         """One solve from ``start_theta``; its candidates (also added to ``candidates``)."""
-        run, model = _run(target, start_theta, settings, numbered)
+        run, model = _run(target, start_theta, settings, numbered, theta0)
         runs.append(run)
         found = [(f"{name}iterate", *_plan(model, run.current))]
         if run.best is not None and run.best is not run.current:
@@ -134,10 +134,17 @@ def _blas_scope(settings: SCPSettings) -> AbstractContextManager[None]:
 
 
 def _run(
-    problem: MinTimeProblem, theta0: np.ndarray, settings: SCPSettings, callback: Any
+    problem: MinTimeProblem,
+    theta0: np.ndarray,
+    settings: SCPSettings,
+    callback: Any,
+    anchor: np.ndarray,
 ) -> tuple[Run, Model]:
-    """One SCP solve from ``theta0``: its final state and model."""
+    """One SCP solve from ``theta0``: its final state and model; with ``settings.leash``, held
+    near ``anchor`` (the coefficients the whole solve started from)."""
     model = Model(problem, settings)
+    if settings.leash is not None:
+        model.hold_near(anchor @ model.to_control.T, settings.leash)
     run = Run(model, model.point(theta0 @ model.to_control.T, jacobians=True))
     for k in range(settings.iterations):
         entry = run.step()

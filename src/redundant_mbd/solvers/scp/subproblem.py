@@ -71,7 +71,7 @@ def linear_kinds(m: Model, c: np.ndarray, t_k: float) -> list[LinearKind]:
         rv, ra = m.rest
         kinds += velocity_kinds(m.b1, d1, t_k, rv, -rv, m.ends, name="rest velocity")
         kinds += acceleration_kinds(m.b2, d2, t_k, ra, -ra, m.ends, name="rest acceleration")
-    kinds += position_kinds(m.b0, c @ m.b0.T, m.problem.lower, m.problem.upper, every)
+    kinds += position_kinds(m.b0, c @ m.b0.T, m.lower, m.upper, every)
     return kinds
 
 
