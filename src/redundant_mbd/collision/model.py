@@ -448,26 +448,34 @@ class CollisionModel:
         rot, pos = self.body_placements(self.joint_placements(q))
         limit = self.clearance + band
         bounds = self.pair_bounds(q, limit)
+        # The configuration each arm's joint Jacobians were last computed at (pairs come
+        # configuration by configuration: one computation per arm and configuration).
+        computed: dict[str, int] = {}
         for k, p in zip(*np.nonzero(bounds < limit), strict=True):
             d, p1, p2, normal = self.pair_distance(p, rot[k], pos[k], witness=True)
             if d >= limit:
                 continue
             i, j = self.pairs[p]
-            grad = self._point_jacobian(self.bodies[j], q[k], p2) - self._point_jacobian(
-                self.bodies[i], q[k], p1
-            )
+            grad = self._point_jacobian(self.bodies[j], q, k, p2, computed)
+            grad -= self._point_jacobian(self.bodies[i], q, k, p1, computed)
             out.append((int(k), int(p), d, normal @ grad))
         return out
 
-    def _point_jacobian(self, body: Body, q: np.ndarray, point: np.ndarray) -> np.ndarray:
-        """World velocity Jacobian (3, n_joints of the dual arm) of the body point ``point``."""
+    def _point_jacobian(
+        self, body: Body, q: np.ndarray, k: int, point: np.ndarray, computed: dict[str, int]
+    ) -> np.ndarray:
+        """World velocity Jacobian (3, n_joints of the dual arm) of the body point ``point`` at
+        configuration ``q[k]``; ``computed`` maps an arm to the configuration its Pinocchio
+        data holds the joint Jacobians of (updated here)."""
         jac = np.zeros((3, self.dual_arm.n_joints))
         if body.owner == "world" or body.joint == 0:
             return jac
         sl, arm = self._owner_joint[body.owner]
-        data = self._data("workpiece" if body.owner == "part" else body.owner)
-        qa = q[sl]
-        pin.computeJointJacobians(arm.model, data, qa)
+        name = "workpiece" if body.owner == "part" else body.owner
+        data = self._data(name)
+        if computed.get(name) != k:
+            pin.computeJointJacobians(arm.model, data, q[k][sl])
+            computed[name] = k
         j6 = pin.getJointJacobian(
             arm.model, data, body.joint, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         )
