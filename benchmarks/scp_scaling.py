@@ -83,10 +83,10 @@ class _Timers:
 
             return backend
 
-        def point(model, c, jacobians=False, **keywords):
+        def point(model, *args, **keywords):
             began = time.perf_counter()
             try:
-                return self._point(model, c, jacobians, **keywords)
+                return self._point(model, *args, **keywords)
             finally:
                 self.point += time.perf_counter() - began
 
