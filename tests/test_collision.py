@@ -784,6 +784,61 @@ def _ur5_post_model() -> CollisionModel:
 
 
 @pytest.mark.parametrize("which", ["planar", "ur5"])
+def test_a_joint_step_moves_no_pair_distance_more_than_its_reach(which, post_scene, rng):
+    """``_moved`` (the pairs' Lipschitz bounds, :mod:`redundant_mbd.collision.reach`) bounds the
+    change of every checked pair's exact distance between random configurations and steps of up
+    to 0.2 rad in every joint, up to coal's GJK tolerance at both ends. The bounds are finite
+    (revolute arms), and a pair on one arm is bounded by the joints between its bodies only."""
+    model = post_scene.problem.collision if which == "planar" else _ur5_post_model()
+    dual = model.dual_arm
+    q0 = rng.uniform(dual.lower, dual.upper, (40, dual.n_joints))
+    q1 = q0 + rng.uniform(-0.2, 0.2, q0.shape) * rng.uniform(0, 1, (len(q0), 1))
+    moved = model._moved(q0, q1)
+    assert np.all(np.isfinite(moved))
+    placed = [model.body_placements(model.joint_placements(q)) for q in (q0, q1)]
+    for k in range(len(q0)):
+        for p in range(len(model.pairs)):
+            d0, d1 = (model.pair_distance(p, rot[k], pos[k]) for rot, pos in placed)
+            assert abs(d1 - d0) <= moved[k, p] + gjk_atol(d0) + gjk_atol(d1)
+    if which == "ur5":
+        p = _index(model, "workpiece/wrist_2_link", "part")
+        step = np.zeros((1, dual.n_joints))
+        step[0, : dual.workpiece_slice.stop - 1] = 0.3  # every workpiece joint but the last
+        assert model._moved(np.zeros_like(step), step)[0, p] == 0.0
+
+
+def test_a_prior_changes_no_profile_and_saves_distances(post_scene, rng, monkeypatch):
+    """``profile`` with the profile of nearby configurations as its prior gives the same
+    distances as without one, bit for bit, and computes fewer exact distances on configurations
+    a small step from the prior's."""
+    model = post_scene.problem.collision
+    dual = model.dual_arm
+    q0 = rng.uniform(dual.lower, dual.upper, (80, dual.n_joints))
+    q1 = q0 + rng.uniform(-0.01, 0.01, q0.shape)
+    calls = []
+    original = model.pair_distance
+    monkeypatch.setattr(
+        model, "pair_distance", lambda *a, **k: calls.append(1) or original(*a, **k)
+    )
+    for cap in (0.05, np.inf):  # the uncapped one last, checked below
+        prior = model.profile(q0, cap=cap)
+        calls.clear()
+        plain = model.profile(q1, cap=cap)
+        n_plain = len(calls)
+        calls.clear()
+        screened = model.profile(q1, cap=cap, prior=prior)
+        np.testing.assert_array_equal(screened.distance, plain.distance)
+        assert len(calls) < n_plain if cap == np.inf else len(calls) <= n_plain
+    # The pair is one at that distance (two pairs at the same distance: either), and ``lower``
+    # bounds every pair's exact distance.
+    rot, pos = model.body_placements(model.joint_placements(q1))
+    for k in range(len(q1)):
+        exact = np.array([original(p, rot[k], pos[k]) for p in range(len(model.pairs))])
+        assert exact[screened.pair[k]] == screened.distance[k]
+        assert np.all(screened.lower[k] <= exact + 1e-12)  # bounds below the computed distances
+
+
+@pytest.mark.parametrize("which", ["planar", "ur5"])
 def test_compiled_pair_bounds_equal_the_numpy_reference(which, post_scene, rng):
     """The compiled bounds (both chains' kinematics, every covering sphere, the pairs' sphere
     runs) are the NumPy reference's on random configurations; with ``refine``, a pair whose

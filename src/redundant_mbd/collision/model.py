@@ -20,6 +20,10 @@ logger = logging.getLogger(__name__)
 #: Pairs whose bounding spheres are this far apart (m) are ordered by that gap in
 #: :meth:`CollisionModel.profile` (their covering spheres are not compared).
 PROFILE_REFINE = 0.25
+#: coal's GJK tolerance (its default): a computed distance is within this of the truth (times
+#: the distance where it is over 1 m). A bound from another configuration's computed distance
+#: gives up twice this, so it stays below the computed distance it bounds.
+GJK_TOLERANCE = 1e-6
 
 
 class CollisionModel:
@@ -74,6 +78,9 @@ class CollisionModel:
         self._datas = threading.local()
         self._chains: dict[str, tuple[Any, list[tuple[np.ndarray, np.ndarray]]]] | None = None
         self._tables: tuple | None = None
+        #: :func:`.reach.pair_reach` (transposed, inf as 0) and its pairs without a bound,
+        #: built on first use.
+        self._reach: tuple[np.ndarray, np.ndarray] | None = None
 
     # --- building ---------------------------------------------------------------------------
 
@@ -413,28 +420,66 @@ class CollisionModel:
             _pair_bounds_kernel()(q, *self._kernel_tables(), float(refine), out)
         return out
 
-    def profile(self, q: np.ndarray, cap: float = np.inf) -> Clearance:
+    def profile(
+        self, q: np.ndarray, cap: float = np.inf, prior: Clearance | None = None
+    ) -> Clearance:
         """The smallest checked-pair distance at each configuration of ``q`` (M, n_joints), or
         ``cap`` where it is at least ``cap``: exact hull distances, computed in increasing
-        order of their covering-sphere bounds until the next bound is above the smallest
-        distance found (or above ``cap``). ``pair`` is -1 where nothing below ``cap`` was
-        computed."""
+        order of their lower bounds until the next bound is above the smallest distance found
+        (or above ``cap``). ``pair`` is -1 where nothing below ``cap`` was computed.
+
+        The bounds are the covering spheres' and, with ``prior`` (this method's answer at
+        other configurations, as many as ``q``: its ``lower`` and ``q``), the prior's lower
+        bounds less how far the joints' change can move each pair's bodies
+        (:func:`~.reach.pair_reach`). A bound skips only pairs whose distance is at least
+        the smallest computed: the distances are the same with or without a prior (``pair``
+        may name another pair at the same distance)."""
         q = np.atleast_2d(q)
         if not len(self.pairs):
             return Clearance(np.full(len(q), min(np.inf, cap)), np.full(len(q), -1))
         rot, pos = self.body_placements(self.joint_placements(q))
         bounds = self.pair_bounds(q, min(float(cap), PROFILE_REFINE))
+        if (
+            prior is not None
+            and prior.lower is not None
+            and prior.q is not None
+            and prior.q.shape == q.shape
+        ):
+            slack = 2.0 * GJK_TOLERANCE * np.maximum(1.0, np.abs(prior.lower))
+            bounds = np.maximum(bounds, prior.lower - slack - self._moved(prior.q, q))
         order = np.argsort(bounds, axis=1)
         best = np.full(len(q), float(cap))
         which = np.full(len(q), -1)
+        lower = bounds.copy()
         for k in np.flatnonzero(bounds.min(axis=1) < best):
             for p in order[k]:
                 if bounds[k, p] >= best[k]:
                     break
                 d = self.pair_distance(p, rot[k], pos[k])
+                lower[k, p] = d
                 if d < best[k]:
                     best[k], which[k] = d, p
-        return Clearance(best, which)
+        return Clearance(best, which, lower, np.array(q, dtype=float, copy=True))
+
+    def _moved(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
+        """How far each checked pair's bodies can move relative to each other from ``q_from``
+        to ``q_to`` (M, n_joints each), (M, P), m (inf where no bound is known)."""
+        if self._reach is None:
+            from .reach import pair_reach
+
+            arms = {
+                owner: (sl, arm.model, self._joint_chains()[owner][0].prismatic)
+                for owner, (sl, arm) in self._owner_joint.items()
+                if owner != "part"
+            }
+            reach = pair_reach(self.bodies, self.pairs, arms, self.dual_arm.n_joints)
+            finite = np.isfinite(reach)
+            self._reach = (np.where(finite, reach, 0.0).T, ~finite.all(axis=1))
+        reach_t, unbounded = self._reach
+        step = np.abs(np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float))
+        moved = step @ reach_t
+        moved[:, unbounded] = np.inf
+        return moved
 
     def near(self, q: np.ndarray, band: float) -> list[tuple[int, int, float, np.ndarray]]:
         """Every (configuration, pair) of ``q`` (M, n_joints) whose distance is below

@@ -88,10 +88,16 @@ class Clearance:
     Attributes:
         distance: Per configuration, the smallest distance of its checked pairs, m (M,).
         pair: Per configuration, the index of that pair in :attr:`CollisionModel.pairs` (M,).
+        lower: Per configuration and checked pair, a lower bound of its distance (M, P), m:
+            the exact distance where it was computed, else the bound that made computing it
+            unnecessary (the ``prior`` of a next :meth:`CollisionModel.profile`).
+        q: The configurations (M, n_joints) of ``lower``.
     """
 
     distance: np.ndarray
     pair: np.ndarray
+    lower: np.ndarray | None = None
+    q: np.ndarray | None = None
 
     @property
     def worst(self) -> int:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -166,6 +167,8 @@ class Model:
         #: the desired path on it (the re-verification's cubic spline through the path points).
         self.dense_s, dense_desired = problem.dense_desired(DENSE_CHECK_FACTOR)
         self.dense_desired = dense_desired.T
+        #: The path points' clearance profile of the last point computed (a prior for the next).
+        self._last_profile: Any = None
         if self.collision is not None:
             self.clearance = self.collision.clearance
             self.clear_unit = max(self.clearance, self.eps)
@@ -353,7 +356,10 @@ class Model:
         if self.collision is not None:
             # Values from the clearance plus the dense window up only say "far enough".
             cap = self.clearance + DENSE_WINDOW + CLEARANCE_MARGIN
-            distance = self.collision.profile(q_cm.T, cap=cap).distance
+            # The last point's pair distances bound this one's (the trials are near it).
+            profile = self.collision.profile(q_cm.T, cap=cap, prior=self._last_profile)
+            self._last_profile = profile
+            distance = profile.distance
             ok = ok and float(distance.min()) >= self.clearance + CLEARANCE_MARGIN
             clear = distance / self.clear_unit
             if ok:  # between the path points too, where the re-verification looks
