@@ -803,7 +803,8 @@ def test_a_joint_step_moves_no_pair_distance_more_than_its_reach(which, post_sce
     if which == "ur5":
         p = _index(model, "workpiece/wrist_2_link", "part")
         step = np.zeros((1, dual.n_joints))
-        step[0, : dual.workpiece_slice.stop - 1] = 0.3  # every workpiece joint but the last
+        work = dual.workpiece_slice
+        step[0, work.start : work.stop - 1] = 0.3  # every workpiece joint but the last
         assert model._moved(np.zeros_like(step), step)[0, p] == 0.0
 
 
