@@ -270,7 +270,7 @@ class CollisionModel:
             if body.owner == "world":
                 rot[:, b], pos[:, b] = lr, lp
                 continue
-            owner = "workpiece" if body.owner == "part" else body.owner
+            owner = str(body.arm)
             jr, jp = joints[owner][0][:, body.joint], joints[owner][1][:, body.joint]
             rot[:, b] = jr @ lr
             pos[:, b] = np.einsum("mij,j->mi", jr, lp) + jp
@@ -356,7 +356,7 @@ class CollisionModel:
         s_frame, s_centre, s_radius = [], [], []
         b_frame, b_centre, b_radius = [], [], []
         for body in self.bodies:
-            owner = "workpiece" if body.owner == "part" else body.owner
+            owner = body.arm or "world"
             frame, xr, xp = frame_of[(owner, body.joint)]
             lr, lp = xr @ body.local.rotation, xr @ body.local.translation + xp
             centres = body.spheres[:, :3] @ lr.T + lp
@@ -516,7 +516,7 @@ class CollisionModel:
         if body.owner == "world" or body.joint == 0:
             return jac
         sl, arm = self._owner_joint[body.owner]
-        name = "workpiece" if body.owner == "part" else body.owner
+        name = str(body.arm)
         data = self._data(name)
         if computed.get(name) != k:
             pin.computeJointJacobians(arm.model, data, q[k][sl])

@@ -57,20 +57,15 @@ def pair_reach(
     ``"workpiece"`` to the arm's slice of the joints, its Pinocchio model and its joints'
     prismatic flags."""
 
-    def arm_of(body: Body) -> str | None:
-        return (
-            None if body.owner == "world" else ("workpiece" if body.owner == "part" else body.owner)
-        )
-
     reach: dict[int, np.ndarray] = {}
     for index, body in enumerate(bodies):
-        owner = arm_of(body)
+        owner = body.arm
         if owner is not None:
             _, model, prismatic = arms[owner]
             reach[index] = body_reach(body, model, prismatic)
     out = np.zeros((len(pairs), n_joints))
     for p, (i, j) in enumerate(pairs):
-        arm_i, arm_j = arm_of(bodies[i]), arm_of(bodies[j])
+        arm_i, arm_j = bodies[i].arm, bodies[j].arm
         if arm_i is not None and arm_i == arm_j:
             near, far = sorted((int(i), int(j)), key=lambda x: bodies[x].joint)
             # Chain joints near.joint .. far.joint - 1: Pinocchio's joints after the near

@@ -75,6 +75,14 @@ class Body:
     spheres: np.ndarray = field(repr=False)
 
     @property
+    def arm(self) -> str | None:
+        """The arm the body moves with (``"tool"`` or ``"workpiece"``: the part moves with the
+        workpiece arm), None for a body of the world."""
+        return (
+            None if self.owner == "world" else ("workpiece" if self.owner == "part" else self.owner)
+        )
+
+    @property
     def static(self) -> bool:
         """Fixed in the world whatever the configuration."""
         return self.owner == "world" or (self.owner in ("tool", "workpiece") and self.joint == 0)
